@@ -1,0 +1,299 @@
+"""Scenario schema: the one home of every default.
+
+A scenario file (YAML) is validated into the frozen :class:`ScenarioConfig`.
+Inside, everything is SI and radians; angle keys may be written in degrees at
+this boundary only, with the ``_deg`` suffix (``gamma_max_deg: 30``), and are
+converted on load.  Unknown keys, wrong types, NaN/Inf and out-of-range values
+are rejected; :mod:`formnav.scenario` turns the errors into messages that name
+the key path and the fix.
+
+The kernels never see these models: :func:`vehicle_limits`,
+:func:`control_params` and :func:`stop_rule` turn them into the small numeric
+records of :mod:`formnav.params`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from typing import Annotated, Any, ClassVar, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic_core import PydanticCustomError
+
+from formnav.params import CURVATURE_CODES, ControlParams, StopRule, VehicleLimits
+
+__all__ = [
+    "CircleTarget",
+    "ControlConfig",
+    "FleetConfig",
+    "GainsConfig",
+    "LineTarget",
+    "ScenarioConfig",
+    "StartState",
+    "StaticTarget",
+    "StopRuleConfig",
+    "TimeConfig",
+    "VehicleConfig",
+    "VehicleSpec",
+    "control_params",
+    "stop_rule",
+    "vehicle_limits",
+]
+
+#: Largest number of steps a single run may have (protects against dt typos).
+MAX_STEPS = 50_000_000
+
+
+def _did_you_mean(word: str, choices: list[str]) -> str:
+    close = difflib.get_close_matches(word, choices, n=1, cutoff=0.5)
+    if close:
+        return f"; did you mean '{close[0]}'?"
+    return f"; allowed keys: {', '.join(sorted(choices))}"
+
+
+def field_error(path: str, message: str) -> PydanticCustomError:
+    """Build a validation error that points at ``path`` below the current model."""
+    return PydanticCustomError("formnav_field", "{message}", {"path": path, "message": message})
+
+
+class _Model(BaseModel):
+    """Base of every schema model: strict keys, finite numbers, ``*_deg`` angles."""
+
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False, validate_default=True
+    )
+    #: Field names holding angles [rad]; each may also be given as ``<name>_deg``.
+    angle_fields: ClassVar[tuple[str, ...]] = ()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _boundary(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        data = dict(data)
+        for name in cls.angle_fields:
+            key = f"{name}_deg"
+            if key not in data:
+                continue
+            if name in data:
+                raise field_error(key, f"give either '{name}' [rad] or '{key}' [deg], not both")
+            value = data.pop(key)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise field_error(key, f"expected a number of degrees, got {value!r}")
+            if not math.isfinite(value):
+                raise field_error(key, f"expected a finite number of degrees, got {value!r}")
+            data[name] = math.radians(value)
+        allowed = list(cls.model_fields) + [f"{n}_deg" for n in cls.angle_fields]
+        for key in data:
+            if key not in cls.model_fields:
+                raise field_error(str(key), "unknown key" + _did_you_mean(str(key), allowed))
+        return data
+
+
+Angle = Annotated[float, Field(ge=-4 * math.pi, le=4 * math.pi)]
+
+
+class VehicleConfig(_Model):
+    """Tricycle geometry and limits (Eq. (1) and its constraints; SPEC §3)."""
+
+    angle_fields: ClassVar[tuple[str, ...]] = ("gamma_max",)
+
+    wheelbase: float = Field(2.6, gt=0.0, le=20.0, description="wheelbase lb [m] (assumption)")
+    v_min: float = Field(0.1, ge=0.0, description="minimum speed of the law [m/s]")
+    v_max: float = Field(1.5, gt=0.0, le=50.0, description="maximum speed [m/s]")
+    gamma_max: float = Field(
+        math.radians(30.0), gt=0.0, lt=math.pi / 2, description="steering bound γmax [rad]"
+    )
+    a_max: float = Field(1.0, gt=0.0, description="acceleration bound |v̇| ≤ amax [m/s²]")
+
+    @model_validator(mode="after")
+    def _speed_range(self) -> VehicleConfig:
+        if self.v_min >= self.v_max:
+            raise field_error(
+                "v_min", f"v_min ({self.v_min}) must be below v_max ({self.v_max}) [m/s]"
+            )
+        return self
+
+
+class GainsConfig(_Model):
+    """Gains ``K = (Kd, Kl, Ko, Kx, KRT, Kθ)`` of Eqs. (12)-(14); the paper's by default."""
+
+    kd: float = Field(1.0, gt=0.0, description="Kd, distance gain")
+    kl: float = Field(2.2, gt=0.0, description="Kl, lateral gain")
+    ko: float = Field(8.0, gt=0.0, description="Ko, orientation gain")
+    kx: float = Field(0.1, gt=0.0, description="Kx, speed-loop gain")
+    krt: float = Field(0.01, gt=0.0, description="KRT, eRT gain")
+    ktheta: float = Field(0.6, gt=0.0, description="Kθ, heading gain")
+
+
+class ControlConfig(_Model):
+    """Target-reaching law settings (SPEC §4.4, §4.6, §10 items 1-2)."""
+
+    gains: GainsConfig = Field(default_factory=GainsConfig, description="control gains K")
+    eps_s: float = Field(
+        0.05, ge=0.0, le=1.0, description="regularisation εs of 1/sin eθ; 0 = literal law"
+    )
+    c_min: float = Field(0.05, gt=0.0, le=1.0, description="clamp of |cos eθ| (SPEC §4.6)")
+    xi: float = Field(1e-3, gt=0.0, le=1.0, description="ξ of Eq. (4) [m]")
+    curvature_in_v: Literal["applied", "ideal", "cc_only"] = Field(
+        "applied", description="curvature used in the v law (12)"
+    )
+
+
+class StopRuleConfig(_Model):
+    """Stop rule for static targets (SPEC §4.5 item 4)."""
+
+    enabled: bool = Field(True, description="stop at a static target (vmin > 0 cannot)")
+    d_stop: float = Field(0.25, gt=0.0, description="stop once d < d_stop [m]")
+    d_pass: float = Field(
+        1.0, ge=0.0, description="…or once d < d_pass with the target behind (δ < 0) [m]"
+    )
+
+
+class TimeConfig(_Model):
+    """Time base of a run."""
+
+    dt: float = Field(0.01, gt=0.0, le=1.0, description="control and integration step [s]")
+    duration: float = Field(60.0, gt=0.0, description="simulated time [s]")
+    log_every: int = Field(1, ge=1, description="record every k-th step in the run log")
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps."""
+        return round(self.duration / self.dt)
+
+    @model_validator(mode="after")
+    def _step_count(self) -> TimeConfig:
+        if self.steps < 1:
+            raise field_error("duration", "duration must be at least one step dt")
+        if self.steps > MAX_STEPS:
+            raise field_error(
+                "dt", f"duration/dt gives {self.steps} steps (more than {MAX_STEPS}); raise dt"
+            )
+        return self
+
+
+class StartState(_Model):
+    """Initial state of a vehicle (world frame)."""
+
+    angle_fields: ClassVar[tuple[str, ...]] = ("theta",)
+
+    x: float = Field(description="x of the rear-axle point [m]")
+    y: float = Field(description="y of the rear-axle point [m]")
+    theta: Angle = Field(0.0, description="heading [rad]")
+    v: float = Field(0.0, ge=0.0, description="initial speed [m/s]")
+
+
+class StaticTarget(_Model):
+    """A fixed target pose (SPEC check C8)."""
+
+    angle_fields: ClassVar[tuple[str, ...]] = ("theta",)
+
+    kind: Literal["static"] = "static"
+    x: float = Field(description="[m]")
+    y: float = Field(description="[m]")
+    theta: Angle = Field(0.0, description="desired heading at the target [rad]")
+
+
+class LineTarget(_Model):
+    """A target moving at constant speed on a straight line (SPEC check C4)."""
+
+    angle_fields: ClassVar[tuple[str, ...]] = ("theta",)
+
+    kind: Literal["line"] = "line"
+    x: float = Field(description="position at t = 0 [m]")
+    y: float = Field(description="position at t = 0 [m]")
+    theta: Angle = Field(0.0, description="direction of travel [rad]")
+    speed: float = Field(gt=0.0, description="vT [m/s]")
+
+
+class CircleTarget(_Model):
+    """A target moving at constant speed on a circle (SPEC check C5)."""
+
+    angle_fields: ClassVar[tuple[str, ...]] = ("phase",)
+
+    kind: Literal["circle"] = "circle"
+    center: tuple[float, float] = Field(description="centre [m, m]")
+    radius: float = Field(gt=0.0, description="radius R [m]; curvature cT = ±1/R")
+    speed: float = Field(gt=0.0, description="vT [m/s]")
+    direction: Literal["left", "right"] = Field(
+        "left", description="left = counter-clockwise (cT > 0), right = clockwise"
+    )
+    phase: Angle = Field(
+        -math.pi / 2, description="polar angle of the start point seen from the centre [rad]"
+    )
+
+
+Target = Annotated[StaticTarget | LineTarget | CircleTarget, Field(discriminator="kind")]
+
+
+class VehicleSpec(_Model):
+    """One vehicle of the fleet: identity, start and what it tracks."""
+
+    id: str = Field("L", min_length=1, max_length=32, description="label used in outputs")
+    start: StartState = Field(description="initial state")
+    target: Target = Field(description="target or reference motion (kind: static|line|circle)")
+
+
+class FleetConfig(_Model):
+    """The fleet: for now a single leader tracking its target."""
+
+    leader: VehicleSpec = Field(description="the leader (the only vehicle for single runs)")
+
+
+class ScenarioConfig(_Model):
+    """A whole scenario file, validated, in SI units and radians."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", description="scenario name (output folder)")
+    description: str = Field("", description="one-line purpose")
+    seed: int = Field(0, ge=0, description="seed of every random generator of the run")
+    time: TimeConfig = Field(default_factory=TimeConfig, description="time base")
+    vehicle: VehicleConfig = Field(default_factory=VehicleConfig, description="vehicle model")
+    control: ControlConfig = Field(default_factory=ControlConfig, description="control law")
+    stop_rule: StopRuleConfig = Field(
+        default_factory=StopRuleConfig, description="stop rule for static targets"
+    )
+    fleet: FleetConfig = Field(description="the vehicles")
+
+    @model_validator(mode="after")
+    def _consistency(self) -> ScenarioConfig:
+        v0 = self.fleet.leader.start.v
+        if v0 > self.vehicle.v_max:
+            raise field_error(
+                "fleet.leader.start.v",
+                f"initial speed {v0} m/s exceeds vehicle.v_max = {self.vehicle.v_max} m/s",
+            )
+        return self
+
+    @property
+    def vehicles(self) -> tuple[VehicleSpec, ...]:
+        """All vehicles, leader first."""
+        return (self.fleet.leader,)
+
+
+def vehicle_limits(cfg: VehicleConfig) -> VehicleLimits:
+    """Numeric :class:`~formnav.params.VehicleLimits` of a vehicle configuration."""
+    return VehicleLimits(cfg.wheelbase, cfg.v_min, cfg.v_max, cfg.gamma_max, cfg.a_max)
+
+
+def control_params(cfg: ControlConfig) -> ControlParams:
+    """Numeric :class:`~formnav.params.ControlParams` of a control configuration."""
+    g = cfg.gains
+    return ControlParams(
+        g.kd,
+        g.kl,
+        g.ko,
+        g.kx,
+        g.krt,
+        g.ktheta,
+        cfg.eps_s,
+        cfg.c_min,
+        cfg.xi,
+        CURVATURE_CODES[cfg.curvature_in_v],
+    )
+
+
+def stop_rule(cfg: StopRuleConfig) -> StopRule:
+    """Numeric :class:`~formnav.params.StopRule` of a stop-rule configuration."""
+    return StopRule(cfg.enabled, cfg.d_stop, cfg.d_pass)

@@ -1,0 +1,91 @@
+"""Numeric parameter bundles handed to the kernels.
+
+These are plain :class:`typing.NamedTuple` records of floats (or arrays that
+broadcast against ``(B, N)``), built from the validated scenario by
+:mod:`formnav.config`.  They carry **no defaults**: every default lives in the
+scenario schema (:mod:`formnav.config`), the only home of defaults.  Named
+tuples are used because they are immutable, cheap, and can be passed into
+compiled (numba) kernels unchanged.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from formnav._typing import ArrayOrFloat
+
+#: Codes of ``ControlParams.curvature_in_v`` (SPEC §10 item 1).
+CURVATURE_APPLIED = 0
+CURVATURE_IDEAL = 1
+CURVATURE_CC_ONLY = 2
+CURVATURE_CODES = {"applied": CURVATURE_APPLIED, "ideal": CURVATURE_IDEAL, "cc_only": CURVATURE_CC_ONLY}
+
+
+class VehicleLimits(NamedTuple):
+    """Tricycle geometry and actuation limits -- Eq. (1) and its constraints.
+
+    Attributes
+    ----------
+    wheelbase : float [m]
+        ``lb``.
+    v_min, v_max : float [m/s]
+        Speed range of the control law (forward only).
+    gamma_max : float [rad]
+        Steering bound ``|γ| ≤ γmax``.
+    a_max : float [m/s²]
+        Acceleration bound ``|v̇| ≤ amax``.
+    """
+
+    wheelbase: ArrayOrFloat
+    v_min: ArrayOrFloat
+    v_max: ArrayOrFloat
+    gamma_max: ArrayOrFloat
+    a_max: ArrayOrFloat
+
+
+class ControlParams(NamedTuple):
+    """Gains and numerical safeguards of the target-reaching law, Eqs. (12)-(14).
+
+    Attributes
+    ----------
+    kd, kl, ko, kx, krt, ktheta : float
+        ``K = (Kd, Kl, Ko, Kx, KRT, Kθ)``.
+    eps_s : float [rad]
+        Regularisation of ``1/sin eθ`` (SPEC §4.6); 0 is the literal law.
+    c_min : float
+        Clamp of ``|cos eθ|`` away from 0 (SPEC §4.6).
+    xi : float [m]
+        Distance below which ``θRT := θT`` (Eq. (4)).
+    curvature_in_v : int
+        Which curvature enters Eq. (12): ``CURVATURE_APPLIED``, ``CURVATURE_IDEAL``
+        or ``CURVATURE_CC_ONLY`` (SPEC §4.4, §10 item 1).
+    """
+
+    kd: ArrayOrFloat
+    kl: ArrayOrFloat
+    ko: ArrayOrFloat
+    kx: ArrayOrFloat
+    krt: ArrayOrFloat
+    ktheta: ArrayOrFloat
+    eps_s: ArrayOrFloat
+    c_min: ArrayOrFloat
+    xi: ArrayOrFloat
+    curvature_in_v: int
+
+
+class StopRule(NamedTuple):
+    """Stop rule for static targets (SPEC §4.5 item 4).
+
+    The vehicle is commanded to ``v = 0`` (decelerating at ``a_max``) once
+    ``d < d_stop``, or once ``d < d_pass`` and the target lies behind it along
+    the target heading (``δ < 0``).  Once triggered it stays stopped.
+
+    Attributes
+    ----------
+    enabled : bool
+    d_stop, d_pass : float [m]
+    """
+
+    enabled: bool
+    d_stop: ArrayOrFloat
+    d_pass: ArrayOrFloat

@@ -1,0 +1,254 @@
+"""Loading scenario files: YAML → validated :class:`~formnav.config.ScenarioConfig`.
+
+Every failure is a :class:`ScenarioError` whose message names the key path
+(``fleet.leader.start.x``), what is wrong and how to fix it.  Nothing falls back
+to a silent default: a missing file, a YAML syntax error, an unknown key or a
+NaN all stop the load.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from formnav.config import ScenarioConfig
+
+__all__ = [
+    "ScenarioError",
+    "apply_overrides",
+    "dump_scenario",
+    "load_scenario",
+    "packaged_scenarios",
+    "read_scenario_text",
+]
+
+_PACKAGE = "formnav.scenarios"
+
+_FIXES = {
+    "missing": "add this key",
+    "finite_number": "give a finite number (NaN and Inf are not allowed)",
+    "float_parsing": "give a number",
+    "float_type": "give a number",
+    "int_parsing": "give a whole number",
+    "int_type": "give a whole number",
+    "bool_parsing": "give true or false",
+    "string_type": "give a text value",
+    "dict_type": "give a mapping of keys to values",
+    "model_type": "give a mapping of keys to values",
+    "tuple_type": "give a list",
+    "too_short": "give more items",
+    "too_long": "give fewer items",
+}
+
+
+class ScenarioError(ValueError):
+    """A scenario could not be loaded; ``problems`` lists one message per bad key."""
+
+    def __init__(self, problems: Sequence[str], source: str = "scenario") -> None:
+        self.problems = list(problems)
+        self.source = source
+        lines = "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(f"invalid {source}:\n{lines}")
+
+
+def _format_loc(loc: Iterable[Any]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "(top level)"
+
+
+def _format_errors(exc: ValidationError) -> list[str]:
+    problems = []
+    for err in exc.errors():
+        loc = [p for p in err["loc"] if p not in ("static", "line", "circle")]
+        ctx = err.get("ctx") or {}
+        if err["type"] == "formnav_field":
+            path = _format_loc([*loc, *str(ctx["path"]).split(".")])
+            problems.append(f"{path}: {ctx['message']}")
+            continue
+        path = _format_loc(loc)
+        msg = err["msg"]
+        fix = _FIXES.get(err["type"])
+        got = err.get("input")
+        if err["type"] != "missing" and not isinstance(got, dict | list):
+            msg += f" (got {got!r})"
+        if fix:
+            msg += f"; {fix}"
+        problems.append(f"{path}: {msg}")
+    return problems
+
+
+def packaged_scenarios() -> dict[str, str]:
+    """Names and one-line descriptions of the scenarios shipped with formnav.
+
+    Examples
+    --------
+    >>> "target-line" in packaged_scenarios()
+    True
+    """
+    out = {}
+    for entry in sorted(resources.files(_PACKAGE).iterdir(), key=lambda e: e.name):
+        if entry.name.endswith(".yaml"):
+            data = yaml.safe_load(entry.read_text(encoding="utf-8")) or {}
+            out[entry.name[: -len(".yaml")]] = str(data.get("description", ""))
+    return out
+
+
+def read_scenario_text(source: str | Path) -> tuple[str, str]:
+    """Text of a scenario given as a file path or a packaged name.
+
+    Returns
+    -------
+    tuple of str
+        ``(text, label)`` where ``label`` names the source in error messages.
+    """
+    path = Path(source)
+    if path.is_file():
+        return path.read_text(encoding="utf-8"), str(path)
+    name = str(source)
+    packaged = packaged_scenarios()
+    if name in packaged:
+        return resources.files(_PACKAGE).joinpath(f"{name}.yaml").read_text("utf-8"), name
+    if path.suffix in (".yaml", ".yml") or path.parent != Path("."):
+        hint = "check the path"
+    else:
+        close = difflib.get_close_matches(name, list(packaged), n=1)
+        hint = f"did you mean '{close[0]}'?" if close else "`formnav scenarios` lists them"
+    raise ScenarioError(
+        [f"'{source}' is neither an existing file nor a packaged scenario name; {hint}"],
+        source="scenario source",
+    )
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """Apply ``key.path=value`` overrides (values parsed as YAML) to raw scenario data.
+
+    Examples
+    --------
+    >>> apply_overrides({"time": {"dt": 0.01}}, ["time.dt=0.02", "seed=3"])
+    {'time': {'dt': 0.02}, 'seed': 3}
+    """
+    out: dict[str, Any] = _deep_copy(data)
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ScenarioError(
+                [f"override '{item}': expected KEY.PATH=VALUE, e.g. time.duration=10"],
+                source="override",
+            )
+        node = out
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            child = node.get(part)
+            if child is None:
+                child = node[part] = {}
+            if not isinstance(child, dict):
+                raise ScenarioError(
+                    [f"override '{item}': '{part}' is not a section"], source="override"
+                )
+            node = child
+        node[parts[-1]] = _parse_value(value)
+    return out
+
+
+def _deep_copy(data: Any) -> Any:
+    if isinstance(data, Mapping):
+        return {k: _deep_copy(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [_deep_copy(v) for v in data]
+    return data
+
+
+def _check_nan(data: Any, path: str = "") -> list[str]:
+    """Find NaN/Inf anywhere in raw data (YAML's .nan/.inf) with their key paths."""
+    found = []
+    if isinstance(data, Mapping):
+        for k, v in data.items():
+            found += _check_nan(v, f"{path}.{k}" if path else str(k))
+    elif isinstance(data, list):
+        for i, v in enumerate(data):
+            found += _check_nan(v, f"{path}[{i}]")
+    elif isinstance(data, float) and not math.isfinite(data):
+        found.append(f"{path}: {data!r} is not allowed; give a finite number")
+    return found
+
+
+def load_scenario(
+    source: str | Path | Mapping[str, Any], overrides: Sequence[str] = ()
+) -> ScenarioConfig:
+    """Load and validate a scenario.
+
+    Parameters
+    ----------
+    source : str, Path or mapping
+        A YAML file path, the name of a packaged scenario (see
+        :func:`packaged_scenarios`), or already-parsed data.
+    overrides : sequence of str
+        ``key.path=value`` items applied before validation.
+
+    Returns
+    -------
+    ScenarioConfig
+
+    Raises
+    ------
+    ScenarioError
+        With one message per problem, each naming its key path and the fix.
+
+    Examples
+    --------
+    >>> cfg = load_scenario("target-line", overrides=["time.duration=5"])
+    >>> cfg.time.steps
+    500
+    """
+    label = "scenario"
+    if isinstance(source, Mapping):
+        data: Any = source
+    else:
+        text, label = read_scenario_text(source)
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
+            raise ScenarioError(
+                [f"YAML syntax error at {where}: {getattr(exc, 'problem', exc)}"], label
+            ) from None
+    if not isinstance(data, Mapping):
+        raise ScenarioError(
+            ["(top level): a scenario must be a mapping of keys (name, fleet, ...)"], label
+        )
+    data = apply_overrides(data, overrides)
+    problems = _check_nan(data)
+    if problems:
+        raise ScenarioError(problems, label)
+    try:
+        return ScenarioConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_format_errors(exc), label) from None
+
+
+def dump_scenario(cfg: ScenarioConfig) -> str:
+    """The resolved scenario as YAML (SI units, radians, every default filled in).
+
+    The text loads back into an equal configuration.
+    """
+    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False, allow_unicode=True)

@@ -1,0 +1,191 @@
+r"""Tricycle (kinematic car) model -- Eq. (1) in [P1] -- with its limits.
+
+Symbol table (code → paper):
+
+============  =========================================
+``x, y``      rear-axle reference point [m]
+``theta``     heading θ [rad]
+``v``         linear speed v [m/s]
+``gamma``     front-wheel steering angle γ [rad]
+``wheelbase`` lb [m]
+============  =========================================
+
+Every function broadcasts over leading axes; per-vehicle arrays are ``(..., N)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
+from formnav.geometry import wrap_to_pi
+from formnav.params import VehicleLimits
+
+#: Yaw rate below which a step is integrated as a straight segment [rad/s].
+STRAIGHT_YAW_RATE = 1e-9
+
+
+def car_rates(
+    theta: ArrayOrFloat, v: ArrayOrFloat, gamma: ArrayOrFloat, wheelbase: ArrayOrFloat
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    r"""Tricycle state derivative at the rear-axle point -- Eq. (1) in [P1].
+
+    .. math:: \dot x = v\cos\theta,\quad \dot y = v\sin\theta,\quad
+              \dot\theta = v\tan(\gamma)/l_b
+
+    Parameters
+    ----------
+    theta, v, gamma : (...) float arrays
+        Heading [rad], speed [m/s], steering angle [rad].
+    wheelbase : float or (...) array
+        ``lb`` [m].
+
+    Returns
+    -------
+    tuple of three (...) float arrays
+        ``(x_dot, y_dot, theta_dot)``.
+
+    Examples
+    --------
+    >>> [float(r) for r in car_rates(0.0, 1.0, 0.0, 2.6)]
+    [1.0, 0.0, 0.0]
+    """
+    theta = np.asarray(theta, dtype=np.float64)
+    return (
+        np.asarray(v * np.cos(theta)),  # xdot = v cos(theta)
+        np.asarray(v * np.sin(theta)),  # ydot = v sin(theta)
+        np.asarray(v * np.tan(gamma) / wheelbase),  # thdot = v tan(gamma) / lb
+    )
+
+
+def integrate_arc(
+    x: ArrayOrFloat,
+    y: ArrayOrFloat,
+    theta: ArrayOrFloat,
+    v: ArrayOrFloat,
+    gamma: ArrayOrFloat,
+    wheelbase: ArrayOrFloat,
+    dt: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    r"""Exact solution of Eq. (1) over ``dt`` with ``(v, γ)`` held constant (SPEC §3).
+
+    With :math:`w = v\tan\gamma/l_b` and :math:`\theta^+ = \theta + w\,dt`:
+    :math:`x^+ = x + (v/w)(\sin\theta^+ - \sin\theta)`,
+    :math:`y^+ = y - (v/w)(\cos\theta^+ - \cos\theta)`; a straight segment when
+    :math:`|w| \le 10^{-9}`.  The heading is wrapped into ``(-π, π]``.
+
+    Parameters
+    ----------
+    x, y, theta : (...) float arrays
+        Pose at ``t`` [m, m, rad].
+    v, gamma : (...) float arrays
+        Commands applied over ``[t, t + dt]`` [m/s, rad].
+    wheelbase : float or (...) array
+        ``lb`` [m].
+    dt : float
+        Step [s].
+
+    Returns
+    -------
+    tuple of three (...) float arrays
+        Pose at ``t + dt``.
+
+    Examples
+    --------
+    >>> x, y, th = integrate_arc(0.0, 0.0, 0.0, 1.0, 0.0, 2.6, 0.5)
+    >>> float(x), float(y), float(th)
+    (0.5, 0.0, 0.0)
+    """
+    theta = np.asarray(theta, dtype=np.float64)
+    w = v * np.tan(gamma) / wheelbase
+    theta_new = theta + w * dt
+    turning = np.abs(w) > STRAIGHT_YAW_RATE
+    # Guard the division: straight elements use the segment formula below.
+    radius = v / np.where(turning, w, 1.0)
+    x_new = np.where(
+        turning, x + radius * (np.sin(theta_new) - np.sin(theta)), x + v * dt * np.cos(theta)
+    )
+    y_new = np.where(
+        turning, y - radius * (np.cos(theta_new) - np.cos(theta)), y + v * dt * np.sin(theta)
+    )
+    return np.asarray(x_new), np.asarray(y_new), wrap_to_pi(theta_new)
+
+
+def saturate(
+    v_raw: ArrayOrFloat, gamma_raw: ArrayOrFloat, limits: VehicleLimits
+) -> tuple[FloatArray, FloatArray]:
+    """Clip a law's output to ``v ∈ [v_min, v_max]`` and ``|γ| ≤ γmax`` (constraints of Eq. (1)).
+
+    Parameters
+    ----------
+    v_raw, gamma_raw : (...) float arrays
+        Unconstrained speed [m/s] and steering [rad].
+    limits : VehicleLimits
+
+    Returns
+    -------
+    tuple of two (...) float arrays
+        ``(v, gamma)`` inside the limits.
+
+    Examples
+    --------
+    >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0)
+    >>> v, g = saturate(3.0, -1.0, lim)
+    >>> float(v), round(float(np.degrees(g)), 6)
+    (1.5, -30.0)
+    """
+    v = np.minimum(np.maximum(v_raw, limits.v_min), limits.v_max)
+    gamma = np.minimum(np.maximum(gamma_raw, -limits.gamma_max), limits.gamma_max)
+    return np.asarray(v, dtype=np.float64), np.asarray(gamma, dtype=np.float64)
+
+
+def postprocess_speed(
+    v_law: ArrayOrFloat,
+    v_prev: ArrayOrFloat,
+    psi: ArrayOrFloat,
+    stop_mask: BoolArray | bool,
+    limits: VehicleLimits,
+    dt: float,
+) -> FloatArray:
+    """Final speed command, SPEC §4.6 step 6, in this order.
+
+    1. multiply by the inter-vehicle penalty factor ``ψ ∈ [0, 1]`` (Eq. (23));
+       this may take ``v`` below ``v_min``, down to 0;
+    2. acceleration limit ``|v − v_prev| ≤ a_max·dt``;
+    3. stop rule: where ``stop_mask`` is set, ``v = max(v_prev − a_max·dt, 0)``.
+
+    Rate-limiting *before* the penalty would ratchet the speed to 0
+    (SPEC §4.6 warning), hence this order.
+
+    Parameters
+    ----------
+    v_law : (...) float array
+        Saturated speed of the control law [m/s].
+    v_prev : (...) float array
+        Speed applied over the previous step [m/s].
+    psi : (...) float array
+        Penalty factor.
+    stop_mask : (...) bool array
+        Vehicles whose stop rule is active.
+    limits : VehicleLimits
+    dt : float
+        Step [s].
+
+    Returns
+    -------
+    (...) float array
+        Speed applied over ``[t, t + dt]`` [m/s], ``≥ 0``.
+
+    Examples
+    --------
+    >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0)
+    >>> float(postprocess_speed(1.5, 0.0, 1.0, False, lim, 0.01))
+    0.01
+    >>> float(postprocess_speed(1.0, 0.005, 1.0, True, lim, 0.01))
+    0.0
+    """
+    dv = limits.a_max * dt
+    v = v_law * psi
+    v = np.minimum(np.maximum(v, v_prev - dv), v_prev + dv)
+    v = np.where(stop_mask, np.maximum(v_prev - dv, 0.0), v)
+    return np.asarray(v, dtype=np.float64)
