@@ -25,19 +25,22 @@ from formnav.reference import control, vehicle
 DT = 0.01
 LB = 2.6
 GAMMA_MAX = math.radians(30.0)
+V_MIN, V_MAX = 0.1, 1.5
+KD, KL, KO, KX, KRT, KTHETA = 1.0, 2.2, 8.0, 0.1, 0.01, 0.6
+XI = 1e-3
 PARAMS = ControlParams(
-    kd=1.0,
-    kl=2.2,
-    ko=8.0,
-    kx=0.1,
-    krt=0.01,
-    ktheta=0.6,
+    kd=KD,
+    kl=KL,
+    ko=KO,
+    kx=KX,
+    krt=KRT,
+    ktheta=KTHETA,
     eps_s=0.05,
     c_min=0.05,
-    xi=1e-3,
+    xi=XI,
     curvature_in_v=CURVATURE_APPLIED,
 )
-LIMITS = VehicleLimits(wheelbase=LB, v_min=0.1, v_max=1.5, gamma_max=GAMMA_MAX, a_max=1.0)
+LIMITS = VehicleLimits(wheelbase=LB, v_min=V_MIN, v_max=V_MAX, gamma_max=GAMMA_MAX, a_max=1.0)
 #: Limits that never bind: |atan| < π/2 < 10 rad, and speeds far inside ±1e9.
 WIDE_LIMITS = VehicleLimits(wheelbase=LB, v_min=-1e9, v_max=1e9, gamma_max=10.0, a_max=1.0)
 STOP_RULE = StopRule(enabled=True, d_stop=0.25, d_pass=1.0)
@@ -60,26 +63,25 @@ def _random_state(
         x_t, y_t = x + dist * math.cos(bearing), y + dist * math.sin(bearing)
         theta_t = rng.uniform(-math.pi, math.pi)
         v_t, c_t = rng.uniform(0.0, 2.0), rng.uniform(-0.3, 0.3)
-        _, _, e_theta, d, _, _ = control.errors(x, y, theta, x_t, y_t, theta_t, PARAMS.xi)
+        _, _, e_theta, d, _, _ = control.errors(x, y, theta, x_t, y_t, theta_t, XI)
         if abs(math.sin(e_theta)) > 0.05 and abs(math.cos(e_theta)) > 0.05 and d > 0.01:
             return x, y, theta, x_t, y_t, theta_t, v_t, c_t
 
 
 def _analytic_vdot(
-    params: ControlParams,
     state: tuple[float, float, float, float, float, float, float, float],
     v: float,
     c: float,
 ) -> float:
     """dV/dt from the error kinematics of SPEC §4.2 for vehicle command (v, c)."""
     x, y, theta, x_t, y_t, theta_t, v_t, c_t = state
-    ex, _, e_theta, d, sin_ert, cos_ert = control.errors(x, y, theta, x_t, y_t, theta_t, params.xi)
+    ex, _, e_theta, d, sin_ert, cos_ert = control.errors(x, y, theta, x_t, y_t, theta_t, XI)
     s = math.sin(e_theta)
     ell, delta = d * sin_ert, d * cos_ert
     d_half_d2 = v_t * delta - v * ex  # d(d²/2)/dt
     d_ell = v_t * c_t * delta - v * s  # dℓ/dt
     d_etheta = v_t * c_t - v * c  # deθ/dt
-    return params.kd * d_half_d2 + params.kl * ell * d_ell + params.ko * s * d_etheta
+    return KD * d_half_d2 + KL * ell * d_ell + KO * s * d_etheta
 
 
 # ------------------------------------------------------------------------------ C1
@@ -97,13 +99,11 @@ def test_c1_lyapunov_identity() -> None:
         assert v == v_raw
         assert gamma == gamma_raw  # nothing clipped
         c = math.tan(gamma) / LB  # total (applied) curvature
-        ex, _, e_theta, d, sin_ert, _ = control.errors(x, y, theta, x_t, y_t, theta_t, params.xi)
+        ex, _, e_theta, d, sin_ert, _ = control.errors(x, y, theta, x_t, y_t, theta_t, XI)
         s = math.sin(e_theta)
-        big_x = params.kd * ex + params.kl * d * sin_ert * s + params.ko * s * c
-        expected = -params.kx * big_x**2 - v_t * params.ko * (
-            params.ktheta * s * s + params.krt * sin_ert * sin_ert
-        )
-        assert abs(_analytic_vdot(params, state, v, c) - expected) < 1e-9
+        big_x = KD * ex + KL * d * sin_ert * s + KO * s * c
+        expected = -KX * big_x**2 - v_t * KO * (KTHETA * s * s + KRT * sin_ert * sin_ert)
+        assert abs(_analytic_vdot(state, v, c) - expected) < 1e-9
 
 
 def test_c1_error_kinematics_match_finite_difference() -> None:
@@ -122,10 +122,10 @@ def test_c1_error_kinematics_match_finite_difference() -> None:
         for step in (h, -h):
             p = vehicle.integrate_arc(x, y, theta, v, gamma, LB, step)
             q = vehicle.integrate_arc(x_t, y_t, theta_t, v_t, gamma_t, LB, step)
-            _, _, e_theta, d, sin_ert, _ = control.errors(*p, *q, params.xi)
+            _, _, e_theta, d, sin_ert, _ = control.errors(*p, *q, XI)
             values.append(control.lyapunov(d, sin_ert, e_theta, params))
         numeric = (values[0] - values[1]) / (2.0 * h)
-        analytic = _analytic_vdot(params, state, v, math.tan(gamma) / LB)
+        analytic = _analytic_vdot(state, v, math.tan(gamma) / LB)
         assert abs(numeric - analytic) <= 1e-5 * (1.0 + abs(analytic))
 
 
@@ -166,13 +166,33 @@ def test_c4_lyapunov_decreases_and_no_steering_jumps() -> None:
         _, _, v_raw, gamma_raw = control.target_reaching_law(
             rec["x"], rec["y"], rec["theta"], x_t, y_t, theta_t, v_t, c_t, PARAMS, LIMITS
         )
-        clipped = not (LIMITS.v_min <= v_raw <= LIMITS.v_max) or abs(gamma_raw) > GAMMA_MAX
+        clipped = not (V_MIN <= v_raw <= V_MAX) or abs(gamma_raw) > GAMMA_MAX
         rate_limited = rec["v"] != v_raw
         if clipped or rate_limited:
             continue
         unsaturated += 1
         assert records[k + 1]["V"] <= rec["V"] + 1e-9
     assert unsaturated > 0.9 * len(records)
+
+
+def test_c6_literal_law_chatters() -> None:
+    """Regression flag of SPEC C6: with εs = 0 the C4 case saturates γ at > 90 % of steps."""
+    records = control.simulate_single(
+        -1.0,
+        -0.5,
+        0.0,
+        1.0,
+        lambda t: control.target_on_line(0.0, 0.0, 0.0, 1.0, t),
+        40.0,
+        DT,
+        PARAMS._replace(eps_s=0.0),
+        LIMITS,
+        None,
+        False,
+    )
+    saturated = sum(abs(rec["gamma"]) >= GAMMA_MAX - 1e-12 for rec in records)
+    assert saturated > 0.9 * len(records)
+    assert all(math.isfinite(rec["gamma"]) and math.isfinite(rec["v"]) for rec in records)
 
 
 # ------------------------------------------------------------------------------ C5
@@ -235,14 +255,17 @@ def test_c8_without_stop_rule_does_not_stop() -> None:
         0.0,
         0.0,
         lambda t: (20.0, 5.0, 0.0, 0.0, 0.0),
-        50.0,
+        120.0,
         DT,
         PARAMS,
         LIMITS,
         None,
         True,
     )
-    assert min(rec["v"] for rec in records[100:]) >= LIMITS.v_min - 1e-12
+    assert min(rec["v"] for rec in records[100:]) >= V_MIN - 1e-12
+    # v ≥ vmin > 0: it passes the target and drifts away (SPEC §8.1: d = 7.9 m at 120 s)
+    assert min(rec["d"] for rec in records) < 0.25
+    assert records[-1]["d"] > 5.0
 
 
 # ------------------------------------------------------------------------------ C9
@@ -264,7 +287,7 @@ def test_c9_singular_inputs() -> None:
                         assert all(math.isfinite(value) for value in out)
                         v, gamma, _, _ = out
                         assert abs(gamma) <= GAMMA_MAX
-                        assert LIMITS.v_min <= v <= LIMITS.v_max
+                        assert V_MIN <= v <= V_MAX
 
 
 def test_c9_orientation_only_target() -> None:
@@ -274,7 +297,7 @@ def test_c9_orientation_only_target() -> None:
             _, _, _, gamma_raw = control.target_reaching_law(
                 1.0, 2.0, 0.3 - e_theta, 1.0, 2.0, 0.3, 1.0, c_t, PARAMS, LIMITS
             )
-            expected = c_t / math.cos(e_theta) + PARAMS.ktheta * math.tan(e_theta)
+            expected = c_t / math.cos(e_theta) + KTHETA * math.tan(e_theta)
             assert math.isclose(math.tan(gamma_raw) / LB, expected, rel_tol=1e-12, abs_tol=1e-15)
 
 
@@ -367,3 +390,10 @@ def test_targets() -> None:
     assert math.isclose(theta_t, math.pi)
     assert c_t == -0.2
     assert control.target_on_line(1.0, 1.0, 0.5 * math.pi, 2.0, 1.5)[1] == 4.0
+
+
+def test_cos_clamp_sign_of_zero_is_positive() -> None:
+    assert control._clamped_cos(0.0, 0.05) == 0.05
+    assert control._clamped_cos(-0.0, 0.05) == 0.05
+    assert control._clamped_cos(-0.01, 0.05) == -0.05
+    assert control._clamped_cos(0.7, 0.05) == 0.7

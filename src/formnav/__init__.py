@@ -1,3 +1,35 @@
-"""formnav: reactive leader-follower formation control of car-like vehicles."""
+"""formnav: reactive leader-follower formation control of car-like vehicles.
+
+Implements the control architecture of Vilca, Adouane & Mezouar (tricycle
+model, Lyapunov target-reaching law, ...) as pure, batched kernels composed by
+one :func:`~formnav.step.step`, with scenario files, a CLI and run logs.
+
+Examples
+--------
+>>> import formnav
+>>> log = formnav.simulate(formnav.load_scenario("target-line", ["time.duration=2"]))
+>>> log.shape
+(200, 1, 1)
+"""
+
+from __future__ import annotations
 
 __version__ = "0.1.0"
+
+from formnav.config import ScenarioConfig  # noqa: E402
+from formnav.log import RunLog  # noqa: E402
+from formnav.metrics import compute_metrics  # noqa: E402
+from formnav.run import simulate, simulate_batch  # noqa: E402
+from formnav.scenario import ScenarioError, load_scenario, packaged_scenarios  # noqa: E402
+
+__all__ = [
+    "RunLog",
+    "ScenarioConfig",
+    "ScenarioError",
+    "__version__",
+    "compute_metrics",
+    "load_scenario",
+    "packaged_scenarios",
+    "simulate",
+    "simulate_batch",
+]

@@ -139,11 +139,14 @@ def _clamped_cos(cos_e_theta: float, c_min: float) -> float:
 def _inverse_sin(sin_e_theta: float, eps_s: float) -> float:
     """Return the regularised ``1/sin eθ ≈ sin eθ/(sin² eθ + εs²)`` (SPEC §4.6).
 
-    With ``εs = 0`` this is the literal ``1/sin eθ`` (infinite at ``sin eθ = 0``).
+    With ``εs = 0`` this is the literal ``1/sin eθ``.  At exactly ``sin eθ = 0`` with
+    ``εs = 0`` the literal value is undefined; 0 is returned, the value of the
+    regularised expression at ``sin eθ = 0`` for every ``εs > 0`` (hence its limit
+    as ``εs → 0``), which keeps the output finite.
     """
     denominator = sin_e_theta * sin_e_theta + eps_s * eps_s
     if denominator == 0.0:
-        return math.inf
+        return 0.0
     return sin_e_theta / denominator
 
 

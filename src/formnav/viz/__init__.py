@@ -1,0 +1,1 @@
+"""Plots of a run log (the only place matplotlib is imported)."""
