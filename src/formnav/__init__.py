@@ -16,11 +16,11 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from formnav.config import ScenarioConfig  # noqa: E402
-from formnav.log import RunLog  # noqa: E402
-from formnav.metrics import compute_metrics  # noqa: E402
-from formnav.run import simulate, simulate_batch  # noqa: E402
-from formnav.scenario import ScenarioError, load_scenario, packaged_scenarios  # noqa: E402
+from formnav.config import ScenarioConfig
+from formnav.log import RunLog
+from formnav.metrics import compute_metrics
+from formnav.run import simulate, simulate_batch
+from formnav.scenario import ScenarioError, load_scenario, packaged_scenarios
 
 __all__ = [
     "RunLog",

@@ -33,7 +33,9 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = sub.add_parser("run", help="run a scenario headless and write its outputs")
-    run.add_argument("scenario", help="a scenario file or a packaged name (see `formnav scenarios`)")
+    run.add_argument(
+        "scenario", help="a scenario file or a packaged name (see `formnav scenarios`)"
+    )
     run.add_argument("-o", "--out", type=Path, help="output directory (default out/<name>/)")
     run.add_argument(
         "--set",

@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from formnav._typing import ArrayOrFloat, FloatArray
+from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
 from formnav.geometry import wrap_to_pi
 from formnav.params import (
     CURVATURE_CC_ONLY,
@@ -264,7 +264,7 @@ def target_reaching_law(
     )
 
 
-def stop_triggered(errors: TrackingErrors, d_stop: ArrayOrFloat, d_pass: ArrayOrFloat) -> FloatArray:
+def stop_triggered(errors: TrackingErrors, d_stop: ArrayOrFloat, d_pass: ArrayOrFloat) -> BoolArray:
     """Stop-rule trigger for static targets (SPEC §4.5 item 4).
 
     True where ``d < d_stop``, or ``d < d_pass`` and the target is behind the

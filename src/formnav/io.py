@@ -60,7 +60,9 @@ def prepare_run_dir(out_dir: Path) -> Path:
     """Create ``out_dir``, refusing a non-empty directory that is not a run directory."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
-        raise OutputError(f"output path '{out_dir}' exists and is not a directory; choose another -o")
+        raise OutputError(
+            f"output path '{out_dir}' exists and is not a directory; choose another -o"
+        )
     if out_dir.is_dir() and any(out_dir.iterdir()) and not (out_dir / "run.json").is_file():
         raise OutputError(
             f"output directory '{out_dir}' is not empty and is not a formnav run directory; "

@@ -57,9 +57,7 @@ def vehicle_metrics(log: RunLog, b: int, i: int) -> dict[str, Any]:
     v = log["v"][:, b, i]
     v_raw = log["v_raw"][:, b, i]
     gmax = cfg.vehicle.gamma_max
-    conv = time_to_converge(
-        t, d, etheta, CONVERGED_D_M, np.radians(CONVERGED_ETHETA_DEG)
-    )
+    conv = time_to_converge(t, d, etheta, CONVERGED_D_M, np.radians(CONVERGED_ETHETA_DEG))
     stopped = log["stopped"][:, b, i] & (v == 0.0)
     stop_idx = np.flatnonzero(stopped)
     steps = np.abs(np.diff(gamma)) if gamma.size > 1 else np.zeros(1)

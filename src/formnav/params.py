@@ -18,7 +18,11 @@ from formnav._typing import ArrayOrFloat
 CURVATURE_APPLIED = 0
 CURVATURE_IDEAL = 1
 CURVATURE_CC_ONLY = 2
-CURVATURE_CODES = {"applied": CURVATURE_APPLIED, "ideal": CURVATURE_IDEAL, "cc_only": CURVATURE_CC_ONLY}
+CURVATURE_CODES = {
+    "applied": CURVATURE_APPLIED,
+    "ideal": CURVATURE_IDEAL,
+    "cc_only": CURVATURE_CC_ONLY,
+}
 
 
 class VehicleLimits(NamedTuple):

@@ -109,15 +109,26 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
     """Constant per-run inputs of a batch of structurally equal scenarios."""
     shape = batch_shape(configs)
 
-    def stacked(records: list[tuple[float, ...]], cls: type) -> object:
-        columns = list(zip(*records, strict=True))
-        return cls(*(_stack_field(list(col), shape) for col in columns))
-
-    limits = stacked([tuple(vehicle_limits(c.vehicle)) for c in configs], VehicleLimits)
+    lims = [vehicle_limits(c.vehicle) for c in configs]
+    limits = VehicleLimits(
+        *(_stack_field([float(lim[j]) for lim in lims], shape) for j in range(5))
+    )
     ctrl = [control_params(c.control) for c in configs]
+
+    def column(name: str) -> float | FloatArray:
+        return _stack_field([float(getattr(p, name)) for p in ctrl], shape)
+
     control = ControlParams(
-        *(_stack_field([float(p[j]) for p in ctrl], shape) for j in range(9)),
-        ctrl[0].curvature_in_v,
+        kd=column("kd"),
+        kl=column("kl"),
+        ko=column("ko"),
+        kx=column("kx"),
+        krt=column("krt"),
+        ktheta=column("ktheta"),
+        eps_s=column("eps_s"),
+        c_min=column("c_min"),
+        xi=column("xi"),
+        curvature_in_v=ctrl[0].curvature_in_v,
     )
     rules = [stop_rule(c.stop_rule) for c in configs]
     stop = StopRule(
@@ -126,7 +137,6 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         _stack_field([float(r.d_pass) for r in rules], shape),
     )
     tracks = track_from_configs([[v.target for v in c.vehicles] for c in configs])
-    assert isinstance(limits, VehicleLimits)
     return Setup(configs[0].time.dt, limits, control, stop, tracks, tracks.kind == STATIC)
 
 

@@ -56,8 +56,9 @@ def track_from_configs(
     """Stack target configurations, indexed ``[b][i]``, into a ``(B, N)`` track."""
     rows = []
     for member in targets:
-        row = []
+        row: list[tuple[float, ...]] = []
         for tgt in member:
+            values: tuple[float, ...]
             if isinstance(tgt, CircleTarget):
                 turn = 1.0 if tgt.direction == "left" else -1.0
                 values = (CIRCLE, 0, 0, 0, tgt.speed, *tgt.center, tgt.radius, tgt.phase, turn)
