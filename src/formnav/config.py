@@ -190,7 +190,7 @@ class StaticTarget(_Model):
 
     angle_fields: ClassVar[tuple[str, ...]] = ("theta",)
 
-    kind: Literal["static"] = "static"
+    kind: Literal["static"] = Field("static", description="target kind")
     x: float = Field(description="[m]")
     y: float = Field(description="[m]")
     theta: Angle = Field(0.0, description="desired heading at the target [rad]")
@@ -201,7 +201,7 @@ class LineTarget(_Model):
 
     angle_fields: ClassVar[tuple[str, ...]] = ("theta",)
 
-    kind: Literal["line"] = "line"
+    kind: Literal["line"] = Field("line", description="target kind")
     x: float = Field(description="position at t = 0 [m]")
     y: float = Field(description="position at t = 0 [m]")
     theta: Angle = Field(0.0, description="direction of travel [rad]")
@@ -213,7 +213,7 @@ class CircleTarget(_Model):
 
     angle_fields: ClassVar[tuple[str, ...]] = ("phase",)
 
-    kind: Literal["circle"] = "circle"
+    kind: Literal["circle"] = Field("circle", description="target kind")
     center: tuple[float, float] = Field(description="centre [m, m]")
     radius: float = Field(gt=0.0, description="radius R [m]; curvature cT = ±1/R")
     speed: float = Field(gt=0.0, description="vT [m/s]")

@@ -1,0 +1,20 @@
+"""Shared test set-up: headless matplotlib, a seeded ``rng``, hypothesis settings."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")  # before anything imports pyplot
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+settings.register_profile("formnav", deadline=None, max_examples=100)
+settings.load_profile("formnav")
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """The one seeded generator of the test suite (no global ``np.random``)."""
+    return np.random.default_rng(20240607)

@@ -1,0 +1,436 @@
+"""Scenario loading: every bad input gets a clear error; units, defaults, overrides, round trips."""
+
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import given
+from hypothesis import strategies as st
+from pydantic import ValidationError
+
+from formnav.config import ScenarioConfig, VehicleConfig
+from formnav.run import simulate
+from formnav.scenario import (
+    ScenarioError,
+    apply_overrides,
+    dump_scenario,
+    load_scenario,
+    packaged_scenarios,
+    read_scenario_text,
+)
+
+PACKAGED = ("target-circle", "target-line", "target-static")
+
+MINIMAL: dict[str, Any] = {
+    "name": "minimal",
+    "fleet": {
+        "leader": {
+            "start": {"x": 0.0, "y": 0.0},
+            "target": {"kind": "static", "x": 5.0, "y": 1.0},
+        }
+    },
+}
+
+
+def _raw(name: str = "target-line") -> dict[str, Any]:
+    """Raw (unvalidated) data of a packaged scenario."""
+    text, _ = read_scenario_text(name)
+    return yaml.safe_load(text)
+
+
+def _error(source: Any, overrides: tuple[str, ...] | list[str] = ()) -> ScenarioError:
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(source, overrides)
+    return info.value
+
+
+def _message(err: ScenarioError) -> str:
+    return "\n".join(err.problems)
+
+
+def _write(tmp_path: Path, text: str, name: str = "scenario.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+# --------------------------------------------------------------------------- error type
+
+
+def test_scenario_error_bad_input_is_value_error_with_problem_list():
+    err = _error(_raw(), ["tiem.dt=0.01"])
+    assert isinstance(err, ValueError)
+    assert isinstance(err.problems, list)
+    assert err.problems
+    assert all(isinstance(p, str) for p in err.problems)
+    assert err.problems[0] in str(err)
+
+
+# --------------------------------------------------------------------------- unknown keys
+
+
+def test_load_unknown_top_level_key_suggests_closest_key():
+    msg = _message(_error(_raw(), ["tiem.dt=0.01"]))
+    assert msg.startswith("tiem:")
+    assert "unknown key" in msg
+    assert "did you mean 'time'?" in msg
+
+
+def test_load_unknown_deep_key_names_full_path_and_suggests_closest():
+    msg = _message(_error(_raw(), ["fleet.leader.strat.x=0"]))
+    assert msg.startswith("fleet.leader.strat:")
+    assert "unknown key" in msg
+    assert "did you mean 'start'?" in msg
+
+
+def test_load_unknown_key_without_close_match_lists_allowed_keys():
+    msg = _message(_error(_raw(), ["vehicle.zzzzzz=1"]))
+    assert msg.startswith("vehicle.zzzzzz:")
+    assert "allowed keys:" in msg
+    assert "gamma_max_deg" in msg
+    assert "wheelbase" in msg
+
+
+# --------------------------------------------------------------------------- types and ranges
+
+
+def test_load_string_for_number_names_path_and_asks_for_number():
+    msg = _message(_error(_raw(), ["time.dt=fast"]))
+    assert msg.startswith("time.dt:")
+    assert "'fast'" in msg
+    assert "give a number" in msg
+
+
+def test_load_string_for_degrees_names_deg_key_and_asks_for_number():
+    msg = _message(_error(_raw(), ["vehicle.gamma_max_deg=wide"]))
+    assert msg.startswith("vehicle.gamma_max_deg:")
+    assert "expected a number of degrees" in msg
+    assert "'wide'" in msg
+
+
+def test_load_negative_dt_names_path_and_bound():
+    msg = _message(_error(_raw(), ["time.dt=-0.01"]))
+    assert msg.startswith("time.dt:")
+    assert "greater than 0" in msg
+    assert "-0.01" in msg
+
+
+def test_load_gamma_max_deg_95_is_rejected_at_vehicle_gamma_max():
+    msg = _message(_error(_raw(), ["vehicle.gamma_max_deg=95"]))
+    assert msg.startswith("vehicle.gamma_max")
+    assert "less than" in msg
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="out-of-range *_deg value is reported under the radian key 'vehicle.gamma_max' "
+    "with radian numbers ('less than 1.5707963267948966 (got 1.658...)'), not under the "
+    "key the user wrote with its bound in degrees",
+)
+def test_load_gamma_max_deg_95_names_deg_key_and_bound_in_degrees():
+    msg = _message(_error(_raw(), ["vehicle.gamma_max_deg=95"]))
+    assert "vehicle.gamma_max_deg" in msg
+    assert "90" in msg
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [["vehicle.v_min=1.5"], ["vehicle.v_min=2.0"], ["vehicle.v_max=0.05"]],
+    ids=["equal", "above", "v_max-below-default-v_min"],
+)
+def test_load_v_min_not_below_v_max_names_v_min_and_both_values(overrides):
+    msg = _message(_error(_raw(), overrides))
+    assert msg.startswith("vehicle.v_min:")
+    assert "must be below v_max" in msg
+    assert "[m/s]" in msg
+
+
+def test_load_start_speed_above_v_max_names_start_v_and_limit():
+    msg = _message(_error(_raw(), ["fleet.leader.start.v=2.0"]))
+    assert msg.startswith("fleet.leader.start.v:")
+    assert "exceeds vehicle.v_max = 1.5 m/s" in msg
+
+
+def test_load_start_speed_equal_to_v_max_is_accepted():
+    cfg = load_scenario(_raw(), ["fleet.leader.start.v=1.5"])
+    assert cfg.fleet.leader.start.v == 1.5
+
+
+def test_load_fractional_seed_names_seed_and_asks_for_whole_number():
+    msg = _message(_error(_raw(), ["seed=1.5"]))
+    assert msg.startswith("seed:")
+    assert "give a whole number" in msg
+
+
+# --------------------------------------------------------------------------- NaN and Inf
+
+
+@pytest.mark.parametrize(
+    ("key", "literal"),
+    [
+        ("time.dt", ".nan"),
+        ("vehicle.wheelbase", ".inf"),
+        ("fleet.leader.target.x", "-.inf"),
+        ("vehicle.gamma_max_deg", ".nan"),
+        ("fleet.leader.start.theta_deg", ".inf"),
+        ("fleet.leader.target.theta_deg", "-.inf"),
+    ],
+)
+def test_load_yaml_nan_or_inf_names_path_and_asks_for_finite(tmp_path, key, literal):
+    data = apply_overrides(_raw(), [f"{key}=PLACEHOLDER"])
+    text = yaml.safe_dump(data).replace("PLACEHOLDER", literal)
+    assert literal in text
+    err = _error(_write(tmp_path, text))
+    msg = _message(err)
+    assert msg.startswith(f"{key}:")
+    assert "not allowed; give a finite number" in msg
+
+
+def test_load_nan_in_list_item_names_indexed_path(tmp_path):
+    text = read_scenario_text("target-circle")[0].replace(
+        "center: [0.0, 10.0]", "center: [.nan, 10]"
+    )
+    msg = _message(_error(_write(tmp_path, text)))
+    assert msg.startswith("fleet.leader.target.center[0]:")
+    assert "give a finite number" in msg
+
+
+def test_load_phase_deg_inf_on_circle_names_phase_deg(tmp_path):
+    text = read_scenario_text("target-circle")[0].replace("phase_deg: -90", "phase_deg: .inf")
+    msg = _message(_error(_write(tmp_path, text)))
+    assert msg.startswith("fleet.leader.target.phase_deg:")
+    assert "give a finite number" in msg
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_vehicle_config_non_finite_deg_value_rejected_by_schema(value):
+    """The schema itself (not only the YAML pre-check) refuses non-finite degrees."""
+    with pytest.raises(ValidationError, match="finite number of degrees"):
+        VehicleConfig.model_validate({"gamma_max_deg": value})
+
+
+# --------------------------------------------------------------------------- structure
+
+
+def test_load_missing_required_key_names_path_and_says_add_it():
+    data = _raw()
+    del data["fleet"]["leader"]["start"]["x"]
+    msg = _message(_error(data))
+    assert msg.startswith("fleet.leader.start.x:")
+    assert "add this key" in msg
+
+
+def test_load_missing_fleet_names_fleet_and_says_add_it():
+    data = _raw()
+    del data["fleet"]
+    msg = _message(_error(data))
+    assert msg.startswith("fleet:")
+    assert "add this key" in msg
+
+
+def test_load_unknown_target_kind_names_target_and_lists_kinds():
+    msg = _message(_error(_raw(), ["fleet.leader.target.kind=spiral"]))
+    assert msg.startswith("fleet.leader.target")
+    assert "'spiral'" in msg
+    for kind in ("'static'", "'line'", "'circle'"):
+        assert kind in msg
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="a target without 'kind' gives pydantic's \"Unable to extract tag using "
+    "discriminator 'kind'\" with no fix; it should say to add kind: static|line|circle",
+)
+def test_load_missing_target_kind_says_add_kind_with_choices():
+    data = _raw()
+    del data["fleet"]["leader"]["target"]["kind"]
+    msg = _message(_error(data))
+    assert "fleet.leader.target" in msg
+    assert "static" in msg
+    assert "circle" in msg
+
+
+def test_load_theta_and_theta_deg_both_given_names_key_and_says_pick_one():
+    msg = _message(_error(_raw(), ["fleet.leader.start.theta=0.1"]))
+    assert msg.startswith("fleet.leader.start.theta_deg:")
+    assert "give either 'theta' [rad] or 'theta_deg' [deg], not both" in msg
+
+
+def test_load_missing_file_path_says_check_the_path(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    err = _error("nope.yaml")
+    msg = _message(err)
+    assert "'nope.yaml'" in msg
+    assert "neither an existing file nor a packaged scenario name" in msg
+    assert "check the path" in msg
+
+
+def test_load_misspelled_packaged_name_suggests_right_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    msg = _message(_error("target-lin"))
+    assert "'target-lin'" in msg
+    assert "did you mean 'target-line'?" in msg
+
+
+def test_load_unrelated_name_points_to_scenarios_command(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    msg = _message(_error("zzz"))
+    assert "`formnav scenarios` lists them" in msg
+
+
+def test_load_yaml_syntax_error_reports_line(tmp_path):
+    path = _write(tmp_path, "name: x\nfleet:\n  leader: {start: [1, 2\n  other: 3\n")
+    err = _error(path)
+    msg = _message(err)
+    assert msg.startswith("YAML syntax error at line 4")
+    assert str(path) in str(err)
+
+
+@pytest.mark.parametrize("text", ["- a\n- b\n", "just text\n", ""], ids=["list", "str", "empty"])
+def test_load_top_level_not_mapping_says_mapping_needed(tmp_path, text):
+    msg = _message(_error(_write(tmp_path, text)))
+    assert msg.startswith("(top level):")
+    assert "must be a mapping" in msg
+
+
+@pytest.mark.parametrize("item", ["time.duration", "=3", "time.duration 3"])
+def test_apply_overrides_without_key_value_syntax_shows_expected_form(item):
+    with pytest.raises(ScenarioError) as info:
+        apply_overrides(_raw(), [item])
+    msg = _message(info.value)
+    assert f"override '{item}'" in msg
+    assert "expected KEY.PATH=VALUE" in msg
+
+
+def test_apply_overrides_through_a_value_says_not_a_section():
+    with pytest.raises(ScenarioError, match="'name' is not a section"):
+        apply_overrides(_raw(), ["name.x=3"])
+
+
+# --------------------------------------------------------------------------- units and defaults
+
+
+def test_load_gamma_max_deg_30_gives_pi_over_6():
+    cfg = load_scenario(_raw(), ["vehicle.gamma_max_deg=30"])
+    assert cfg.vehicle.gamma_max == pytest.approx(math.pi / 6, rel=1e-15)
+
+
+def test_load_theta_deg_converts_to_radians():
+    cfg = load_scenario(
+        _raw(), ["fleet.leader.start.theta_deg=90", "fleet.leader.target.theta_deg=-45"]
+    )
+    assert cfg.fleet.leader.start.theta == pytest.approx(math.pi / 2, rel=1e-15)
+    assert cfg.fleet.leader.target.theta == pytest.approx(-math.pi / 4, rel=1e-15)
+
+
+def test_load_phase_deg_converts_to_radians():
+    assert load_scenario("target-circle").fleet.leader.target.phase == pytest.approx(-math.pi / 2)
+    cfg = load_scenario("target-circle", ["fleet.leader.target.phase_deg=60"])
+    assert cfg.fleet.leader.target.phase == pytest.approx(math.pi / 3, rel=1e-15)
+
+
+@given(deg=st.floats(min_value=-720.0, max_value=720.0, allow_nan=False))
+def test_load_any_finite_theta_deg_equals_math_radians(deg):
+    data = copy.deepcopy(MINIMAL)
+    data["fleet"]["leader"]["start"]["theta_deg"] = deg
+    assert load_scenario(data).fleet.leader.start.theta == math.radians(deg)
+
+
+def test_load_minimal_scenario_has_paper_defaults():
+    cfg = load_scenario(MINIMAL)
+    veh, ctl = cfg.vehicle, cfg.control
+    assert veh.wheelbase == 2.6
+    assert (veh.v_min, veh.v_max) == (0.1, 1.5)
+    assert veh.gamma_max == pytest.approx(math.radians(30.0), rel=1e-15)
+    assert veh.a_max == 1.0
+    assert cfg.time.dt == 0.01
+    g = ctl.gains
+    assert (g.kd, g.kl, g.ko, g.kx, g.krt, g.ktheta) == (1.0, 2.2, 8.0, 0.1, 0.01, 0.6)
+    assert ctl.eps_s == 0.05
+    assert ctl.curvature_in_v == "applied"
+    assert cfg.seed == 0
+
+
+# --------------------------------------------------------------------------- round trips
+
+
+@pytest.mark.parametrize("name", PACKAGED)
+def test_dump_scenario_packaged_loads_back_equal(tmp_path, name):
+    cfg = load_scenario(name)
+    text = dump_scenario(cfg)
+    assert "_deg" not in text  # resolved: radians only
+    assert load_scenario(_write(tmp_path, text)) == cfg
+
+
+def test_dump_scenario_with_overrides_loads_back_equal():
+    cfg = load_scenario(
+        "target-static",
+        ["seed=7", "control.gains.kd=1.5", "vehicle.gamma_max_deg=25", "time.log_every=4"],
+    )
+    back = load_scenario(yaml.safe_load(dump_scenario(cfg)))
+    assert back == cfg
+    assert back.seed == 7
+    assert back.control.gains.kd == 1.5
+
+
+# --------------------------------------------------------------------------- overrides
+
+
+def test_apply_overrides_parses_values_as_yaml():
+    out = apply_overrides(
+        {"time": {"dt": 0.01}}, ["time.dt=0.02", "seed=3", "name=abc", "x=[1, 2]"]
+    )
+    assert out == {"time": {"dt": 0.02}, "seed": 3, "name": "abc", "x": [1, 2]}
+
+
+def test_apply_overrides_missing_sections_are_created():
+    out = apply_overrides({}, ["control.gains.kd=2", "control.eps_s=0"])
+    assert out == {"control": {"gains": {"kd": 2}, "eps_s": 0}}
+
+
+def test_apply_overrides_input_is_not_mutated():
+    data = _raw()
+    before = copy.deepcopy(data)
+    out = apply_overrides(data, ["time.duration=3", "fleet.leader.start.x=9"])
+    assert data == before
+    assert out["time"]["duration"] == 3
+    assert out["fleet"]["leader"]["start"]["x"] == 9
+
+
+def test_apply_overrides_later_item_wins():
+    assert apply_overrides({}, ["seed=1", "seed=2"]) == {"seed": 2}
+
+
+def test_load_overrides_reach_the_config():
+    cfg = load_scenario("target-line", ["time.duration=5", "control.gains.ko=4"])
+    assert cfg.time.steps == 500
+    assert cfg.control.gains.ko == 4.0
+
+
+# --------------------------------------------------------------------------- packaged
+
+
+def test_packaged_scenarios_lists_three_with_descriptions():
+    found = packaged_scenarios()
+    assert set(found) == set(PACKAGED)
+    for name in PACKAGED:
+        assert len(found[name]) > 10, name
+
+
+@pytest.mark.parametrize("name", PACKAGED)
+def test_packaged_scenario_loads_and_runs_with_finite_outputs(name):
+    cfg = load_scenario(name, ["time.duration=2"])
+    assert isinstance(cfg, ScenarioConfig)
+    assert cfg.name == name
+    log = simulate(cfg)
+    assert log.shape == (200, 1, 1)
+    for key, arr in log.data.items():
+        if arr.dtype.kind == "f":
+            assert np.all(np.isfinite(arr)), key
+    assert np.all(np.isfinite([log.final.x, log.final.y, log.final.theta]))
