@@ -27,6 +27,14 @@ __all__ = [
     "CircleTarget",
     "ControlConfig",
     "FleetConfig",
+    "FollowerSpec",
+    "FollowersConfig",
+    "FormationConfig",
+    "PenaltyConfig",
+    "SfrConfig",
+    "ShapeConfig",
+    "SineTarget",
+    "SwitchConfig",
     "GainsConfig",
     "LineTarget",
     "ScenarioConfig",
@@ -225,21 +233,202 @@ class CircleTarget(_Model):
     )
 
 
-Target = Annotated[StaticTarget | LineTarget | CircleTarget, Field(discriminator="kind")]
+class SineTarget(_Model):
+    """A target weaving along a sinusoid at constant forward speed (a gentle S-curve).
+
+    The path is ``y' = amplitude·sin(2π s / wavelength)`` in the frame of the
+    start pose ``(x, y, theta)``, with ``s = speed·t`` along that axis.
+    """
+
+    angle_fields: ClassVar[tuple[str, ...]] = ("theta",)
+
+    kind: Literal["sine"] = Field("sine", description="target kind")
+    x: float = Field(description="start of the axis at t = 0 [m]")
+    y: float = Field(description="start of the axis at t = 0 [m]")
+    theta: Angle = Field(0.0, description="direction of the axis [rad]")
+    speed: float = Field(gt=0.0, description="forward speed along the axis [m/s]")
+    amplitude: float = Field(gt=0.0, description="lateral amplitude [m]")
+    wavelength: float = Field(gt=0.0, description="wavelength along the axis [m]")
+
+
+Target = Annotated[
+    StaticTarget | LineTarget | CircleTarget | SineTarget, Field(discriminator="kind")
+]
 
 
 class VehicleSpec(_Model):
-    """One vehicle of the fleet: identity, start and what it tracks."""
+    """The leader: identity, start, what it tracks, and its penalty radius."""
 
     id: str = Field("L", min_length=1, max_length=32, description="label used in outputs")
     start: StartState = Field(description="initial state")
-    target: Target = Field(description="target or reference motion (kind: static|line|circle)")
+    target: Target = Field(description="goal or reference motion (kind: static|line|circle|sine)")
+    r_int: float = Field(1.8, gt=0.0, description="R_int of the penalty (22) [m]")
+    v_cap: float | None = Field(
+        None, gt=0.0, description="speed cap below vehicle.v_max [m/s]; none = v_max"
+    )
+
+
+class FollowerSpec(_Model):
+    """One follower given explicitly."""
+
+    id: str = Field(min_length=1, max_length=32, description="label used in outputs")
+    r_int: float | None = Field(None, gt=0.0, description="R_int [m]; none = followers.r_int")
+    offset: tuple[float, float] | None = Field(
+        None, description="initial position minus node, world frame [m]; none = followers.offset"
+    )
+
+
+class FollowersConfig(_Model):
+    """The followers: a count with common settings, or an explicit list."""
+
+    count: int | None = Field(
+        None, ge=0, le=100_000, description="number of followers (ids F1, F2, …)"
+    )
+    vehicles: list[FollowerSpec] = Field(
+        default_factory=list, description="explicit followers (id, r_int, offset)"
+    )
+    r_int: float | list[float] = Field(
+        2.0, description="R_int [m], one value for all or one per follower"
+    )
+    offset: tuple[float, float] = Field(
+        (1.0, 0.5), description="initial position minus node, world frame [m] (paper: (1, 0.5))"
+    )
+
+    @model_validator(mode="after")
+    def _count(self) -> FollowersConfig:
+        if self.count is not None and self.vehicles and self.count != len(self.vehicles):
+            raise field_error(
+                "count", f"count = {self.count} but {len(self.vehicles)} vehicles are listed"
+            )
+        n = self.n
+        if isinstance(self.r_int, list):
+            if len(self.r_int) != n:
+                raise field_error("r_int", f"{len(self.r_int)} values given for {n} followers")
+            if any((not math.isfinite(r)) or r <= 0 for r in self.r_int):
+                raise field_error("r_int", "every R_int must be a positive finite number")
+        elif self.r_int <= 0:
+            raise field_error("r_int", "R_int must be positive [m]")
+        return self
+
+    @property
+    def n(self) -> int:
+        """Number of followers."""
+        return len(self.vehicles) if self.vehicles else (self.count or 0)
+
+    def resolved(self) -> list[tuple[str, float, tuple[float, float]]]:
+        """``(id, r_int, offset)`` of each follower, in node order."""
+        out = []
+        for k in range(self.n):
+            r = self.r_int[k] if isinstance(self.r_int, list) else self.r_int
+            fid, off = f"F{k + 1}", self.offset
+            if self.vehicles:
+                spec = self.vehicles[k]
+                fid = spec.id
+                r = spec.r_int if spec.r_int is not None else r
+                off = spec.offset if spec.offset is not None else off
+            out.append((fid, float(r), off))
+        return out
 
 
 class FleetConfig(_Model):
-    """The fleet: for now a single leader tracking its target."""
+    """The fleet: one leader and its followers."""
 
-    leader: VehicleSpec = Field(description="the leader (the only vehicle for single runs)")
+    leader: VehicleSpec = Field(description="the leader (the only vehicle of single runs)")
+    followers: FollowersConfig = Field(
+        default_factory=FollowersConfig, description="the followers (none by default)"
+    )
+
+
+class ShapeConfig(_Model):
+    """A formation shape: nodes ``(h, l)`` in the leader frame (h ahead, l to the left)."""
+
+    kind: Literal["triangle", "wedge", "v", "line", "abreast", "diamond", "explicit"] = Field(
+        description="built-in shape for any follower count, or an explicit node list"
+    )
+    dh: float = Field(4.0, gt=0.0, description="longitudinal spacing [m]")
+    dl: float = Field(2.0, gt=0.0, description="lateral spacing [m]")
+    nodes: list[tuple[float, float]] | None = Field(
+        None, description="explicit nodes [[h, l], …] [m], one per follower (kind: explicit)"
+    )
+
+    @model_validator(mode="after")
+    def _nodes(self) -> ShapeConfig:
+        if self.kind == "explicit" and self.nodes is None:
+            raise field_error("nodes", "kind 'explicit' needs nodes: [[h, l], ...] in metres")
+        if self.kind != "explicit" and self.nodes is not None:
+            raise field_error("nodes", f"nodes are only for kind 'explicit', not '{self.kind}'")
+        return self
+
+
+def _paper_shapes() -> dict[str, ShapeConfig]:
+    return {
+        "F": ShapeConfig(kind="explicit", nodes=[(-4.0, -2.0), (-4.0, 2.0)]),
+        "Fn": ShapeConfig(kind="explicit", nodes=[(-6.0, 0.0), (-3.0, 0.0)]),
+    }
+
+
+class SwitchConfig(_Model):
+    """A scheduled reconfiguration."""
+
+    at_s: float = Field(ge=0.0, description="switch time t_r [s]")
+    to: str = Field(description="name of the new shape (a key of formation.shapes)")
+
+
+class SfrConfig(_Model):
+    """Strategy for Formation Reconfiguration, Eqs. (20)-(21) (SPEC §7.2)."""
+
+    k_r: float = Field(0.2, gt=0.0, description="rate of the exponential branch [1/s]")
+    h_dot_in_speed: bool = Field(
+        False, description="add ḣ to the node speed (SPEC §10 item 5; off = paper)"
+    )
+
+
+class FormationConfig(_Model):
+    """Formation shapes, the initial one, and scheduled switches."""
+
+    shapes: dict[str, ShapeConfig] = Field(
+        default_factory=_paper_shapes, description="named shapes (default: the paper's F and Fn)"
+    )
+    initial: str = Field("F", description="shape at t = 0")
+    switches: list[SwitchConfig] = Field(
+        default_factory=list, description="scheduled switches, in time order"
+    )
+    sfr: SfrConfig = Field(default_factory=SfrConfig, description="reconfiguration dynamics")
+    assignment: Literal["keep", "optimal"] = Field(
+        "keep", description="node labels at a switch: keep (paper) or optimal (min Σd²)"
+    )
+    beta_rate: bool = Field(
+        True, description="use ċL (backward difference) in β̇, Eq. (19); false: β̇ = 0"
+    )
+
+    @model_validator(mode="after")
+    def _names(self) -> FormationConfig:
+        names = list(self.shapes)
+        if self.initial not in self.shapes:
+            raise field_error(
+                "initial", f"unknown shape '{self.initial}'" + _did_you_mean(self.initial, names)
+            )
+        last = -1.0
+        for k, sw in enumerate(self.switches):
+            if sw.to not in self.shapes:
+                raise field_error(
+                    f"switches.{k}.to", f"unknown shape '{sw.to}'" + _did_you_mean(sw.to, names)
+                )
+            if sw.at_s < last:
+                raise field_error(f"switches.{k}.at_s", "switches must be in time order")
+            last = sw.at_s
+        return self
+
+
+class PenaltyConfig(_Model):
+    """Inter-vehicle penalty on velocities, Eqs. (22)-(23) (SPEC §7.3)."""
+
+    enabled: bool = Field(True, description="apply the penalty")
+    r_ext: float = Field(2.7, gt=0.0, description="R_ext, common to all vehicles [m]")
+    combine: Literal["min", "product"] = Field("min", description="ψ_i over j: min or product")
+    scope: Literal["all", "front"] = Field(
+        "all", description="count every vehicle, or only those ahead"
+    )
 
 
 class ScenarioConfig(_Model):
@@ -255,6 +444,12 @@ class ScenarioConfig(_Model):
         default_factory=StopRuleConfig, description="stop rule for static targets"
     )
     fleet: FleetConfig = Field(description="the vehicles")
+    formation: FormationConfig = Field(
+        default_factory=FormationConfig, description="formation shapes and switches"
+    )
+    penalty: PenaltyConfig = Field(
+        default_factory=PenaltyConfig, description="inter-vehicle velocity penalty"
+    )
 
     @model_validator(mode="after")
     def _consistency(self) -> ScenarioConfig:
@@ -264,12 +459,34 @@ class ScenarioConfig(_Model):
                 "fleet.leader.start.v",
                 f"initial speed {v0} m/s exceeds vehicle.v_max = {self.vehicle.v_max} m/s",
             )
+        n = self.fleet.followers.n
+        for name, shape in self.formation.shapes.items():
+            if shape.kind == "explicit" and n and shape.nodes is not None and len(shape.nodes) != n:
+                raise field_error(
+                    f"formation.shapes.{name}.nodes",
+                    f"{len(shape.nodes)} nodes for {n} followers; give one [h, l] per follower",
+                )
+        ids = self.vehicle_ids
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        if dup:
+            raise field_error("fleet", f"vehicle ids must be unique; repeated: {', '.join(dup)}")
+        radii = [self.fleet.leader.r_int] + [r for _, r, _ in self.fleet.followers.resolved()]
+        if n and self.penalty.enabled and max(radii) >= self.penalty.r_ext:
+            raise field_error(
+                "penalty.r_ext",
+                f"R_ext = {self.penalty.r_ext} m must exceed every R_int (largest {max(radii)} m)",
+            )
         return self
 
     @property
-    def vehicles(self) -> tuple[VehicleSpec, ...]:
-        """All vehicles, leader first."""
-        return (self.fleet.leader,)
+    def vehicle_ids(self) -> list[str]:
+        """Labels of all vehicles, leader first."""
+        return [self.fleet.leader.id] + [f for f, _, _ in self.fleet.followers.resolved()]
+
+    @property
+    def n_vehicles(self) -> int:
+        """Number of vehicles N (leader included)."""
+        return 1 + self.fleet.followers.n
 
 
 def vehicle_limits(cfg: VehicleConfig) -> VehicleLimits:

@@ -22,6 +22,7 @@ import numpy as np
 from formnav.log import RunLog
 from formnav.metrics import compute_metrics
 from formnav.scenario import dump_scenario
+from formnav.state import initial_poses
 from formnav.step import Mode
 
 __all__ = ["OutputError", "prepare_run_dir", "write_run_dir", "write_trajectory_csv"]
@@ -48,6 +49,9 @@ CSV_COLUMNS: tuple[str, ...] = (
     "lyapunov",
     "psi",
     "stopped",
+    "h",
+    "l",
+    "formation",
 )
 _MODE_NAMES = {int(m): m.name.lower() for m in Mode}
 
@@ -83,7 +87,9 @@ def write_trajectory_csv(log: RunLog, path: Path, b: int = 0) -> None:
     ids = log.vehicle_ids(b)
     t_len, _, n = log.shape
     tmp = path.with_name(f".{path.name}.tmp")
-    columns = {name: log[name][:, b, :] for name in CSV_COLUMNS}
+    names = list(log.configs[b].formation.shapes)
+    columns = {name: log[name][:, b, :] for name in CSV_COLUMNS if name != "formation"}
+    columns["formation"] = log["shape"][:, b, :]
     with tmp.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
         writer.writerow(["t", "vehicle", *CSV_COLUMNS])
@@ -95,6 +101,8 @@ def write_trajectory_csv(log: RunLog, path: Path, b: int = 0) -> None:
                     value = columns[name][k, i]
                     if name == "mode":
                         row.append(_MODE_NAMES.get(int(value), str(int(value))))
+                    elif name == "formation":
+                        row.append(names[int(value)] if n > 1 else "")
                     elif name == "stopped":
                         row.append(int(value))
                     else:
@@ -107,20 +115,27 @@ def run_info(log: RunLog, b: int = 0, argv: Sequence[str] | None = None) -> dict
     """Provenance of a run: versions, scenario, seed, dt and every vehicle's parameters."""
     cfg = log.configs[b]
     veh = cfg.vehicle
-    vehicles = [
-        {
-            "id": spec.id,
+    r_int = [cfg.fleet.leader.r_int] + [r for _, r, _ in cfg.fleet.followers.resolved()]
+    starts = initial_poses(cfg)
+    vehicles = []
+    for i, (vid, role) in enumerate(zip(log.vehicle_ids(b), log.roles(b), strict=True)):
+        v_max = veh.v_max
+        if i == 0 and cfg.fleet.leader.v_cap is not None:
+            v_max = min(v_max, cfg.fleet.leader.v_cap)
+        entry: dict[str, Any] = {
+            "id": vid,
             "role": role,
             "wheelbase_m": veh.wheelbase,
             "v_min_mps": veh.v_min,
-            "v_max_mps": veh.v_max,
+            "v_max_mps": v_max,
             "gamma_max_deg": float(np.degrees(veh.gamma_max)),
             "a_max_mps2": veh.a_max,
-            "start": spec.start.model_dump(),
-            "target": spec.target.model_dump(mode="json"),
+            "r_int_m": r_int[i],
+            "start": dict(zip(("x", "y", "theta", "v"), map(float, starts[i]), strict=True)),
         }
-        for spec, role in zip(cfg.vehicles, log.roles(b), strict=True)
-    ]
+        if i == 0:
+            entry["target"] = cfg.fleet.leader.target.model_dump(mode="json")
+        vehicles.append(entry)
     return {
         "formnav_version": log.version,
         "python": sys.version.split()[0],
@@ -134,6 +149,8 @@ def run_info(log: RunLog, b: int = 0, argv: Sequence[str] | None = None) -> dict
         "steps": cfg.time.steps,
         "log_every": cfg.time.log_every,
         "command": list(argv) if argv is not None else None,
+        "r_ext_m": cfg.penalty.r_ext,
+        "formation_shapes": list(cfg.formation.shapes),
         "vehicles": vehicles,
     }
 

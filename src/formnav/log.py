@@ -62,11 +62,11 @@ class RunLog:
 
     def vehicle_ids(self, b: int = 0) -> list[str]:
         """Vehicle labels of batch member ``b``, leader first."""
-        return [v.id for v in self.configs[b].vehicles]
+        return self.configs[b].vehicle_ids
 
     def roles(self, b: int = 0) -> list[str]:
         """``'leader'`` or ``'follower'`` per vehicle of batch member ``b``."""
-        return ["leader"] + ["follower"] * (len(self.configs[b].vehicles) - 1)
+        return ["leader"] + ["follower"] * (self.configs[b].n_vehicles - 1)
 
 
 class Recorder:

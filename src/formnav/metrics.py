@@ -15,6 +15,8 @@ from formnav.log import RunLog
 #: Convergence band used by ``time_to_converge_s`` (SPEC §8.1): d < 0.1 m and |eθ| < 1°.
 CONVERGED_D_M = 0.1
 CONVERGED_ETHETA_DEG = 1.0
+#: Fleets up to this size get every pair's minimum distance in ``min_distance_m``.
+MAX_PAIRS_VEHICLES = 12
 #: Times at which ``d_at_s`` samples the distance error [s].
 D_SAMPLE_TIMES_S = (5.0, 10.0, 20.0, 40.0)
 
@@ -62,6 +64,9 @@ def vehicle_metrics(log: RunLog, b: int, i: int) -> dict[str, Any]:
     stop_idx = np.flatnonzero(stopped)
     steps = np.abs(np.diff(gamma)) if gamma.size > 1 else np.zeros(1)
     seg = np.hypot(np.diff(log["x"][:, b, i]), np.diff(log["y"][:, b, i]))
+    psi = log["psi"][:, b, i]
+    dt_log = log.dt * cfg.time.log_every
+    after = _after_first_convergence(d, etheta)
     return {
         "final_d_m": float(d[-1]),
         "final_etheta_deg": float(np.degrees(abs(etheta[-1]))),
@@ -78,7 +83,71 @@ def vehicle_metrics(log: RunLog, b: int, i: int) -> dict[str, Any]:
         ),
         "max_v_mps": float(v.max()),
         "distance_travelled_m": float(seg.sum()),
+        "penalty_stop_time_s": float(np.count_nonzero(psi == 0.0) * dt_log),
+        "min_psi": float(psi.min()),
+        "rms_d_after_converge_m": _rms(d[after]),
+        "max_d_after_converge_m": float(d[after].max()) if after.any() else None,
+        "rms_etheta_after_converge_deg": _rms(np.degrees(etheta[after])),
+        "max_etheta_after_converge_deg": (
+            float(np.degrees(np.abs(etheta[after]).max())) if after.any() else None
+        ),
+        "node_infeasible_steps": int(np.count_nonzero(~log["feasible"][:, b, i])),
     }
+
+
+def _after_first_convergence(d: np.ndarray, etheta: np.ndarray) -> np.ndarray:
+    """Mask of the samples from the first entry into the convergence band onwards."""
+    inside = (d < CONVERGED_D_M) & (np.abs(etheta) < np.radians(CONVERGED_ETHETA_DEG))
+    mask = np.zeros(d.shape, dtype=bool)
+    if inside.any():
+        mask[int(np.argmax(inside)) :] = True
+    return mask
+
+
+def _rms(values: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(values**2))) if values.size else None
+
+
+def pair_min_distances(log: RunLog, b: int = 0) -> dict[str, float]:
+    """Minimum distance over the run of every pair of vehicles, keyed ``"L-F1"`` [m]."""
+    ids = log.vehicle_ids(b)
+    x, y = log["x"][:, b, :], log["y"][:, b, :]
+    out = {}
+    for i in range(len(ids)):
+        for j in range(i + 1, len(ids)):
+            out[f"{ids[i]}-{ids[j]}"] = float(np.hypot(x[:, i] - x[:, j], y[:, i] - y[:, j]).min())
+    return out
+
+
+def settling_times(
+    log: RunLog, b: int = 0, tol: float = CONVERGED_D_M
+) -> dict[str, list[float | None]]:
+    """Per follower, the time after each reconfiguration until ``d < tol`` for good [s].
+
+    "For good" means until the next switch (or the end of the run); ``None``
+    where the follower never settles within that window.
+    """
+    shape = log["shape"][:, b, 0]
+    switch_idx = np.flatnonzero(np.diff(shape) != 0) + 1
+    if log.configs[b].formation.switches:
+        times = [sw.at_s for sw in log.configs[b].formation.switches]
+        switch_idx = np.searchsorted(log.t, np.asarray(times) - 1e-9)
+    bounds = [*switch_idx.tolist(), len(log.t)]
+    ids = log.vehicle_ids(b)
+    out: dict[str, list[float | None]] = {}
+    for i in range(1, len(ids)):
+        d = log["d"][:, b, i]
+        row: list[float | None] = []
+        for start, stop in zip(bounds[:-1], bounds[1:], strict=True):
+            window = d[start:stop]
+            if window.size == 0 or window[-1] >= tol:
+                row.append(None)
+                continue
+            bad = np.flatnonzero(window >= tol)
+            first = 0 if bad.size == 0 else int(bad[-1]) + 1
+            row.append(float(log.t[start + first] - log.t[start]))
+        out[ids[i]] = row
+    return out
 
 
 def compute_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
@@ -91,13 +160,39 @@ def compute_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
     """
     cfg = log.configs[b]
     ids = log.vehicle_ids(b)
+    # ``nearest`` is inf by design when no vehicle is within R_ext: only NaN counts there.
     any_nan = any(
-        not np.all(np.isfinite(arr[:, b])) for arr in log.data.values() if arr.dtype.kind == "f"
+        bool(np.isnan(arr[:, b]).any()) if name == "nearest" else not np.all(np.isfinite(arr[:, b]))
+        for name, arr in log.data.items()
+        if arr.dtype.kind == "f"
     )
+    n = len(ids)
+    pairs = pair_min_distances(log, b) if n <= MAX_PAIRS_VEHICLES else {}
+    nearest = log["nearest"][:, b, :]
     return {
         "scenario": cfg.name,
-        "duration_s": float(log.t[-1] + log.dt),
+        "duration_s": float(cfg.time.steps * cfg.time.dt),
         "steps": int(cfg.time.steps),
+        "vehicles_count": n,
         "non_finite_values": bool(any_nan),
+        "min_distance_m": pairs,
+        "min_distance_any_pair_m": (
+            float(min(pairs.values())) if pairs else _finite_min(nearest) if n > 1 else None
+        ),
+        "r_int_m": dict(
+            zip(
+                ids,
+                [cfg.fleet.leader.r_int] + [r for _, r, _ in cfg.fleet.followers.resolved()],
+                strict=True,
+            )
+        ),
+        "r_ext_m": cfg.penalty.r_ext,
+        "reconfigurations": int(log.final.formation.switches[b]),
+        "settling_time_s": settling_times(log, b) if n > 1 else {},
         "vehicles": {vid: vehicle_metrics(log, b, i) for i, vid in enumerate(ids)},
     }
+
+
+def _finite_min(values: np.ndarray) -> float | None:
+    finite = values[np.isfinite(values)]
+    return float(finite.min()) if finite.size else None

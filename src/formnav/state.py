@@ -1,22 +1,62 @@
 """Evolving simulation state and the constant per-run set-up.
 
 :class:`FleetState` is a frozen struct of ``(B, N)`` arrays: B independent runs
-of N vehicles.  :class:`Setup` holds what does not change during a run (limits,
-gains, target motions, dt), built once from the validated scenarios.
+of N vehicles, the leader at index 0.  :class:`Setup` holds what does not
+change during a run (limits, gains, target motions, formation shapes and the
+switch schedule, penalty radii, dt), built once from the validated scenarios.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from formnav._typing import BoolArray, FloatArray
-from formnav.config import ScenarioConfig, control_params, stop_rule, vehicle_limits
+from formnav._typing import BoolArray, FloatArray, IntArray
+from formnav.config import (
+    ScenarioConfig,
+    ShapeConfig,
+    control_params,
+    stop_rule,
+    vehicle_limits,
+)
+from formnav.formation import node_position
 from formnav.geometry import wrap_to_pi
 from formnav.params import ControlParams, StopRule, VehicleLimits
+from formnav.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
+from formnav.shapes import abreast, diamond, line, triangle, v_shape
 from formnav.targets import STATIC, TargetTrack, track_from_configs
+
+
+@dataclass(frozen=True, slots=True)
+class FormationState:
+    """Formation coordinates of each vehicle during SFR (Eqs. (20)-(21)).
+
+    Attributes
+    ----------
+    h_new, l : (B, N) float arrays
+        Nominal coordinates of the shape in force (the leader's are 0) [m].
+    e_h : (B, N) float array
+        ``e_h = h_new − h_former`` of the last switch (0 before any) [m].
+    t_switch : (B, 1) float array
+        Time of the last switch ``t_r`` [s].
+    shape : (B,) int array
+        Index of the shape in force.
+    next_switch : (B,) int array
+        Index of the next scheduled switch.
+    switches : (B,) int array
+        Number of reconfigurations applied so far.
+    """
+
+    h_new: FloatArray
+    l: FloatArray
+    e_h: FloatArray
+    t_switch: FloatArray
+    shape: IntArray
+    next_switch: IntArray
+    switches: IntArray
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,9 +73,10 @@ class FleetState:
         Rear-axle pose [m, m, rad], theta in ``(-π, π]``.
     v, gamma : (B, N) float arrays
         Commands applied over the previous step [m/s, rad] (the acceleration
-        limit acts on ``v``).
+        limit acts on ``v``; the leader's ``gamma`` gives ``ċL``).
     stopped : (B, N) bool array
-        Stop rule latched (static targets).
+        Stop rule latched (while the target stays static).
+    formation : FormationState
     """
 
     t: float
@@ -46,11 +87,34 @@ class FleetState:
     v: FloatArray
     gamma: FloatArray
     stopped: BoolArray
+    formation: FormationState
 
     @property
     def shape(self) -> tuple[int, int]:
         """``(B, N)``."""
         return (int(self.x.shape[0]), int(self.x.shape[1]))
+
+
+class Part(NamedTuple):
+    """Parameter records sliced to one group of vehicles (the leader or the followers)."""
+
+    limits: VehicleLimits
+    control: ControlParams
+    stop: StopRule
+
+
+def _take(params: tuple[Any, ...], cols: slice) -> list[Any]:
+    """Slice the ``(B, N)`` array fields of a parameter record to columns ``cols``."""
+    return [p[:, cols] if isinstance(p, np.ndarray) and p.ndim == 2 else p for p in params]
+
+
+def part(limits: VehicleLimits, control: ControlParams, stop: StopRule, cols: slice) -> Part:
+    """The records of :class:`Setup` restricted to vehicle columns ``cols``."""
+    return Part(
+        VehicleLimits(*_take(tuple(limits), cols)),
+        ControlParams(*_take(tuple(control), cols)),
+        StopRule(*_take(tuple(stop), cols)),
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,14 +126,32 @@ class Setup:
     dt : float
         Step [s].
     limits : VehicleLimits
-        Fields are floats or ``(B, N)`` arrays.
+        Fields are floats or ``(B, N)`` arrays (the leader's ``v_max`` includes its cap).
     control : ControlParams
         Fields are floats or ``(B, N)`` arrays (``curvature_in_v`` is one int).
     stop : StopRule
     tracks : TargetTrack
-        ``(B, N)`` target motions.
-    static_mask : (B, N) bool array
-        Vehicles whose target is static (the stop rule applies to them).
+        ``(B, 1)`` reference motions of the leaders.
+    static_mask : (B, 1) bool array
+        Leaders whose target is static.
+    shape_nodes : (B, S, N, 2) float array
+        Node ``(h, l)`` of every vehicle in each of the S shapes (leader row 0).
+    switch_times : (B, W) float array
+        Scheduled switch times, padded with ``inf``.
+    switch_to : (B, W) int array
+        Shape index of each switch.
+    k_r : (B, 1) float array
+        SFR rate.
+    h_dot_in_speed, beta_rate, optimal_assignment : bool
+        Options of the formation block.
+    r_int : (B, N) float array
+        Penalty radii; ``r_ext`` is a float.
+    penalty_enabled : bool
+    combine, scope : int
+        Penalty options (``formnav.penalty`` codes).
+    lead, foll : Part
+        ``limits``, ``control`` and ``stop`` sliced to the leader / the followers.
+    wheelbase : (B, N) float array
     """
 
     dt: float
@@ -78,6 +160,39 @@ class Setup:
     stop: StopRule
     tracks: TargetTrack
     static_mask: BoolArray
+    shape_nodes: FloatArray
+    switch_times: FloatArray
+    switch_to: IntArray
+    k_r: FloatArray
+    h_dot_in_speed: bool
+    beta_rate: bool
+    optimal_assignment: bool
+    r_int: FloatArray
+    r_ext: float
+    penalty_enabled: bool
+    combine: int
+    scope: int
+    lead: Part
+    foll: Part
+    wheelbase: FloatArray
+
+
+def shape_nodes(shape: ShapeConfig, n_followers: int) -> FloatArray:
+    """Nodes ``(n_followers, 2)`` of a shape configuration."""
+    if n_followers == 0:
+        return np.zeros((0, 2))
+    if shape.kind == "explicit":
+        assert shape.nodes is not None
+        return np.asarray(shape.nodes, dtype=np.float64).reshape(n_followers, 2)
+    if shape.kind in ("triangle", "wedge"):
+        return triangle(n_followers, shape.dh, shape.dl)
+    if shape.kind == "v":
+        return v_shape(n_followers, shape.dh, shape.dl)
+    if shape.kind == "line":
+        return line(n_followers, shape.dh)
+    if shape.kind == "abreast":
+        return abreast(n_followers, shape.dl)
+    return diamond(n_followers, shape.dh, shape.dl)
 
 
 def _stack_field(values: list[float], shape: tuple[int, int]) -> float | FloatArray:
@@ -91,28 +206,69 @@ def batch_shape(configs: Sequence[ScenarioConfig]) -> tuple[int, int]:
     """``(B, N)`` of a list of scenarios; raises ``ValueError`` if they differ in structure."""
     if not configs:
         raise ValueError("simulate_batch needs at least one scenario")
-    n = len(configs[0].vehicles)
     first = configs[0]
+    n = first.n_vehicles
     for i, cfg in enumerate(configs[1:], start=1):
-        if len(cfg.vehicles) != n:
-            raise ValueError(f"batch member {i} has {len(cfg.vehicles)} vehicles, member 0 has {n}")
+        if cfg.n_vehicles != n:
+            raise ValueError(f"batch member {i} has {cfg.n_vehicles} vehicles, member 0 has {n}")
         if cfg.time.dt != first.time.dt or cfg.time.steps != first.time.steps:
             raise ValueError(f"batch member {i} has another time base than member 0")
-        if cfg.control.curvature_in_v != first.control.curvature_in_v:
-            raise ValueError(f"batch member {i} has another control.curvature_in_v")
-        if cfg.stop_rule.enabled != first.stop_rule.enabled:
-            raise ValueError(f"batch member {i} has another stop_rule.enabled")
+        for key in (
+            "control.curvature_in_v",
+            "stop_rule.enabled",
+            "penalty.enabled",
+            "penalty.combine",
+            "penalty.scope",
+            "penalty.r_ext",
+            "formation.sfr.h_dot_in_speed",
+            "formation.beta_rate",
+            "formation.assignment",
+        ):
+            a, b = first, cfg
+            for part in key.split("."):
+                a, b = getattr(a, part), getattr(b, part)
+            if a != b:
+                raise ValueError(f"batch member {i} has another {key} than member 0")
     return len(configs), n
+
+
+def _formation_arrays(
+    configs: Sequence[ScenarioConfig],
+) -> tuple[FloatArray, FloatArray, IntArray, IntArray]:
+    """Shape nodes (B, S, N, 2), switch times/targets (B, W) and initial shape index (B,)."""
+    n = configs[0].n_vehicles
+    s_max = max(len(c.formation.shapes) for c in configs)
+    w_max = max(len(c.formation.switches) for c in configs)
+    nodes = np.zeros((len(configs), s_max, n, 2))
+    times = np.full((len(configs), w_max), np.inf)
+    to = np.zeros((len(configs), w_max), dtype=np.int64)
+    initial = np.zeros(len(configs), dtype=np.int64)
+    for b, cfg in enumerate(configs):
+        names = list(cfg.formation.shapes)
+        for s, name in enumerate(names):
+            nodes[b, s, 1:] = shape_nodes(cfg.formation.shapes[name], n - 1)
+        for w, sw in enumerate(cfg.formation.switches):
+            times[b, w] = sw.at_s
+            to[b, w] = names.index(sw.to)
+        initial[b] = names.index(cfg.formation.initial)
+    return nodes, times, to, initial
 
 
 def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
     """Constant per-run inputs of a batch of structurally equal scenarios."""
     shape = batch_shape(configs)
-
+    b_size, n = shape
     lims = [vehicle_limits(c.vehicle) for c in configs]
     limits = VehicleLimits(
         *(_stack_field([float(lim[j]) for lim in lims], shape) for j in range(5))
     )
+    caps = [c.fleet.leader.v_cap for c in configs]
+    if any(cap is not None for cap in caps):
+        v_max = np.broadcast_to(np.asarray(limits.v_max, dtype=np.float64), shape).copy()
+        for b, cap in enumerate(caps):
+            if cap is not None:
+                v_max[b, 0] = min(cap, v_max[b, 0])
+        limits = limits._replace(v_max=v_max)
     ctrl = [control_params(c.control) for c in configs]
 
     def column(name: str) -> float | FloatArray:
@@ -136,16 +292,70 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         _stack_field([float(r.d_stop) for r in rules], shape),
         _stack_field([float(r.d_pass) for r in rules], shape),
     )
-    tracks = track_from_configs([[v.target for v in c.vehicles] for c in configs])
-    return Setup(configs[0].time.dt, limits, control, stop, tracks, tracks.kind == STATIC)
+    tracks = track_from_configs([[c.fleet.leader.target] for c in configs])
+    nodes, times, to, _ = _formation_arrays(configs)
+    r_int = np.asarray(
+        [[c.fleet.leader.r_int] + [r for _, r, _ in c.fleet.followers.resolved()] for c in configs],
+        dtype=np.float64,
+    ).reshape(b_size, n)
+    first = configs[0]
+    return Setup(
+        dt=first.time.dt,
+        limits=limits,
+        control=control,
+        stop=stop,
+        tracks=tracks,
+        static_mask=tracks.kind == STATIC,
+        shape_nodes=nodes,
+        switch_times=times,
+        switch_to=to,
+        k_r=np.asarray([[c.formation.sfr.k_r] for c in configs]),
+        h_dot_in_speed=first.formation.sfr.h_dot_in_speed,
+        beta_rate=first.formation.beta_rate,
+        optimal_assignment=first.formation.assignment == "optimal",
+        r_int=r_int,
+        r_ext=first.penalty.r_ext,
+        penalty_enabled=first.penalty.enabled and n > 1,
+        combine=COMBINE_PRODUCT if first.penalty.combine == "product" else COMBINE_MIN,
+        scope=SCOPE_FRONT if first.penalty.scope == "front" else SCOPE_ALL,
+        lead=part(limits, control, stop, slice(0, 1)),
+        foll=part(limits, control, stop, slice(1, None)),
+        wheelbase=np.broadcast_to(np.asarray(limits.wheelbase, dtype=np.float64), shape).copy(),
+    )
+
+
+def initial_poses(cfg: ScenarioConfig) -> FloatArray:
+    """Start ``(x, y, theta, v)`` of every vehicle ``(N, 4)``, leader first.
+
+    Followers start at their node of the initial shape (Eq. (15), from the
+    leader's start pose) plus their offset in the world frame, with the
+    leader's heading and zero speed (SPEC §9).
+    """
+    lead = cfg.fleet.leader.start
+    out = [(lead.x, lead.y, lead.theta, lead.v)]
+    followers = cfg.fleet.followers.resolved()
+    if followers:
+        nodes = shape_nodes(cfg.formation.shapes[cfg.formation.initial], len(followers))
+        nx, ny = node_position(lead.x, lead.y, lead.theta, nodes[:, 0], nodes[:, 1])
+        for k, (_, _, (ox, oy)) in enumerate(followers):
+            out.append((float(nx[k]) + ox, float(ny[k]) + oy, lead.theta, 0.0))
+    return np.asarray(out, dtype=np.float64)
 
 
 def initial_state(configs: Sequence[ScenarioConfig]) -> FleetState:
     """Initial :class:`FleetState` of a batch (vehicles at their start states, t = 0)."""
-    batch_shape(configs)
-    starts = np.asarray(
-        [[(v.start.x, v.start.y, v.start.theta, v.start.v) for v in c.vehicles] for c in configs],
-        dtype=np.float64,
+    b_size, n = batch_shape(configs)
+    starts = np.stack([initial_poses(c) for c in configs])  # (B, N, 4)
+    nodes, _, _, initial = _formation_arrays(configs)
+    coords = nodes[np.arange(b_size), initial]  # (B, N, 2)
+    formation = FormationState(
+        h_new=coords[..., 0].copy(),
+        l=coords[..., 1].copy(),
+        e_h=np.zeros((b_size, n)),
+        t_switch=np.zeros((b_size, 1)),
+        shape=initial,
+        next_switch=np.zeros(b_size, dtype=np.int64),
+        switches=np.zeros(b_size, dtype=np.int64),
     )
     return FleetState(
         t=0.0,
@@ -154,6 +364,7 @@ def initial_state(configs: Sequence[ScenarioConfig]) -> FleetState:
         y=starts[..., 1].copy(),
         theta=wrap_to_pi(starts[..., 2]),
         v=starts[..., 3].copy(),
-        gamma=np.zeros(starts.shape[:2]),
-        stopped=np.zeros(starts.shape[:2], dtype=bool),
+        gamma=np.zeros((b_size, n)),
+        stopped=np.zeros((b_size, n), dtype=bool),
+        formation=formation,
     )

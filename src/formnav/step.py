@@ -1,29 +1,42 @@
 """The one place where the per-step pipeline is composed.
 
 ``step`` advances every vehicle of every batch member by one control period,
-in the order of SPEC §9:
+in the order of SPEC §9 (leader at index 0, followers after it):
 
-1. formation set-points — each vehicle's target at ``t`` (here the leader's
-   reference motion; the formation nodes of Eqs. (15)-(19) join this stage);
-2. behaviour selection — the ``mode`` of each vehicle (target reaching);
-3. control law — Eqs. (2)-(5), (12)-(14);
-4. penalty — the velocity factor ψ of Eqs. (22)-(23) (1 for a lone vehicle);
-5. limits — penalty factor, then acceleration limit, then stop rule (SPEC §4.6);
-6. integrate — Eq. (1) over ``dt``;
-7. record — a :class:`StepRecord` of what was sensed, decided and applied.
+1. formation triggers — scheduled switches start a reconfiguration (SFR);
+2. leader set-point — its goal or reference motion at ``t``;
+3. behaviour selection — the ``mode`` of each vehicle (target reaching);
+4. leader law — Eqs. (2)-(5), (12)-(14);
+5. penalty — ψ of every vehicle from the positions at ``t`` (Eqs. (22)-(23));
+   the leader's final command: ψ, then acceleration limit, then stop rule;
+6. formation set-points — SFR coordinates ``h_i(t), l_i(t)`` (Eqs. (20)-(21))
+   and the virtual targets (Eqs. (15)-(19)) from the leader's pose and *final*
+   command;
+7. follower laws on their virtual targets; ψ; acceleration limit; stop rule;
+8. integrate Eq. (1) over ``dt`` and record a :class:`StepRecord`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import IntEnum
 
 import numpy as np
 
 from formnav._typing import BoolArray, FloatArray, IntArray
-from formnav.control import lyapunov, stop_triggered, target_reaching_law, tracking_errors
-from formnav.state import FleetState, Setup
-from formnav.targets import TargetState, target_state
+from formnav.control import (
+    LawOutput,
+    TrackingErrors,
+    lyapunov,
+    stop_triggered,
+    target_reaching_law,
+    tracking_errors,
+)
+from formnav.formation import sfr_longitudinal, virtual_targets
+from formnav.penalty import inter_vehicle_penalty
+from formnav.shapes import optimal_assignment
+from formnav.state import FleetState, FormationState, Part, Setup
+from formnav.targets import target_state
 from formnav.vehicle import integrate_arc, postprocess_speed
 
 
@@ -39,7 +52,11 @@ class StepRecord:
     """What happened during one step; every field is a ``(B, N)`` array.
 
     The pose is the state at the start of the step ``t``; ``v`` and ``gamma`` are
-    the commands applied over ``[t, t + dt]``, after every limit.
+    the commands applied over ``[t, t + dt]``, after every limit.  ``h`` and
+    ``l`` are the formation coordinates in force (0 for the leader), ``psi`` the
+    penalty factor, ``nearest`` the distance to the nearest vehicle within
+    ``R_ext`` (``inf`` if none), ``feasible`` the node condition ``1 − l cL > 0``
+    and ``shape`` the index of the formation shape in force.
     """
 
     x: FloatArray
@@ -61,12 +78,84 @@ class StepRecord:
     d: FloatArray
     lyapunov: FloatArray
     psi: FloatArray
+    nearest: FloatArray
     stopped: BoolArray
+    h: FloatArray
+    l: FloatArray
+    feasible: BoolArray
+    shape: IntArray
 
 
-def setpoints(state: FleetState, setup: Setup) -> TargetState:
-    """Targets of every vehicle at ``state.t`` (pipeline stage 1)."""
-    return target_state(setup.tracks, state.t)
+def reconfigure(fstate: FormationState, state: FleetState, setup: Setup) -> FormationState:
+    """Apply the scheduled switches due at ``state.t`` (SFR, Eqs. (20)-(21)).
+
+    At a switch time ``t_r`` the former coordinates are the *current* ones
+    ``h_i(t_r)`` (SPEC §7.2), the new ones the nominal nodes of the new shape;
+    ``e_h = h^n − h^f`` and ``l`` steps to ``l^n``.  Node labels are kept unless
+    ``formation.assignment`` is ``optimal`` (minimum total squared distance
+    between the followers, in the leader frame, and the new nodes).
+    """
+    t = state.t
+    w_max = setup.switch_times.shape[1]
+    if w_max == 0:
+        return fstate
+    nxt = np.minimum(fstate.next_switch, w_max - 1)
+    rows = np.arange(setup.switch_times.shape[0])
+    due = (fstate.next_switch < w_max) & (setup.switch_times[rows, nxt] <= t + 1e-9)
+    if not due.any():
+        return fstate
+    h_new, l_new = fstate.h_new.copy(), fstate.l.copy()
+    e_h, t_sw = fstate.e_h.copy(), fstate.t_switch.copy()
+    shape, next_sw, count = fstate.shape.copy(), fstate.next_switch.copy(), fstate.switches.copy()
+    for b in np.flatnonzero(due):
+        while next_sw[b] < w_max and setup.switch_times[b, next_sw[b]] <= t + 1e-9:
+            h_now, _ = sfr_longitudinal(h_new[b], e_h[b], setup.k_r[b], t - t_sw[b])
+            nodes = setup.shape_nodes[b, setup.switch_to[b, next_sw[b]]].copy()
+            if setup.optimal_assignment and nodes.shape[0] > 2:
+                c, s = np.cos(state.theta[b, 0]), np.sin(state.theta[b, 0])
+                dx, dy = state.x[b, 1:] - state.x[b, 0], state.y[b, 1:] - state.y[b, 0]
+                local = np.column_stack((c * dx + s * dy, -s * dx + c * dy))
+                nodes[1:] = nodes[1:][optimal_assignment(local, nodes[1:])]
+            h_new[b], l_new[b] = nodes[:, 0], nodes[:, 1]
+            e_h[b] = h_new[b] - h_now
+            t_sw[b] = t
+            shape[b] = setup.switch_to[b, next_sw[b]]
+            next_sw[b] += 1
+            count[b] += 1
+    return FormationState(h_new, l_new, e_h, t_sw, shape, next_sw, count)
+
+
+def _law(
+    state: FleetState,
+    cols: slice,
+    target: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+    part: Part,
+) -> tuple[TrackingErrors, LawOutput]:
+    """Errors and the target-reaching law of the vehicles in columns ``cols``."""
+    tx, ty, ttheta, tv, tc = target
+    err = tracking_errors(
+        state.x[:, cols], state.y[:, cols], state.theta[:, cols], tx, ty, ttheta, part.control.xi
+    )
+    return err, target_reaching_law(err, tv, tc, part.control, part.limits)
+
+
+def _final_speed(
+    law: LawOutput,
+    err: TrackingErrors,
+    target_static: BoolArray,
+    state: FleetState,
+    cols: slice,
+    psi: FloatArray,
+    part: Part,
+    dt: float,
+) -> tuple[FloatArray, BoolArray]:
+    """ψ, acceleration limit and stop rule (latched while the target stays static)."""
+    stopped = np.zeros_like(target_static)
+    if part.stop.enabled:
+        trigger = stop_triggered(err, part.stop.d_stop, part.stop.d_pass)
+        stopped = target_static & (state.stopped[:, cols] | trigger)
+    v = postprocess_speed(law.v, state.v[:, cols], psi[:, cols], stopped, part.limits, dt)
+    return v, stopped
 
 
 def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
@@ -84,26 +173,55 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
     tuple
         ``(state at t + dt, StepRecord of the step)``.
     """
-    lim, ctrl = setup.limits, setup.control
-    # 1 formation set-points
-    tgt = setpoints(state, setup)
-    # 2 behaviour selection: obstacle avoidance is not part of this pipeline yet
+    lead, foll = slice(0, 1), slice(1, None)
+    wheelbase = setup.wheelbase
+    # 1 formation triggers
+    fstate = reconfigure(state.formation, state, setup)
+    # 2 leader set-point
+    ref = target_state(setup.tracks, state.t)
+    # 3 behaviour selection: every vehicle reaches its target
     mode = np.full(state.shape, Mode.TARGET, dtype=np.int64)
-    # 3 control law
-    err = tracking_errors(state.x, state.y, state.theta, tgt.x, tgt.y, tgt.theta, ctrl.xi)
-    law = target_reaching_law(err, tgt.v, tgt.c, ctrl, lim)
-    # 4 penalty factor: ψ = 1 while no other vehicle is near
-    psi = np.ones(state.shape)
-    # 5 limits: ψ, then acceleration, then stop rule (latched) for static targets
-    stopped = state.stopped
-    if setup.stop.enabled:
-        trigger = stop_triggered(err, setup.stop.d_stop, setup.stop.d_pass)
-        stopped = stopped | (setup.static_mask & trigger)
-    v = postprocess_speed(law.v, state.v, psi, stopped, lim, setup.dt)
-    gamma = law.gamma
-    # 6 integrate Eq. (1)
-    x, y, theta = integrate_arc(state.x, state.y, state.theta, v, gamma, lim.wheelbase, setup.dt)
-    new = FleetState(
+    # 4 leader law
+    err_l, law_l = _law(state, lead, (ref.x, ref.y, ref.theta, ref.v, ref.c), setup.lead)
+    # 5 penalty from the positions at t; leader's final command
+    if setup.penalty_enabled:
+        psi, nearest = inter_vehicle_penalty(
+            state.x, state.y, state.theta, setup.r_int, setup.r_ext, setup.combine, setup.scope
+        )
+    else:
+        psi, nearest = np.ones(state.shape), np.full(state.shape, np.inf)
+    v_l, stop_l = _final_speed(
+        law_l, err_l, setup.static_mask, state, lead, psi, setup.lead, setup.dt
+    )
+    c_l = np.tan(law_l.gamma) / wheelbase[:, lead]
+    c_l_prev = np.tan(state.gamma[:, lead]) / wheelbase[:, lead]
+    c_l_rate = (c_l - c_l_prev) / setup.dt if (state.k > 0 and setup.beta_rate) else 0.0 * c_l
+    # 6 formation set-points: SFR coordinates and virtual targets from the final leader command
+    h, h_dot = sfr_longitudinal(fstate.h_new, fstate.e_h, setup.k_r, state.t - fstate.t_switch)
+    nodes = virtual_targets(
+        state.x[:, lead],
+        state.y[:, lead],
+        state.theta[:, lead],
+        v_l,
+        c_l,
+        c_l_rate,
+        h[:, foll],
+        fstate.l[:, foll],
+    )
+    node_v = nodes.v
+    if setup.h_dot_in_speed:
+        l_f = fstate.l[:, foll]
+        node_v = np.hypot(v_l * (1.0 - l_f * c_l) + h_dot[:, foll], v_l * h[:, foll] * c_l)
+    # 7 follower laws, ψ, limits
+    err_f, law_f = _law(state, foll, (nodes.x, nodes.y, nodes.theta, node_v, nodes.c), setup.foll)
+    v_f, stop_f = _final_speed(law_f, err_f, node_v == 0.0, state, foll, psi, setup.foll, setup.dt)
+    # 8 integrate and record
+    v = np.concatenate((v_l, v_f), axis=1)
+    gamma = np.concatenate((law_l.gamma, law_f.gamma), axis=1)
+    x, y, theta = integrate_arc(state.x, state.y, state.theta, v, gamma, wheelbase, setup.dt)
+    stopped = np.concatenate((stop_l, stop_f), axis=1)
+    new = replace(
+        state,
         t=(state.k + 1) * setup.dt,
         k=state.k + 1,
         x=x,
@@ -112,28 +230,39 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
         v=v,
         gamma=gamma,
         stopped=stopped,
+        formation=fstate,
     )
-    # 7 record
+
+    def both(a: FloatArray, b: FloatArray) -> FloatArray:
+        return np.concatenate((a, b), axis=1)
+
+    err = TrackingErrors(*(both(a, b) for a, b in zip(err_l, err_f, strict=True)))
+    ctrl = setup.control
     rec = StepRecord(
         x=state.x,
         y=state.y,
         theta=state.theta,
         v=v,
         gamma=gamma,
-        v_raw=law.v_raw,
-        gamma_raw=law.gamma_raw,
+        v_raw=both(law_l.v_raw, law_f.v_raw),
+        gamma_raw=both(law_l.gamma_raw, law_f.gamma_raw),
         mode=mode,
-        target_x=tgt.x,
-        target_y=tgt.y,
-        target_theta=tgt.theta,
-        target_v=tgt.v,
-        target_c=tgt.c,
+        target_x=both(ref.x, nodes.x),
+        target_y=both(ref.y, nodes.y),
+        target_theta=both(ref.theta, nodes.theta),
+        target_v=both(ref.v, node_v),
+        target_c=both(ref.c, nodes.c),
         ex=err.ex,
         ey=err.ey,
         etheta=err.etheta,
         d=err.d,
         lyapunov=lyapunov(err, ctrl),
         psi=psi,
+        nearest=nearest,
         stopped=stopped,
+        h=h,
+        l=fstate.l,
+        feasible=both(np.ones(v_l.shape, dtype=bool), nodes.feasible.astype(bool)),
+        shape=np.broadcast_to(fstate.shape[:, None], state.shape),
     )
     return new, rec

@@ -13,19 +13,20 @@ from typing import NamedTuple
 import numpy as np
 
 from formnav._typing import FloatArray, IntArray
-from formnav.config import CircleTarget, LineTarget, StaticTarget
+from formnav.config import CircleTarget, LineTarget, SineTarget, StaticTarget
 from formnav.geometry import wrap_to_pi
 
-STATIC, LINE, CIRCLE = 0, 1, 2
-KIND_CODES = {"static": STATIC, "line": LINE, "circle": CIRCLE}
+STATIC, LINE, CIRCLE, SINE = 0, 1, 2, 3
+KIND_CODES = {"static": STATIC, "line": LINE, "circle": CIRCLE, "sine": SINE}
 
 
 class TargetTrack(NamedTuple):
     """Parameters of target motions, each a ``(..., N)`` array.
 
-    ``kind`` holds ``STATIC``, ``LINE`` or ``CIRCLE``.  ``x0, y0, theta0`` is the
-    pose at t = 0 for static and line targets; circles use ``cx, cy, radius,
-    phase`` and ``turn`` (+1 counter-clockwise, −1 clockwise).
+    ``kind`` holds ``STATIC``, ``LINE``, ``CIRCLE`` or ``SINE``.  ``x0, y0,
+    theta0`` is the pose at t = 0 for static, line and sine targets; circles use
+    ``cx, cy, radius, phase`` and ``turn`` (+1 counter-clockwise, −1 clockwise);
+    sine targets use ``radius`` as the amplitude and ``phase`` as the wavelength.
     """
 
     kind: IntArray
@@ -51,7 +52,7 @@ class TargetState(NamedTuple):
 
 
 def track_from_configs(
-    targets: Sequence[Sequence[StaticTarget | LineTarget | CircleTarget]],
+    targets: Sequence[Sequence[StaticTarget | LineTarget | CircleTarget | SineTarget]],
 ) -> TargetTrack:
     """Stack target configurations, indexed ``[b][i]``, into a ``(B, N)`` track."""
     rows = []
@@ -62,6 +63,9 @@ def track_from_configs(
             if isinstance(tgt, CircleTarget):
                 turn = 1.0 if tgt.direction == "left" else -1.0
                 values = (CIRCLE, 0, 0, 0, tgt.speed, *tgt.center, tgt.radius, tgt.phase, turn)
+            elif isinstance(tgt, SineTarget):
+                values = (SINE, tgt.x, tgt.y, tgt.theta, tgt.speed, 0, 0)
+                values += (tgt.amplitude, tgt.wavelength, 1.0)
             elif isinstance(tgt, LineTarget):
                 values = (LINE, tgt.x, tgt.y, tgt.theta, tgt.speed, 0, 0, 1.0, 0, 1.0)
             else:
@@ -77,6 +81,9 @@ def target_state(track: TargetTrack, t: float) -> TargetState:
     r"""Pose, speed and curvature of each target at time ``t``.
 
     Line: :math:`p(t) = p_0 + v t (\cos\theta_0, \sin\theta_0)`, :math:`c_T = 0`.
+    Sine: axis coordinate :math:`s = v t`, lateral :math:`w = A\sin(2\pi s/\lambda)`,
+    heading :math:`\theta_0 + \arctan w'`, speed :math:`v\sqrt{1 + w'^2}`,
+    curvature :math:`w''/(1 + w'^2)^{3/2}`.
     Circle: polar angle :math:`\varphi = \varphi_0 + s\,v t/R`, heading
     :math:`\varphi + s\pi/2`, :math:`c_T = s/R` with turn sign ``s``.
 
@@ -88,13 +95,25 @@ def target_state(track: TargetTrack, t: float) -> TargetState:
     """
     is_line = track.kind == LINE
     is_circle = track.kind == CIRCLE
+    is_sine = track.kind == SINE
     travelled = track.speed * t
-    x_line = track.x0 + is_line * travelled * np.cos(track.theta0)
-    y_line = track.y0 + is_line * travelled * np.sin(track.theta0)
+    # straight line (and the axis of a sine target)
+    cos0, sin0 = np.cos(track.theta0), np.sin(track.theta0)
+    along = (is_line | is_sine) * travelled
+    # sine: lateral offset w = A sin(k s), slope w' and second derivative w''
+    k_wave = 2.0 * np.pi / np.where(is_sine, track.phase, 1.0)
+    amp = is_sine * track.radius
+    w = amp * np.sin(k_wave * along)
+    w1 = amp * k_wave * np.cos(k_wave * along)
+    w2 = -amp * k_wave**2 * np.sin(k_wave * along)
+    x_line = track.x0 + along * cos0 - w * sin0
+    y_line = track.y0 + along * sin0 + w * cos0
     phi = track.phase + track.turn * travelled / track.radius
     x = np.where(is_circle, track.cx + track.radius * np.cos(phi), x_line)
     y = np.where(is_circle, track.cy + track.radius * np.sin(phi), y_line)
-    theta = np.where(is_circle, wrap_to_pi(phi + track.turn * (np.pi / 2)), track.theta0)
-    v = np.where(track.kind == STATIC, 0.0, track.speed)
-    c = np.where(is_circle, track.turn / track.radius, 0.0)
+    theta_line = wrap_to_pi(track.theta0 + np.arctan(w1))
+    theta = np.where(is_circle, wrap_to_pi(phi + track.turn * (np.pi / 2)), theta_line)
+    stretch = np.sqrt(1.0 + w1 * w1)
+    v = np.where(track.kind == STATIC, 0.0, track.speed * stretch)
+    c = np.where(is_circle, track.turn / track.radius, w2 / stretch**3)
     return TargetState(x, y, theta, v, c)

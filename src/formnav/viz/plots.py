@@ -20,7 +20,18 @@ from matplotlib.figure import Figure
 
 from formnav.log import RunLog
 
-__all__ = ["PlotHandle", "plot_commands", "plot_errors", "plot_trajectory", "save_figures"]
+__all__ = [
+    "PlotHandle",
+    "plot_commands",
+    "plot_distances",
+    "plot_errors",
+    "plot_formation_coordinates",
+    "plot_trajectory",
+    "save_figures",
+]
+
+#: Fleets up to this size get one curve per pair in :func:`plot_distances`.
+MAX_PAIR_CURVES = 6
 
 _PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2")
 
@@ -66,7 +77,8 @@ def plot_trajectory(log: RunLog, b: int = 0) -> PlotHandle:
     ax.set_ylabel("y [m]")
     ax.set_title(f"{log.configs[b].name}: trajectories (o start, ■ end)")
     ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
+    if len(log.vehicle_ids(b)) <= 8:
+        ax.legend(loc="best", fontsize=8)
     return handle
 
 
@@ -86,8 +98,10 @@ def plot_errors(log: RunLog, b: int = 0) -> PlotHandle:
     ax_e.set_ylabel("eθ [deg]")
     ax_e.set_xlabel("t [s]")
     for ax in (ax_d, ax_e):
+        _switch_marks(ax, log, b)
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        if len(log.vehicle_ids(b)) <= 8:
+            ax.legend(loc="upper right", fontsize=8)
     return handle
 
 
@@ -112,21 +126,107 @@ def plot_commands(log: RunLog, b: int = 0) -> PlotHandle:
     ax_g.set_ylabel("γ [deg]")
     ax_g.set_xlabel("t [s]")
     for ax in (ax_v, ax_g):
+        _switch_marks(ax, log, b)
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        if len(log.vehicle_ids(b)) <= 8:
+            ax.legend(loc="upper right", fontsize=8)
+    return handle
+
+
+def _switch_marks(ax: Axes, log: RunLog, b: int) -> None:
+    for sw in log.configs[b].formation.switches:
+        if log.t[0] <= sw.at_s <= log.t[-1]:
+            ax.axvline(sw.at_s, color="0.4", ls="--", lw=0.8)
+
+
+def plot_distances(log: RunLog, b: int = 0) -> PlotHandle:
+    """Distances between vehicles over time with the R_int lines (paper Fig. 8).
+
+    Small fleets get one curve per pair (``"L-F1"``…); larger ones the distance
+    of each vehicle to its nearest neighbour within R_ext.
+    """
+    cfg = log.configs[b]
+    ids = log.vehicle_ids(b)
+    fig = Figure(figsize=(8, 4.5), layout="constrained")
+    ax = fig.subplots()
+    handle = PlotHandle(fig, {"d": ax})
+    x, y = log["x"][:, b, :], log["y"][:, b, :]
+    radii = [cfg.fleet.leader.r_int] + [r for _, r, _ in cfg.fleet.followers.resolved()]
+    if len(ids) <= MAX_PAIR_CURVES:
+        k = 0
+        for i in range(len(ids)):
+            for j in range(i + 1, len(ids)):
+                name = f"{ids[i]}-{ids[j]}"
+                dist = np.hypot(x[:, i] - x[:, j], y[:, i] - y[:, j])
+                (line,) = ax.plot(log.t, dist, color=_PALETTE[(k + 3) % len(_PALETTE)], label=name)
+                handle.lines[name] = line
+                k += 1
+        for i, vid in enumerate(ids):
+            line = ax.axhline(radii[i], color=vehicle_colour(i), ls=":", lw=1.2)
+            line.set_label(f"R_int {vid} = {radii[i]:g} m")
+            handle.lines[f"R_int:{vid}"] = line
+    else:
+        for i, vid in enumerate(ids):
+            (line,) = ax.plot(log.t, log["nearest"][:, b, i], color=vehicle_colour(i), lw=0.8)
+            handle.lines[f"{vid}:nearest"] = line
+        line = ax.axhline(
+            min(radii), color="k", ls=":", lw=1.2, label=f"min R_int {min(radii):g} m"
+        )
+        handle.lines["R_int:min"] = line
+    ax.axhline(
+        cfg.penalty.r_ext, color="0.5", ls="-.", lw=1, label=f"R_ext = {cfg.penalty.r_ext:g} m"
+    )
+    _switch_marks(ax, log, b)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("distance [m]")
+    ax.set_title("inter-vehicle distances (dashed verticals: reconfigurations)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8, ncol=2)
+    return handle
+
+
+def plot_formation_coordinates(log: RunLog, b: int = 0) -> PlotHandle:
+    """Formation coordinates ``h_i`` and ``l_i`` of the followers over time (paper Fig. 11)."""
+    fig = Figure(figsize=(8, 5.5), layout="constrained")
+    ax_h, ax_l = fig.subplots(2, 1, sharex=True)
+    handle = PlotHandle(fig, {"h": ax_h, "l": ax_l})
+    for i, vid in enumerate(log.vehicle_ids(b)):
+        if i == 0:
+            continue
+        col = vehicle_colour(i)
+        (lh,) = ax_h.plot(log.t, log["h"][:, b, i], color=col, label=vid)
+        (ll,) = ax_l.plot(log.t, log["l"][:, b, i], color=col, label=vid)
+        handle.lines[f"{vid}:h"] = lh
+        handle.lines[f"{vid}:l"] = ll
+    ax_h.set_ylabel("h [m] (ahead +)")
+    ax_h.set_title("formation coordinates in the leader frame")
+    ax_l.set_ylabel("l [m] (left +)")
+    ax_l.set_xlabel("t [s]")
+    for ax in (ax_h, ax_l):
+        _switch_marks(ax, log, b)
+        ax.grid(alpha=0.3)
+        if len(log.vehicle_ids(b)) <= 8:
+            ax.legend(loc="upper right", fontsize=8)
     return handle
 
 
 def save_figures(log: RunLog, out_dir: Path, b: int = 0, dpi: int = 120) -> list[Path]:
-    """Write the trajectory, error and command figures of member ``b`` as PNG."""
+    """Write the figures of member ``b`` as PNG.
+
+    Always ``trajectory``, ``errors`` (Fig. 7) and ``commands`` (Fig. 10); with
+    followers also ``distances`` (Fig. 8) and ``formation`` (Fig. 11).
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, fn in (
+    figures = [
         ("trajectory", plot_trajectory),
         ("errors", plot_errors),
         ("commands", plot_commands),
-    ):
+    ]
+    if log.shape[2] > 1:
+        figures += [("distances", plot_distances), ("formation", plot_formation_coordinates)]
+    for name, fn in figures:
         handle = fn(log, b)
         path = out_dir / f"{name}.png"
         handle.figure.savefig(path, dpi=dpi)
