@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from formnav._typing import ArrayOrFloat, FloatArray
+from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
 
 #: Leader speed below which node curvature drops the ``β̇/vL`` term [m/s] (SPEC §5).
 V_LEADER_STOPPED = 1e-3
@@ -39,7 +39,7 @@ class NodeState(NamedTuple):
     theta: FloatArray
     v: FloatArray
     c: FloatArray
-    feasible: FloatArray
+    feasible: BoolArray
 
 
 def node_position(

@@ -6,6 +6,7 @@ Metrics only read the log.  Each key carries its unit (``_m``, ``_s``,
 
 from __future__ import annotations
 
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -138,7 +139,7 @@ def settling_times(
     for i in range(1, len(ids)):
         d = log["d"][:, b, i]
         row: list[float | None] = []
-        for start, stop in zip(bounds[:-1], bounds[1:], strict=True):
+        for start, stop in pairwise(bounds):
             window = d[start:stop]
             if window.size == 0 or window[-1] >= tol:
                 row.append(None)

@@ -15,7 +15,7 @@ from typing import Any, Literal, get_args, get_origin
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
-from formnav.config import ScenarioConfig, StaticTarget
+from formnav.config import ScenarioConfig
 
 _HEADER = """\
 # Scenario file format
@@ -139,7 +139,6 @@ def scenario_format_markdown() -> str:
     """The whole scenario-format document as Markdown."""
     out: list[str] = [_HEADER, _EXAMPLE]
     _section(ScenarioConfig, "", out)
-    assert StaticTarget  # the target kinds are reached through the fleet sections
     return "\n".join(out).rstrip() + "\n"
 
 

@@ -262,7 +262,7 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
         stopped=stopped,
         h=h,
         l=fstate.l,
-        feasible=both(np.ones(v_l.shape, dtype=bool), nodes.feasible.astype(bool)),
+        feasible=np.concatenate((np.ones(v_l.shape, dtype=bool), nodes.feasible), axis=1),
         shape=np.broadcast_to(fstate.shape[:, None], state.shape),
     )
     return new, rec
