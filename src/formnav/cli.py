@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from formnav import __version__
-from formnav.io import OutputError, write_run_dir
+from formnav.io import OutputError, prepare_run_dir, write_run_dir
 from formnav.run import simulate
 from formnav.scenario import (
     ScenarioError,
@@ -83,6 +83,7 @@ def _cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         overrides.append(f"seed={args.seed}")
     cfg = load_scenario(args.scenario, overrides)
     out_dir = args.out if args.out is not None else Path("out") / cfg.name
+    prepare_run_dir(out_dir, create=False)  # refuse an unsafe directory before the run, not after
     log = simulate(cfg, progress=not args.quiet)
     metrics = write_run_dir(log, out_dir, figures=not args.no_figures, argv=["formnav", *argv])
     if not args.quiet:

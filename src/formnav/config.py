@@ -65,6 +65,20 @@ def field_error(path: str, message: str) -> PydanticCustomError:
     return PydanticCustomError("formnav_field", "{message}", {"path": path, "message": message})
 
 
+def _check_degree_bounds(model: type[BaseModel], name: str, key: str, value: float) -> None:
+    """Range-check an angle given in degrees against its field's bounds, in degrees."""
+    checks = {"gt": (float.__gt__, ">"), "ge": (float.__ge__, "≥"),
+              "lt": (float.__lt__, "<"), "le": (float.__le__, "≤")}  # fmt: skip
+    for meta in model.model_fields[name].metadata:
+        for attr, (ok, sym) in checks.items():
+            bound = getattr(meta, attr, None)
+            if bound is None:
+                continue
+            limit = math.degrees(float(bound))
+            if not ok(value, limit):
+                raise field_error(key, f"must be {sym} {limit:g}° (got {value:g})")
+
+
 class _Model(BaseModel):
     """Base of every schema model: strict keys, finite numbers, ``*_deg`` angles."""
 
@@ -91,6 +105,7 @@ class _Model(BaseModel):
                 raise field_error(key, f"expected a number of degrees, got {value!r}")
             if not math.isfinite(value):
                 raise field_error(key, f"expected a finite number of degrees, got {value!r}")
+            _check_degree_bounds(cls, name, key, float(value))
             data[name] = math.radians(value)
         allowed = list(cls.model_fields) + [f"{n}_deg" for n in cls.angle_fields]
         for key in data:

@@ -60,8 +60,11 @@ class OutputError(RuntimeError):
     """An output directory cannot be written without losing a user's files."""
 
 
-def prepare_run_dir(out_dir: Path) -> Path:
-    """Create ``out_dir``, refusing a non-empty directory that is not a run directory."""
+def prepare_run_dir(out_dir: Path, create: bool = True) -> Path:
+    """Create ``out_dir``, refusing a non-empty directory that is not a run directory.
+
+    With ``create=False`` only the check is made (the CLI checks before a run).
+    """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError(
@@ -72,7 +75,8 @@ def prepare_run_dir(out_dir: Path) -> Path:
             f"output directory '{out_dir}' is not empty and is not a formnav run directory; "
             "choose another -o so that nothing in it is overwritten"
         )
-    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
+    if create:
+        (out_dir / "figures").mkdir(parents=True, exist_ok=True)
     return out_dir
 
 
@@ -169,9 +173,11 @@ def write_run_dir(
     write_trajectory_csv(log, out_dir / "trajectory.csv", b)
     _atomic_write(out_dir / "scenario.resolved.yaml", dump_scenario(log.configs[b]))
     _atomic_write(out_dir / "metrics.json", json.dumps(metrics, indent=2) + "\n")
-    if figures:
-        from formnav.viz.plots import save_figures
+    from formnav.viz.plots import FIGURE_NAMES, save_figures
 
+    for name in FIGURE_NAMES:  # formnav's own figures of an earlier run must not linger
+        (out_dir / "figures" / f"{name}.png").unlink(missing_ok=True)
+    if figures:
         save_figures(log, out_dir / "figures", b=b)
     # run.json last: its presence marks a complete run directory.
     _atomic_write(out_dir / "run.json", json.dumps(run_info(log, b, argv), indent=2) + "\n")

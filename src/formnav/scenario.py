@@ -38,6 +38,7 @@ _FIXES = {
     "float_type": "give a number",
     "int_parsing": "give a whole number",
     "int_type": "give a whole number",
+    "int_from_float": "give a whole number",
     "bool_parsing": "give true or false",
     "string_type": "give a text value",
     "dict_type": "give a mapping of keys to values",
@@ -71,11 +72,22 @@ def _format_loc(loc: Iterable[Any]) -> str:
 def _format_errors(exc: ValidationError) -> list[str]:
     problems = []
     for err in exc.errors():
-        loc = [p for p in err["loc"] if p not in ("static", "line", "circle")]
+        loc = [p for p in err["loc"] if p not in ("static", "line", "circle", "sine")]
         ctx = err.get("ctx") or {}
         if err["type"] == "formnav_field":
             path = _format_loc([*loc, *str(ctx["path"]).split(".")])
             problems.append(f"{path}: {ctx['message']}")
+            continue
+        if err["type"] == "union_tag_not_found":
+            kinds = "static | line | circle | sine"
+            problems.append(f"{_format_loc([*loc, 'kind'])}: missing; add kind: {kinds}")
+            continue
+        if err["type"] == "union_tag_invalid":
+            tags = str(ctx.get("expected_tags", "")).replace("'", "")
+            got = ctx.get("tag")
+            problems.append(
+                f"{_format_loc([*loc, 'kind'])}: unknown kind {got!r}; use one of {tags}"
+            )
             continue
         path = _format_loc(loc)
         msg = err["msg"]

@@ -30,6 +30,8 @@ __all__ = [
     "save_figures",
 ]
 
+#: Every figure ``save_figures`` may write, without the ``.png`` suffix.
+FIGURE_NAMES = ("trajectory", "errors", "commands", "distances", "formation")
 #: Fleets up to this size get one curve per pair in :func:`plot_distances`.
 MAX_PAIR_CURVES = 6
 
