@@ -1,8 +1,9 @@
 """Per-step cost of ``formnav.step.step`` for fleets of N independent vehicles.
 
 Prints a table of median wall time per step (and per vehicle-step) for
-N = 1, 10, 100, 1000 and 10000 vehicles tracking circle targets, plus the
-whole-run real-time factor of the packaged ``target-line`` scenario.
+B = 1, 10, 100 and 1000 independent single vehicles tracking circle targets,
+the cost of a whole formation step (leader, N − 1 followers in a ``v``, penalty)
+for N = 3, 20, 100, 1000, and the real-time factor of ``target-line``.
 Benchmarks only print; no test asserts on time.
 
 Run: ``make bench`` or ``.venv/bin/python benchmarks/bench_step.py``.
@@ -12,7 +13,6 @@ from __future__ import annotations
 
 import statistics
 import time
-from dataclasses import replace
 
 import numpy as np
 
@@ -23,30 +23,25 @@ from formnav.step import step
 REPEATS = 7
 
 
-def fleet_of(n: int, seed: int = 0) -> tuple:
-    """A batch of one with n vehicles on random circle targets (arrays tiled from one scenario)."""
-    cfg = load_scenario("target-circle")
-    setup = build_setup([cfg])
-    state = initial_state([cfg])
+def batch_of(n: int, seed: int = 0) -> tuple:
+    """n independent single vehicles (a batch B = n of N = 1) on circle targets."""
     rng = np.random.default_rng(seed)
-    tile = lambda a: np.broadcast_to(a, (1, n)).copy()  # noqa: E731
-    tracks = type(setup.tracks)(*(tile(f) for f in setup.tracks))
-    tracks = tracks._replace(phase=rng.uniform(-np.pi, np.pi, (1, n)))
-    setup = replace(setup, tracks=tracks, static_mask=tile(setup.static_mask))
-    state = replace(
-        state,
-        x=rng.uniform(-5, 5, (1, n)),
-        y=rng.uniform(-5, 15, (1, n)),
-        theta=rng.uniform(-np.pi, np.pi, (1, n)),
-        v=tile(state.v),
-        gamma=tile(state.gamma),
-        stopped=tile(state.stopped),
-    )
-    return state, setup
+    configs = [
+        load_scenario(
+            "target-circle",
+            [
+                f"fleet.leader.target.phase={rng.uniform(-np.pi, np.pi)}",
+                f"fleet.leader.start.x={rng.uniform(-5, 5)}",
+                f"fleet.leader.start.theta={rng.uniform(-1, 1)}",
+            ],
+        )
+        for _ in range(n)
+    ]
+    return initial_state(configs), build_setup(configs)
 
 
 def time_steps(n: int, steps: int) -> float:
-    state, setup = fleet_of(n)
+    state, setup = batch_of(n)
     for _ in range(5):  # warm-up
         state, _ = step(state, setup)
     samples = []
@@ -59,12 +54,36 @@ def time_steps(n: int, steps: int) -> float:
     return statistics.median(samples)
 
 
+def formation_step(n: int, steps: int) -> float:
+    """Median cost of one full formation step (law, nodes, penalty) for N vehicles."""
+    cfg = load_scenario(
+        "formation-large",
+        [f"fleet.followers.count={n - 1}", f"fleet.followers.r_int={2.0}", "formation.switches=[]"],
+    )
+    setup, state = build_setup([cfg]), initial_state([cfg])
+    for _ in range(5):
+        state, _ = step(state, setup)
+    samples = []
+    for _ in range(REPEATS):
+        t0 = time.perf_counter()
+        s = state
+        for _ in range(steps):
+            s, _ = step(s, setup)
+        samples.append((time.perf_counter() - t0) / steps)
+    return statistics.median(samples)
+
+
 def main() -> None:
-    print("formnav step() cost (numpy engine), median of", REPEATS, "repeats")
+    print("step() for B independent single vehicles (numpy engine), median of", REPEATS)
     print(f"{'N':>7} {'µs/step':>10} {'ns/vehicle-step':>16} {'steps/s':>10}")
-    for n, steps in ((1, 2000), (10, 2000), (100, 1000), (1000, 300), (10000, 50)):
+    for n, steps in ((1, 2000), (10, 2000), (100, 1000), (1000, 300)):
         per_step = time_steps(n, steps)
         print(f"{n:>7} {per_step * 1e6:>10.1f} {per_step / n * 1e9:>16.1f} {1 / per_step:>10.0f}")
+    print("\nformation step() (leader + followers in a v, penalty on), median of", REPEATS)
+    print(f"{'N':>7} {'µs/step':>10} {'steps/s':>10}")
+    for n, steps in ((3, 1000), (20, 1000), (100, 300), (1000, 50)):
+        per_step = formation_step(n, steps)
+        print(f"{n:>7} {per_step * 1e6:>10.1f} {1 / per_step:>10.0f}")
     cfg = load_scenario("target-line")
     runs = []
     for _ in range(3):

@@ -6,9 +6,9 @@ import matplotlib
 
 matplotlib.use("Agg")  # before anything imports pyplot
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from hypothesis import settings  # noqa: E402
+import numpy as np
+import pytest
+from hypothesis import settings
 
 settings.register_profile("formnav", deadline=None, max_examples=100)
 settings.load_profile("formnav")

@@ -25,7 +25,10 @@ from formnav.scenario import (
     read_scenario_text,
 )
 
-PACKAGED = ("target-circle", "target-line", "target-static")
+#: Every packaged scenario, as the package itself lists them.
+PACKAGED = tuple(packaged_scenarios())
+#: The single-vehicle target scenarios that must always ship.
+TARGETS = ("target-circle", "target-line", "target-static")
 
 MINIMAL: dict[str, Any] = {
     "name": "minimal",
@@ -124,19 +127,18 @@ def test_load_negative_dt_names_path_and_bound():
 def test_load_gamma_max_deg_95_is_rejected_at_vehicle_gamma_max():
     msg = _message(_error(_raw(), ["vehicle.gamma_max_deg=95"]))
     assert msg.startswith("vehicle.gamma_max")
-    assert "less than" in msg
+    assert "must be < 90° (got 95)" in msg
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="out-of-range *_deg value is reported under the radian key 'vehicle.gamma_max' "
-    "with radian numbers ('less than 1.5707963267948966 (got 1.658...)'), not under the "
-    "key the user wrote with its bound in degrees",
-)
 def test_load_gamma_max_deg_95_names_deg_key_and_bound_in_degrees():
     msg = _message(_error(_raw(), ["vehicle.gamma_max_deg=95"]))
-    assert "vehicle.gamma_max_deg" in msg
-    assert "90" in msg
+    assert msg == "vehicle.gamma_max_deg: must be < 90° (got 95)"
+    assert "1.57" not in msg  # no radian numbers for a key written in degrees
+
+
+def test_load_gamma_max_deg_zero_names_deg_key_and_lower_bound():
+    msg = _message(_error(_raw(), ["vehicle.gamma_max_deg=0"]))
+    assert msg == "vehicle.gamma_max_deg: must be > 0° (got 0)"
 
 
 @pytest.mark.parametrize(
@@ -165,7 +167,9 @@ def test_load_start_speed_equal_to_v_max_is_accepted():
 def test_load_fractional_seed_names_seed_and_asks_for_whole_number():
     msg = _message(_error(_raw(), ["seed=1.5"]))
     assert msg.startswith("seed:")
-    assert "give a whole number" in msg
+    assert "valid integer" in msg
+    assert "(got 1.5)" in msg
+    assert msg.endswith("; give a whole number")
 
 
 # --------------------------------------------------------------------------- NaN and Inf
@@ -236,24 +240,16 @@ def test_load_missing_fleet_names_fleet_and_says_add_it():
 
 def test_load_unknown_target_kind_names_target_and_lists_kinds():
     msg = _message(_error(_raw(), ["fleet.leader.target.kind=spiral"]))
-    assert msg.startswith("fleet.leader.target")
-    assert "'spiral'" in msg
-    for kind in ("'static'", "'line'", "'circle'"):
-        assert kind in msg
+    assert msg == (
+        "fleet.leader.target.kind: unknown kind 'spiral'; use one of static, line, circle, sine"
+    )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a target without 'kind' gives pydantic's \"Unable to extract tag using "
-    "discriminator 'kind'\" with no fix; it should say to add kind: static|line|circle",
-)
 def test_load_missing_target_kind_says_add_kind_with_choices():
     data = _raw()
     del data["fleet"]["leader"]["target"]["kind"]
     msg = _message(_error(data))
-    assert "fleet.leader.target" in msg
-    assert "static" in msg
-    assert "circle" in msg
+    assert msg == "fleet.leader.target.kind: missing; add kind: static | line | circle | sine"
 
 
 def test_load_theta_and_theta_deg_both_given_names_key_and_says_pick_one():
@@ -311,6 +307,120 @@ def test_apply_overrides_without_key_value_syntax_shows_expected_form(item):
 def test_apply_overrides_through_a_value_says_not_a_section():
     with pytest.raises(ScenarioError, match="'name' is not a section"):
         apply_overrides(_raw(), ["name.x=3"])
+
+
+# --------------------------------------------------------------------------- formation and fleet
+
+
+def test_load_explicit_shape_with_wrong_node_count_names_nodes_and_says_one_per_follower():
+    msg = _message(_error(_raw("formation-switch"), ["formation.shapes.F.nodes=[[-4, -2]]"]))
+    assert msg == (
+        "formation.shapes.F.nodes: 1 nodes for 2 followers; give one [h, l] per follower"
+    )
+
+
+def test_load_explicit_shape_without_nodes_says_add_nodes():
+    msg = _message(_error(_raw("formation-large"), ["formation.shapes.V.kind=explicit"]))
+    assert msg.startswith("formation.shapes.V.nodes:")
+    assert "kind 'explicit' needs nodes: [[h, l], ...]" in msg
+
+
+def test_load_switch_to_unknown_shape_names_switch_and_suggests_closest():
+    msg = _message(_error(_raw("formation-large"), ["formation.switches=[{at_s: 30, to: colum}]"]))
+    assert msg.startswith("formation.switches")
+    assert "to:" in msg
+    assert "unknown shape 'colum'" in msg
+    assert "did you mean 'column'?" in msg
+
+
+def test_load_unknown_initial_shape_names_initial_and_suggests_closest():
+    msg = _message(_error(_raw("formation-large"), ["formation.initial=column2"]))
+    assert msg == "formation.initial: unknown shape 'column2'; did you mean 'column'?"
+
+
+def test_load_switches_out_of_time_order_names_later_switch_time():
+    switches = "formation.switches=[{at_s: 60, to: F}, {at_s: 20, to: Fn}]"
+    msg = _message(_error(_raw("formation-switch"), [switches]))
+    assert msg.startswith("formation.switches")
+    assert "1" in msg.split(":")[0]  # the second switch is the one out of order
+    assert msg.split(":")[0].endswith("at_s")
+    assert "switches must be in time order" in msg
+
+
+def test_load_switches_at_the_same_time_are_accepted():
+    cfg = load_scenario(
+        "formation-switch", ["formation.switches=[{at_s: 20, to: Fn}, {at_s: 20, to: F}]"]
+    )
+    assert [sw.at_s for sw in cfg.formation.switches] == [20.0, 20.0]
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="formation validators report list items as 'formation.switches.1.at_s' while "
+    "pydantic's own errors and the NaN check use 'formation.switches[1].at_s' "
+    "(field_error paths are split on '.', so the index stays a string)",
+)
+def test_load_switch_errors_index_the_list_like_every_other_error():
+    msg = _message(_error(_raw("formation-switch"), ["formation.switches.1.at_s=10"]))
+    assert msg.startswith("formation.switches[1].at_s:")
+
+
+def test_load_negative_switch_time_names_indexed_path():
+    msg = _message(_error(_raw("formation-switch"), ["formation.switches=[{at_s: -1, to: F}]"]))
+    assert msg.startswith("formation.switches[0].at_s:")
+    assert "greater than or equal to 0" in msg
+
+
+def test_load_nodes_for_non_explicit_kind_names_nodes_and_kind():
+    msg = _message(_error(_raw("formation-large"), ["formation.shapes.V.nodes=[[-3, 3]]"]))
+    assert msg == "formation.shapes.V.nodes: nodes are only for kind 'explicit', not 'v'"
+
+
+def test_load_r_int_list_of_wrong_length_names_r_int_and_both_counts():
+    msg = _message(_error(_raw("formation-large"), ["fleet.followers.r_int=[2.0, 2.2]"]))
+    assert msg.startswith("fleet.followers.r_int:")
+    assert "2 values given for 19 followers" in msg
+
+
+def test_load_follower_count_not_matching_list_names_count():
+    msg = _message(_error(_raw("formation-switch"), ["fleet.followers.count=3"]))
+    assert msg == "fleet.followers.count: count = 3 but 2 vehicles are listed"
+
+
+@pytest.mark.parametrize(
+    ("overrides", "repeated"),
+    [
+        (["fleet.followers.vehicles=[{id: F1}, {id: F1}]"], "F1"),
+        (["fleet.leader.id=F2"], "F2"),
+    ],
+    ids=["two-followers", "leader-and-follower"],
+)
+def test_load_duplicate_vehicle_ids_names_fleet_and_repeated_id(overrides, repeated):
+    msg = _message(_error(_raw("formation-switch"), overrides))
+    assert msg == f"fleet: vehicle ids must be unique; repeated: {repeated}"
+
+
+@pytest.mark.parametrize("r_ext", [2.0, 2.2], ids=["below", "equal"])
+def test_load_r_ext_not_above_every_r_int_names_r_ext_and_largest_r_int(r_ext):
+    msg = _message(_error(_raw("formation-switch"), [f"penalty.r_ext={r_ext}"]))
+    assert msg == (f"penalty.r_ext: R_ext = {r_ext} m must exceed every R_int (largest 2.2 m)")
+
+
+def test_load_r_ext_below_r_int_is_accepted_without_penalty_or_followers():
+    off = load_scenario("formation-switch", ["penalty.r_ext=2.0", "penalty.enabled=false"])
+    assert off.penalty.r_ext == 2.0
+    alone = load_scenario("target-line", ["penalty.r_ext=1.0"])
+    assert alone.n_vehicles == 1
+
+
+def test_load_followers_resolve_ids_radii_and_offsets():
+    cfg = load_scenario("formation-switch")
+    assert cfg.vehicle_ids == ["L", "F1", "F2"]
+    assert cfg.n_vehicles == 3
+    assert cfg.fleet.followers.resolved() == [("F1", 2.2, (1.0, 0.5)), ("F2", 2.0, (1.0, 0.5))]
+    large = load_scenario("formation-large")
+    assert large.n_vehicles == 20
+    assert large.vehicle_ids == ["L"] + [f"F{k}" for k in range(1, 20)]
 
 
 # --------------------------------------------------------------------------- units and defaults
@@ -416,11 +526,19 @@ def test_load_overrides_reach_the_config():
 # --------------------------------------------------------------------------- packaged
 
 
-def test_packaged_scenarios_lists_three_with_descriptions():
+def test_packaged_scenarios_include_the_three_targets_with_descriptions():
     found = packaged_scenarios()
-    assert set(found) == set(PACKAGED)
-    for name in PACKAGED:
-        assert len(found[name]) > 10, name
+    assert set(TARGETS) <= set(found)
+    assert list(found) == sorted(found)
+    for name, description in found.items():
+        assert len(description) > 10, name
+
+
+def test_packaged_scenarios_include_formation_scenarios_with_followers():
+    formations = [name for name in packaged_scenarios() if name.startswith("formation-")]
+    assert formations  # the formation layer ships examples
+    for name in formations:
+        assert load_scenario(name).fleet.followers.n > 0, name
 
 
 @pytest.mark.parametrize("name", PACKAGED)
@@ -428,9 +546,16 @@ def test_packaged_scenario_loads_and_runs_with_finite_outputs(name):
     cfg = load_scenario(name, ["time.duration=2"])
     assert isinstance(cfg, ScenarioConfig)
     assert cfg.name == name
+    n = cfg.n_vehicles
+    assert len(cfg.vehicle_ids) == n
     log = simulate(cfg)
-    assert log.shape == (200, 1, 1)
+    assert log.shape == (200, 1, n)
     for key, arr in log.data.items():
-        if arr.dtype.kind == "f":
+        if arr.dtype.kind != "f":
+            continue
+        if key == "nearest":  # +inf by design when nobody is within R_ext; never NaN
+            assert not np.any(np.isnan(arr)), key
+            assert np.all(np.isfinite(arr) | (arr == np.inf)), key
+        else:
             assert np.all(np.isfinite(arr)), key
     assert np.all(np.isfinite([log.final.x, log.final.y, log.final.theta]))

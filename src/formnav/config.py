@@ -115,6 +115,9 @@ class _Model(BaseModel):
 
 
 Angle = Annotated[float, Field(ge=-4 * math.pi, le=4 * math.pi)]
+#: World coordinates are bounded so that every squared distance stays far from overflow.
+MAX_COORD_M = 1e7
+Coord = Annotated[float, Field(ge=-MAX_COORD_M, le=MAX_COORD_M)]
 
 
 class VehicleConfig(_Model):
@@ -202,8 +205,8 @@ class StartState(_Model):
 
     angle_fields: ClassVar[tuple[str, ...]] = ("theta",)
 
-    x: float = Field(description="x of the rear-axle point [m]")
-    y: float = Field(description="y of the rear-axle point [m]")
+    x: Coord = Field(description="x of the rear-axle point [m]")
+    y: Coord = Field(description="y of the rear-axle point [m]")
     theta: Angle = Field(0.0, description="heading [rad]")
     v: float = Field(0.0, ge=0.0, description="initial speed [m/s]")
 
@@ -214,8 +217,8 @@ class StaticTarget(_Model):
     angle_fields: ClassVar[tuple[str, ...]] = ("theta",)
 
     kind: Literal["static"] = Field("static", description="target kind")
-    x: float = Field(description="[m]")
-    y: float = Field(description="[m]")
+    x: Coord = Field(description="[m]")
+    y: Coord = Field(description="[m]")
     theta: Angle = Field(0.0, description="desired heading at the target [rad]")
 
 
@@ -225,8 +228,8 @@ class LineTarget(_Model):
     angle_fields: ClassVar[tuple[str, ...]] = ("theta",)
 
     kind: Literal["line"] = Field("line", description="target kind")
-    x: float = Field(description="position at t = 0 [m]")
-    y: float = Field(description="position at t = 0 [m]")
+    x: Coord = Field(description="position at t = 0 [m]")
+    y: Coord = Field(description="position at t = 0 [m]")
     theta: Angle = Field(0.0, description="direction of travel [rad]")
     speed: float = Field(gt=0.0, description="vT [m/s]")
 
@@ -237,7 +240,7 @@ class CircleTarget(_Model):
     angle_fields: ClassVar[tuple[str, ...]] = ("phase",)
 
     kind: Literal["circle"] = Field("circle", description="target kind")
-    center: tuple[float, float] = Field(description="centre [m, m]")
+    center: tuple[Coord, Coord] = Field(description="centre [m, m]")
     radius: float = Field(gt=0.0, description="radius R [m]; curvature cT = ±1/R")
     speed: float = Field(gt=0.0, description="vT [m/s]")
     direction: Literal["left", "right"] = Field(
@@ -258,8 +261,8 @@ class SineTarget(_Model):
     angle_fields: ClassVar[tuple[str, ...]] = ("theta",)
 
     kind: Literal["sine"] = Field("sine", description="target kind")
-    x: float = Field(description="start of the axis at t = 0 [m]")
-    y: float = Field(description="start of the axis at t = 0 [m]")
+    x: Coord = Field(description="start of the axis at t = 0 [m]")
+    y: Coord = Field(description="start of the axis at t = 0 [m]")
     theta: Angle = Field(0.0, description="direction of the axis [rad]")
     speed: float = Field(gt=0.0, description="forward speed along the axis [m/s]")
     amplitude: float = Field(gt=0.0, description="lateral amplitude [m]")

@@ -190,7 +190,9 @@ def feedback_curvature(
     inv_s = s / np.where(denom > 0.0, denom, 1.0)
     n_sing = params.kl * c_t * ell * errors.delta + params.ko * params.krt * errors.sin_ert**2
     cc = (params.kd * errors.ey - params.kl * ell * c_hat) / (params.ko * c_hat)
-    cc = cc + params.ktheta * s / c_hat + n_sing * inv_s / (params.ko * c_hat)
+    # inv_s = 0 exactly where sin eθ = 0: the singular term vanishes there, even if N overflows.
+    n_term = np.where(inv_s == 0.0, 0.0, n_sing * inv_s)
+    cc = cc + params.ktheta * s / c_hat + n_term / (params.ko * c_hat)
     return np.asarray(cc)
 
 

@@ -177,7 +177,10 @@ def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[s
                     [f"override '{item}': '{part}' is not a section"], source="override"
                 )
             node = child
-        node[parts[-1]] = _parse_value(value)
+        last = parts[-1]
+        # An override replaces the key in either unit: theta=… drops theta_deg and vice versa.
+        node.pop(last[: -len("_deg")] if last.endswith("_deg") else f"{last}_deg", None)
+        node[last] = _parse_value(value)
     return out
 
 

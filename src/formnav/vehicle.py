@@ -21,10 +21,6 @@ from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
 from formnav.geometry import wrap_to_pi
 from formnav.params import VehicleLimits
 
-#: Yaw rate below which a step is integrated as a straight segment [rad/s].
-STRAIGHT_YAW_RATE = 1e-9
-
-
 def car_rates(
     theta: ArrayOrFloat, v: ArrayOrFloat, gamma: ArrayOrFloat, wheelbase: ArrayOrFloat
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -71,8 +67,11 @@ def integrate_arc(
 
     With :math:`w = v\tan\gamma/l_b` and :math:`\theta^+ = \theta + w\,dt`:
     :math:`x^+ = x + (v/w)(\sin\theta^+ - \sin\theta)`,
-    :math:`y^+ = y - (v/w)(\cos\theta^+ - \cos\theta)`; a straight segment when
-    :math:`|w| \le 10^{-9}`.  The heading is wrapped into ``(-π, π]``.
+    :math:`y^+ = y - (v/w)(\cos\theta^+ - \cos\theta)`.  It is evaluated in the
+    equivalent chord form :math:`v\,dt\,\mathrm{sinc}(w\,dt/2)` along
+    :math:`\theta + w\,dt/2`, exact for every ``w`` (straight lines included) and
+    free of the cancellation of the first form at small ``|w|``.  The heading is
+    wrapped into ``(-π, π]``.
 
     Parameters
     ----------
@@ -98,17 +97,14 @@ def integrate_arc(
     """
     theta = np.asarray(theta, dtype=np.float64)
     w = v * np.tan(gamma) / wheelbase
-    theta_new = theta + w * dt
-    turning = np.abs(w) > STRAIGHT_YAW_RATE
-    # Guard the division: straight elements use the segment formula below.
-    radius = v / np.where(turning, w, 1.0)
-    x_new = np.where(
-        turning, x + radius * (np.sin(theta_new) - np.sin(theta)), x + v * dt * np.cos(theta)
-    )
-    y_new = np.where(
-        turning, y - radius * (np.cos(theta_new) - np.cos(theta)), y + v * dt * np.sin(theta)
-    )
-    return np.asarray(x_new), np.asarray(y_new), wrap_to_pi(theta_new)
+    half = 0.5 * w * dt
+    # Chord of the arc, v·dt·sin(half)/half, along the mid-step heading: the same exact
+    # solution as (v/w)(sin θ⁺ − sin θ), without its cancellation at small |w|.
+    chord = v * dt * np.sinc(half / np.pi)
+    mid = theta + half
+    x_new = x + chord * np.cos(mid)
+    y_new = y + chord * np.sin(mid)
+    return np.asarray(x_new), np.asarray(y_new), wrap_to_pi(theta + w * dt)
 
 
 def saturate(

@@ -90,8 +90,10 @@ def integrate_arc(
     w = v * math.tan(gamma) / wheelbase
     if abs(w) > _STRAIGHT_YAW_RATE:
         theta_next = theta + w * dt
-        x_next = x + (v / w) * (math.sin(theta_next) - math.sin(theta))
-        y_next = y - (v / w) * (math.cos(theta_next) - math.cos(theta))
+        # (v/w)(sin θ⁺ − sin θ) = 2(v/w) sin(w dt/2) cos(θ + w dt/2): same arc, no cancellation
+        chord = 2.0 * (v / w) * math.sin(0.5 * w * dt)
+        x_next = x + chord * math.cos(theta + 0.5 * w * dt)
+        y_next = y + chord * math.sin(theta + 0.5 * w * dt)
     else:
         theta_next = theta
         x_next = x + v * dt * math.cos(theta)
