@@ -21,6 +21,7 @@ from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
 from formnav.geometry import wrap_to_pi
 from formnav.params import VehicleLimits
 
+
 def car_rates(
     theta: ArrayOrFloat, v: ArrayOrFloat, gamma: ArrayOrFloat, wheelbase: ArrayOrFloat
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
