@@ -36,17 +36,22 @@ def triangle(n: int, dh: float, dl: float) -> FloatArray:
 
 
 def v_shape(n: int, dh: float, dl: float) -> FloatArray:
-    """Two arms behind the leader: rank ``k`` at ``(−k·dh, ∓k·dl)``, right arm first.
+    """Two arms behind the leader, staggered: node k at ``(−(k+1)·dh, ∓(k//2 + 1)·dl)``.
+
+    The right arm takes the even nodes, the left arm the odd ones, and each node
+    is one ``dh`` behind the previous one, so ``v_shape`` and ``line`` with the
+    same ``dh`` share every node's ``h``: a switch between them is a pure lateral
+    move with no two followers merging at the same ``h`` (a zipper).
 
     Examples
     --------
     >>> v_shape(3, 2.0, 1.5).tolist()
-    [[-2.0, -1.5], [-2.0, 1.5], [-4.0, -3.0]]
+    [[-2.0, -1.5], [-4.0, 1.5], [-6.0, -3.0]]
     """
     k = np.arange(n)
     rank = k // 2 + 1
     side = np.where(k % 2 == 0, -1.0, 1.0)
-    return np.column_stack((-rank * dh, side * rank * dl)).astype(np.float64).reshape(n, 2)
+    return np.column_stack((-(k + 1.0) * dh, side * rank * dl)).astype(np.float64).reshape(n, 2)
 
 
 def line(n: int, dh: float) -> FloatArray:

@@ -11,15 +11,14 @@ fleet:
     v_cap: 1.0
   followers:
     count: 19
-    # right arm 2.2 m, left arm 2.0 m (as the paper's F1, F2): the two followers of a rank
-    # that merge into the column never stop each other at once (paper, Section 3.3)
+    # right arm 2.2 m, left arm 2.0 m, as the paper's F1 and F2
     r_int: [2.2, 2.0, 2.2, 2.0, 2.2, 2.0, 2.2, 2.0, 2.2, 2.0,
             2.2, 2.0, 2.2, 2.0, 2.2, 2.0, 2.2, 2.0, 2.2]
     offset: [1.0, 0.5]
 formation:
   initial: V
   shapes:
-    V: {kind: v, dh: 3.0, dl: 3.0}
+    V: {kind: v, dh: 3.5, dl: 2.0}
     column: {kind: line, dh: 3.5}
   switches:
     - {at_s: 30, to: column}
