@@ -38,8 +38,12 @@ REQUIRED_COLUMNS = (
     "ey",
     "etheta",
     "d",
+    "psi",
+    "h",
+    "l",
+    "formation",
 )
-TEXT_COLUMNS = ("vehicle", "mode")
+TEXT_COLUMNS = ("vehicle", "mode", "formation")
 METRIC_KEYS = (
     "final_d_m",
     "final_etheta_deg",
@@ -49,6 +53,7 @@ METRIC_KEYS = (
 )
 OWN_FILES = ("trajectory.csv", "run.json", "metrics.json", "scenario.resolved.yaml")
 FIGURES = ("trajectory", "errors", "commands")
+FLEET_FIGURES = (*FIGURES, "distances", "formation")
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SHORT = ["--set", "time.duration=0.5", "--no-figures", "-q"]
 
@@ -64,6 +69,20 @@ def line_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, Path]:
 @pytest.fixture(scope="module")
 def rows(line_run: tuple[int, Path]) -> list[dict[str, str]]:
     with (line_run[1] / "trajectory.csv").open(newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def fleet_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, Path]:
+    """formation-switch just past its first switch (20 s), with figures."""
+    out = tmp_path_factory.mktemp("cli") / "fleet"
+    code = main(["run", "formation-switch", "-o", str(out), "--set", "time.duration=21", "-q"])
+    return code, out
+
+
+@pytest.fixture(scope="module")
+def fleet_rows(fleet_run: tuple[int, Path]) -> list[dict[str, str]]:
+    with (fleet_run[1] / "trajectory.csv").open(newline="", encoding="utf-8") as fh:
         return list(csv.DictReader(fh))
 
 
@@ -93,7 +112,8 @@ def test_cli_run_trajectory_csv_header_has_required_columns(line_run):
 
 def test_cli_run_trajectory_csv_has_one_row_per_step_and_vehicle(rows):
     cfg = load_scenario("target-line", ["time.duration=3"])
-    assert len(rows) == cfg.time.steps * len(cfg.vehicles) == 300
+    assert cfg.vehicle_ids == ["L"]
+    assert len(rows) == cfg.time.steps * cfg.n_vehicles == 300
     assert {r["vehicle"] for r in rows} == {"L"}
     t = np.array([float(r["t"]) for r in rows])
     np.testing.assert_allclose(t, np.arange(300) * 0.01, atol=1e-9)
@@ -106,6 +126,8 @@ def test_cli_run_trajectory_csv_values_parse_as_finite_floats(rows):
                 continue
             assert math.isfinite(float(value)), (key, value)
     assert {r["mode"] for r in rows} == {"target"}
+    assert {r["formation"] for r in rows} == {""}  # a single vehicle has no formation
+    assert {float(r["h"]) for r in rows} == {float(r["l"]) for r in rows} == {0.0}
 
 
 def test_cli_run_trajectory_csv_first_row_is_start_pose(rows):
@@ -140,6 +162,10 @@ def test_cli_run_run_json_has_provenance_and_vehicle_limits(line_run):
     assert veh["v_max_mps"] == 1.5
     assert veh["gamma_max_deg"] == pytest.approx(30.0)
     assert veh["a_max_mps2"] == 1.0
+    assert veh["r_int_m"] == 1.8
+    assert veh["target"]["kind"] == "line"
+    assert info["r_ext_m"] == 2.7
+    assert info["formation_shapes"] == ["F", "Fn"]  # the paper's default shapes
 
 
 def test_cli_run_metrics_json_has_documented_keys(line_run):
@@ -150,6 +176,8 @@ def test_cli_run_metrics_json_has_documented_keys(line_run):
         assert key in vehicle, key
     assert vehicle["final_d_m"] >= 0.0
     assert 0.0 <= vehicle["gamma_saturated_fraction"] <= 1.0
+    assert metrics["vehicles_count"] == 1
+    assert metrics["duration_s"] == pytest.approx(3.0)
 
 
 def test_cli_run_resolved_yaml_loads_back_equal(line_run):
@@ -166,6 +194,83 @@ def test_cli_run_figures_are_valid_non_empty_pngs(line_run, name):
     assert img.shape[0] > 100
     assert img.shape[1] > 100
     assert np.ptp(img) > 0  # not a blank canvas
+
+
+# --------------------------------------------------------------------------- run: a fleet
+
+
+def test_cli_run_fleet_returns_zero_and_writes_fleet_figures(fleet_run):
+    code, out = fleet_run
+    assert code == 0
+    for name in OWN_FILES:
+        assert (out / name).is_file(), name
+    assert sorted(p.name for p in (out / "figures").iterdir()) == sorted(
+        f"{name}.png" for name in FLEET_FIGURES
+    )
+
+
+@pytest.mark.parametrize("name", ["distances", "formation"])
+def test_cli_run_fleet_figures_are_valid_non_empty_pngs(fleet_run, name):
+    path = fleet_run[1] / "figures" / f"{name}.png"
+    assert path.read_bytes()[:8] == PNG_MAGIC
+    img = mpimg.imread(path)
+    assert img.shape[0] > 100
+    assert img.shape[1] > 100
+    assert np.ptp(img) > 0
+
+
+def test_cli_run_fleet_csv_has_every_vehicle_per_step_leader_first(fleet_rows):
+    cfg = load_scenario("formation-switch", ["time.duration=21"])
+    assert len(fleet_rows) == cfg.time.steps * cfg.n_vehicles == 2100 * 3
+    ids = [r["vehicle"] for r in fleet_rows]
+    assert ids == cfg.vehicle_ids * 2100 == ["L", "F1", "F2"] * 2100
+    t = np.array([float(r["t"]) for r in fleet_rows[::3]])
+    np.testing.assert_allclose(t, np.arange(2100) * 0.01, atol=1e-9)
+
+
+def test_cli_run_fleet_csv_numeric_columns_finite_and_formation_is_shape_name(fleet_rows):
+    for row in fleet_rows:
+        for key, value in row.items():
+            if key in TEXT_COLUMNS:
+                continue
+            assert math.isfinite(float(value)), (key, value)
+    t = np.array([float(r["t"]) for r in fleet_rows])
+    shape = np.array([r["formation"] for r in fleet_rows])
+    assert set(shape[t < 20.0 - 1e-9]) == {"F"}
+    assert set(shape[t >= 20.0 - 1e-9]) == {"Fn"}  # the switch at 20 s
+
+
+def test_cli_run_fleet_csv_h_l_are_formation_nodes(fleet_rows):
+    first = {r["vehicle"]: (float(r["h"]), float(r["l"])) for r in fleet_rows[:3]}
+    assert first == {"L": (0.0, 0.0), "F1": (-4.0, -2.0), "F2": (-4.0, 2.0)}  # shape F
+    last = {r["vehicle"]: float(r["l"]) for r in fleet_rows[-3:]}
+    assert last == {"L": 0.0, "F1": 0.0, "F2": 0.0}  # Fn: l steps to 0 at the switch
+
+
+def test_cli_run_fleet_run_json_has_followers_radii_and_shapes(fleet_run):
+    info = _read_json(fleet_run[1] / "run.json")
+    assert info["scenario"] == "formation-switch"
+    assert info["r_ext_m"] == 2.7
+    assert info["formation_shapes"] == ["F", "Fn"]
+    vehicles = info["vehicles"]
+    assert [v["id"] for v in vehicles] == ["L", "F1", "F2"]
+    assert [v["role"] for v in vehicles] == ["leader", "follower", "follower"]
+    assert [v["r_int_m"] for v in vehicles] == [1.8, 2.2, 2.0]
+    assert vehicles[0]["target"]["kind"] == "sine"
+    for follower in vehicles[1:]:
+        assert "target" not in follower, follower["id"]
+        assert follower["start"]["v"] == 0.0
+        assert follower["gamma_max_deg"] == pytest.approx(30.0)
+
+
+def test_cli_run_fleet_metrics_json_has_fleet_keys(fleet_run):
+    metrics = _read_json(fleet_run[1] / "metrics.json")
+    assert metrics["vehicles_count"] == 3
+    assert list(metrics["vehicles"]) == ["L", "F1", "F2"]
+    assert set(metrics["min_distance_m"]) == {"L-F1", "L-F2", "F1-F2"}
+    assert metrics["r_int_m"] == {"L": 1.8, "F1": 2.2, "F2": 2.0}
+    assert metrics["reconfigurations"] == 1
+    assert metrics["non_finite_values"] is False
 
 
 # --------------------------------------------------------------------------- run: options
@@ -195,6 +300,18 @@ def test_cli_run_no_figures_writes_no_pngs(tmp_path):
     assert main(["run", "target-static", "-o", str(out), *SHORT]) == 0
     assert (out / "run.json").is_file()
     assert list((out / "figures").glob("*.png")) == []
+
+
+def test_cli_run_no_figures_removes_own_old_figures_keeps_user_files(tmp_path):
+    out = tmp_path / "refig"
+    with_figures = [a for a in SHORT if a != "--no-figures"]
+    assert main(["run", "target-static", "-o", str(out), *with_figures]) == 0
+    assert sorted(p.stem for p in (out / "figures").glob("*.png")) == sorted(FIGURES)
+    sketch = out / "figures" / "sketch.png"
+    sketch.write_bytes(PNG_MAGIC + b"mine")
+    assert main(["run", "target-static", "-o", str(out), *SHORT]) == 0
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["sketch.png"]
+    assert sketch.read_bytes() == PNG_MAGIC + b"mine"
 
 
 def test_cli_run_default_output_dir_is_out_name_under_cwd(tmp_path, monkeypatch):
@@ -240,6 +357,21 @@ def test_cli_run_into_non_run_directory_returns_1_and_keeps_user_file(tmp_path, 
     err = capsys.readouterr().err
     assert "not a formnav run directory" in err
     assert "-o" in err
+
+
+def test_cli_run_into_non_run_directory_fails_before_simulating(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "data.csv").write_text("1,2\n", encoding="utf-8")
+
+    def no_simulation(*args, **kwargs):
+        pytest.fail("simulate() ran although the output directory is refused")
+
+    monkeypatch.setattr("formnav.cli.simulate", no_simulation)
+    code = main(["run", "target-line", "-o", str(out), "-q"])
+    assert code == 1
+    assert "not a formnav run directory" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["data.csv"]
 
 
 def test_cli_run_onto_existing_file_returns_1_and_keeps_it(tmp_path):
@@ -288,12 +420,15 @@ def test_cli_validate_bad_file_returns_2_and_names_key_path(tmp_path, capsys):
     assert "Traceback" not in captured.err
 
 
-def test_cli_scenarios_lists_the_three_packaged_names(capsys):
+def test_cli_scenarios_lists_every_packaged_name_with_description(capsys):
     assert main(["scenarios"]) == 0
     lines = capsys.readouterr().out.splitlines()
     names = [line.split()[0] for line in lines]
-    assert names == ["target-circle", "target-line", "target-static"]
-    assert all(len(line.split(maxsplit=1)) == 2 for line in lines)  # each has a description
+    packaged = formnav.packaged_scenarios()
+    assert names == list(packaged) == sorted(packaged)
+    assert {"target-circle", "target-line", "target-static"} <= set(names)
+    for line, name in zip(lines, names, strict=True):
+        assert line.split(maxsplit=1)[1] == packaged[name]  # each has its description
 
 
 # --------------------------------------------------------------------------- entry point

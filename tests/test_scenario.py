@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -253,7 +254,11 @@ def test_load_missing_target_kind_says_add_kind_with_choices():
 
 
 def test_load_theta_and_theta_deg_both_given_names_key_and_says_pick_one():
-    msg = _message(_error(_raw(), ["fleet.leader.start.theta=0.1"]))
+    data = _raw()
+    start = data["fleet"]["leader"]["start"]
+    assert "theta_deg" in start
+    start["theta"] = 0.1  # written in the file next to theta_deg (not via --set)
+    msg = _message(_error(data))
     assert msg.startswith("fleet.leader.start.theta_deg:")
     assert "give either 'theta' [rad] or 'theta_deg' [deg], not both" in msg
 
@@ -327,10 +332,9 @@ def test_load_explicit_shape_without_nodes_says_add_nodes():
 
 def test_load_switch_to_unknown_shape_names_switch_and_suggests_closest():
     msg = _message(_error(_raw("formation-large"), ["formation.switches=[{at_s: 30, to: colum}]"]))
-    assert msg.startswith("formation.switches")
-    assert "to:" in msg
-    assert "unknown shape 'colum'" in msg
-    assert "did you mean 'column'?" in msg
+    # list index as [0] or .0 (see the xfail below); the rest pinned exactly
+    pattern = r"formation\.switches(\[0\]|\.0)\.to: unknown shape 'colum'; did you mean 'column'\?"
+    assert re.fullmatch(pattern, msg), msg
 
 
 def test_load_unknown_initial_shape_names_initial_and_suggests_closest():
@@ -341,10 +345,9 @@ def test_load_unknown_initial_shape_names_initial_and_suggests_closest():
 def test_load_switches_out_of_time_order_names_later_switch_time():
     switches = "formation.switches=[{at_s: 60, to: F}, {at_s: 20, to: Fn}]"
     msg = _message(_error(_raw("formation-switch"), [switches]))
-    assert msg.startswith("formation.switches")
-    assert "1" in msg.split(":")[0]  # the second switch is the one out of order
-    assert msg.split(":")[0].endswith("at_s")
-    assert "switches must be in time order" in msg
+    # the second switch is the one out of order; list index as [1] or .1 (see the xfail below)
+    pattern = r"formation\.switches(\[1\]|\.1)\.at_s: switches must be in time order"
+    assert re.fullmatch(pattern, msg), msg
 
 
 def test_load_switches_at_the_same_time_are_accepted():
@@ -354,14 +357,10 @@ def test_load_switches_at_the_same_time_are_accepted():
     assert [sw.at_s for sw in cfg.formation.switches] == [20.0, 20.0]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="formation validators report list items as 'formation.switches.1.at_s' while "
-    "pydantic's own errors and the NaN check use 'formation.switches[1].at_s' "
-    "(field_error paths are split on '.', so the index stays a string)",
-)
 def test_load_switch_errors_index_the_list_like_every_other_error():
-    msg = _message(_error(_raw("formation-switch"), ["formation.switches.1.at_s=10"]))
+    switches = "formation.switches=[{at_s: 20, to: Fn}, {at_s: 10, to: F}]"
+    msg = _message(_error(_raw("formation-switch"), [switches]))
+    assert "switches must be in time order" in msg  # the error of this validator, not another
     assert msg.startswith("formation.switches[1].at_s:")
 
 

@@ -321,7 +321,11 @@ class FollowersConfig(_Model):
         n = self.n
         if isinstance(self.r_int, list):
             if len(self.r_int) != n:
-                raise field_error("r_int", f"{len(self.r_int)} values given for {n} followers")
+                raise field_error(
+                    "r_int",
+                    f"{len(self.r_int)} values given for {n} followers; "
+                    "give one R_int per follower, or a single number for all",
+                )
             if any((not math.isfinite(r)) or r <= 0 for r in self.r_int):
                 raise field_error("r_int", "every R_int must be a positive finite number")
         elif self.r_int <= 0:

@@ -75,7 +75,8 @@ def _format_errors(exc: ValidationError) -> list[str]:
         loc = [p for p in err["loc"] if p not in ("static", "line", "circle", "sine")]
         ctx = err.get("ctx") or {}
         if err["type"] == "formnav_field":
-            path = _format_loc([*loc, *str(ctx["path"]).split(".")])
+            parts = [int(p) if p.isdigit() else p for p in str(ctx["path"]).split(".")]
+            path = _format_loc([*loc, *parts])
             problems.append(f"{path}: {ctx['message']}")
             continue
         if err["type"] == "union_tag_not_found":
