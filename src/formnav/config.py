@@ -24,7 +24,14 @@ from pydantic_core import PydanticCustomError
 from formnav.params import CURVATURE_CODES, ControlParams, StopRule, VehicleLimits
 
 __all__ = [
+    "AvoidanceConfig",
+    "CircleObstacle",
     "CircleTarget",
+    "EllipseObstacle",
+    "LidarConfig",
+    "PerceptionConfig",
+    "PolygonObstacle",
+    "RectangleObstacle",
     "ControlConfig",
     "FleetConfig",
     "FollowerSpec",
@@ -132,9 +139,20 @@ class VehicleConfig(_Model):
         math.radians(30.0), gt=0.0, lt=math.pi / 2, description="steering bound γmax [rad]"
     )
     a_max: float = Field(1.0, gt=0.0, description="acceleration bound |v̇| ≤ amax [m/s²]")
+    length: float = Field(
+        2.0, gt=0.0, le=30.0, description="footprint length [m] (collisions, LIDAR)"
+    )
+    width: float = Field(1.2, gt=0.0, le=10.0, description="footprint width [m]")
+    rear_overhang: float = Field(
+        0.4, ge=0.0, description="footprint behind the rear-axle reference point [m]"
+    )
 
     @model_validator(mode="after")
     def _speed_range(self) -> VehicleConfig:
+        if self.rear_overhang >= self.length:
+            raise field_error(
+                "rear_overhang", f"rear_overhang ({self.rear_overhang}) must be below length"
+            )
         if self.v_min >= self.v_max:
             raise field_error(
                 "v_min", f"v_min ({self.v_min}) must be below v_max ({self.v_max}) [m/s]"
@@ -453,6 +471,128 @@ class PenaltyConfig(_Model):
     )
 
 
+class CircleObstacle(_Model):
+    """A circular obstacle."""
+
+    kind: Literal["circle"] = Field("circle", description="obstacle kind")
+    center: tuple[Coord, Coord] = Field(description="centre [m, m]")
+    radius: float = Field(gt=0.0, description="radius [m]")
+
+
+class EllipseObstacle(_Model):
+    """An elliptic obstacle (semi-axes a ≥ b or any order, rotated by omega)."""
+
+    angle_fields: ClassVar[tuple[str, ...]] = ("omega",)
+
+    kind: Literal["ellipse"] = Field("ellipse", description="obstacle kind")
+    center: tuple[Coord, Coord] = Field(description="centre [m, m]")
+    a: float = Field(gt=0.0, description="semi-axis along omega [m]")
+    b: float = Field(gt=0.0, description="other semi-axis [m]")
+    omega: Angle = Field(0.0, description="orientation of the a axis [rad]")
+
+
+class RectangleObstacle(_Model):
+    """A rectangular obstacle (any orientation)."""
+
+    angle_fields: ClassVar[tuple[str, ...]] = ("omega",)
+
+    kind: Literal["rectangle"] = Field("rectangle", description="obstacle kind")
+    center: tuple[Coord, Coord] = Field(description="centre [m, m]")
+    length: float = Field(gt=0.0, description="side along omega [m]")
+    width: float = Field(gt=0.0, description="other side [m]")
+    omega: Angle = Field(0.0, description="orientation of the length side [rad]")
+
+
+class PolygonObstacle(_Model):
+    """A simple polygon given by its vertices."""
+
+    kind: Literal["polygon"] = Field("polygon", description="obstacle kind")
+    vertices: list[tuple[Coord, Coord]] = Field(
+        min_length=3, description="vertices [[x, y], …] in order [m]"
+    )
+
+    @model_validator(mode="after")
+    def _simple(self) -> PolygonObstacle:
+        import shapely
+
+        poly = shapely.Polygon(self.vertices)
+        if not poly.is_valid or poly.area <= 0.0:
+            raise field_error(
+                "vertices", "the vertices must form a simple polygon of non-zero area"
+            )
+        return self
+
+
+Obstacle = Annotated[
+    CircleObstacle | EllipseObstacle | RectangleObstacle | PolygonObstacle,
+    Field(discriminator="kind"),
+]
+
+
+class LidarConfig(_Model):
+    """Simulated 2-D LIDAR of every vehicle (SPEC §6.7)."""
+
+    angle_fields: ClassVar[tuple[str, ...]] = ("fov", "resolution")
+
+    fov: float = Field(
+        math.radians(270.0), gt=0.0, le=2 * math.pi, description="field of view [rad]"
+    )
+    resolution: float = Field(
+        math.radians(0.5), gt=0.0, le=math.pi / 4, description="angle between beams [rad]"
+    )
+    max_range: float = Field(10.0, gt=0.0, le=500.0, description="D_max [m] (paper: 10)")
+    scan_every: int = Field(1, ge=1, description="one scan every k control steps")
+    noise_sigma: float = Field(0.0, ge=0.0, le=1.0, description="Gaussian range noise σ [m]")
+    dropout: float = Field(
+        0.0, ge=0.0, lt=1.0, description="probability that a beam returns nothing"
+    )
+
+
+class PerceptionConfig(_Model):
+    """How obstacles are perceived (SPEC §6.3 item 1, §6.7)."""
+
+    mode: Literal["oracle", "lidar"] = Field(
+        "oracle", description="oracle: true enclosing ellipses in range; lidar: detected from scans"
+    )
+    gap: float = Field(0.5, gt=0.0, description="segmentation gap between consecutive returns [m]")
+    min_points: int = Field(3, ge=1, description="smallest cluster kept")
+    b_min: float = Field(0.2, gt=0.0, description="smallest semi-axis of a fitted ellipse [m]")
+    assoc_dist: float = Field(1.0, gt=0.0, description="track association distance [m]")
+
+
+class ReconfigureOnAvoid(_Model):
+    """Obstacle-driven switches (SPEC §6.6), through the same SFR mechanism."""
+
+    enabled: bool = Field(True, description="switch formation while avoiding")
+    during: str = Field("Fn", description="shape taken when the leader starts avoiding")
+    after: str | None = Field(
+        None, description="shape taken back once the last follower has passed; none = initial"
+    )
+
+
+class AvoidanceConfig(_Model):
+    """Elliptic limit-cycle avoidance and action selection (SPEC §6.1-§6.6)."""
+
+    enabled: bool = Field(True, description="avoid obstacles (needs obstacles)")
+    margin: float = Field(1.0, ge=0.0, description="vehicle margin Mv [m]")
+    formation_margin: float | None = Field(
+        None, ge=0.0, description="R_f [m]; none = max |l_i| of the shape in force at activation"
+    )
+    field: Literal["normalised", "literal"] = Field(
+        "normalised", description="limit-cycle field scaling (SPEC §6.1, §10 item 3)"
+    )
+    mu0: float = Field(1.0, gt=0.0, description="radial gain μ0 of the normalised field")
+    speed_factor: float = Field(
+        0.5, gt=0.0, le=1.0, description="target speed while avoiding = speed_factor·v_max"
+    )
+    curvature_feedforward: bool = Field(
+        True, description="feed the field's curvature κ as cT (SPEC §6.4); false: cT = 0"
+    )
+    reconfigure: ReconfigureOnAvoid = Field(
+        default_factory=ReconfigureOnAvoid, description="formation switches while avoiding"
+    )
+
+
 class ScenarioConfig(_Model):
     """A whole scenario file, validated, in SI units and radians."""
 
@@ -472,6 +612,17 @@ class ScenarioConfig(_Model):
     penalty: PenaltyConfig = Field(
         default_factory=PenaltyConfig, description="inter-vehicle velocity penalty"
     )
+    obstacles: list[Obstacle] = Field(
+        default_factory=list,
+        description="static obstacles (kind: circle|ellipse|rectangle|polygon)",
+    )
+    lidar: LidarConfig = Field(default_factory=LidarConfig, description="LIDAR of every vehicle")
+    perception: PerceptionConfig = Field(
+        default_factory=PerceptionConfig, description="obstacle perception"
+    )
+    avoidance: AvoidanceConfig = Field(
+        default_factory=AvoidanceConfig, description="limit-cycle obstacle avoidance"
+    )
 
     @model_validator(mode="after")
     def _consistency(self) -> ScenarioConfig:
@@ -488,6 +639,15 @@ class ScenarioConfig(_Model):
                     f"formation.shapes.{name}.nodes",
                     f"{len(shape.nodes)} nodes for {n} followers; give one [h, l] per follower",
                 )
+        rec = self.avoidance.reconfigure
+        if self.obstacles and self.avoidance.enabled and rec.enabled and n:
+            for key, name in (("during", rec.during), ("after", rec.after)):
+                if name is not None and name not in self.formation.shapes:
+                    raise field_error(
+                        f"avoidance.reconfigure.{key}",
+                        f"unknown shape '{name}'"
+                        + _did_you_mean(name, list(self.formation.shapes)),
+                    )
         ids = self.vehicle_ids
         dup = sorted({i for i in ids if ids.count(i) > 1})
         if dup:

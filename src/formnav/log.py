@@ -29,8 +29,9 @@ class RunLog:
     ----------
     t : (T,) float array
         Sample times [s]: the start of each recorded step.
-    data : dict of str to (T, B, N) arrays
-        One entry per :class:`~formnav.step.StepRecord` field.
+    data : dict of str to (T, B, ...) arrays
+        One entry per :class:`~formnav.step.StepRecord` field: ``(T, B, N)`` per
+        vehicle, ``(T, B, 5)`` for ``cycle`` and ``(T, B)`` for ``m``.
     final : FleetState
         State after the last step.
     configs : tuple of ScenarioConfig
@@ -84,7 +85,7 @@ class Recorder:
         if not self._data:
             for name in RECORD_FIELDS:
                 value = np.asarray(getattr(rec, name))
-                self._data[name] = np.empty((self._samples, *self._shape), dtype=value.dtype)
+                self._data[name] = np.empty((self._samples, *value.shape), dtype=value.dtype)
         k = self._n
         self._t[k] = t
         for name in RECORD_FIELDS:

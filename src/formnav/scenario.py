@@ -257,9 +257,15 @@ def load_scenario(
     if problems:
         raise ScenarioError(problems, label)
     try:
-        return ScenarioConfig.model_validate(data)
+        cfg = ScenarioConfig.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(_format_errors(exc), label) from None
+    from formnav.state import start_problems  # geometry needs the fleet layout
+
+    problems = start_problems(cfg)
+    if problems:
+        raise ScenarioError(problems, label)
+    return cfg
 
 
 def dump_scenario(cfg: ScenarioConfig) -> str:

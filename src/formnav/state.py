@@ -22,12 +22,17 @@ from formnav.config import (
     stop_rule,
     vehicle_limits,
 )
+from formnav.avoidance import AvoidParams, AvoidState
 from formnav.formation import node_position
+from formnav.lidar import beam_angles
+from formnav.perception import TrackedObstacle
+from formnav.sensing import LidarSetup
 from formnav.geometry import wrap_to_pi
 from formnav.params import ControlParams, StopRule, VehicleLimits
 from formnav.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
 from formnav.shapes import abreast, diamond, line, triangle, v_shape
 from formnav.targets import STATIC, TargetTrack, track_from_configs
+from formnav.world import World, build_world, footprint_polygons
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +82,10 @@ class FleetState:
     stopped : (B, N) bool array
         Stop rule latched (while the target stays static).
     formation : FormationState
+    avoid : AvoidState
+        The leaders' action selection.
+    tracks : tuple of tuples of TrackedObstacle
+        Obstacles detected by each batch member's fleet (``lidar`` perception).
     """
 
     t: float
@@ -88,6 +97,8 @@ class FleetState:
     gamma: FloatArray
     stopped: BoolArray
     formation: FormationState
+    avoid: AvoidState
+    tracks: tuple[tuple[TrackedObstacle, ...], ...]
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -152,6 +163,18 @@ class Setup:
     lead, foll : Part
         ``limits``, ``control`` and ``stop`` sliced to the leader / the followers.
     wheelbase : (B, N) float array
+    worlds : tuple of World
+        Obstacles of each batch member.
+    lidar : LidarSetup
+        Beams and sensor settings (shared by the batch).
+    perception_lidar : bool
+        ``True`` for ``lidar`` perception, ``False`` for ``oracle``.
+    avoid : AvoidParams
+    v_max_vehicle : (B, 1) float array
+        The vehicle's ``v_max`` (without the leader's cap): avoidance runs at a fraction of it.
+    rngs : tuple of numpy.random.Generator
+        One stream per batch member from ``SeedSequence(seed)`` (LIDAR noise); the only
+        mutable part of the set-up.
     """
 
     dt: float
@@ -175,6 +198,12 @@ class Setup:
     lead: Part
     foll: Part
     wheelbase: FloatArray
+    worlds: tuple[World, ...]
+    lidar: LidarSetup
+    perception_lidar: bool
+    avoid: AvoidParams
+    v_max_vehicle: FloatArray
+    rngs: tuple[np.random.Generator, ...]
 
 
 def shape_nodes(shape: ShapeConfig, n_followers: int) -> FloatArray:
@@ -299,6 +328,31 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         dtype=np.float64,
     ).reshape(b_size, n)
     first = configs[0]
+    shapes_of = [list(c.formation.shapes) for c in configs]
+
+    def shape_index(b: int, name: str | None, fallback: str) -> int:
+        return shapes_of[b].index(name if name is not None else fallback)
+
+    rec = [c.avoidance.reconfigure for c in configs]
+    switching = [r.enabled and c.fleet.followers.n > 0 for r, c in zip(rec, configs, strict=True)]
+    av = first.avoidance
+    avoid = AvoidParams(
+        enabled=av.enabled and any(c.obstacles for c in configs),
+        margin=av.margin,
+        formation_margin=np.nan if av.formation_margin is None else av.formation_margin,
+        literal=av.field == "literal",
+        mu0=av.mu0,
+        speed_factor=av.speed_factor,
+        curvature_feedforward=av.curvature_feedforward,
+        detect_range=first.lidar.max_range,
+        during=np.asarray(
+            [shape_index(b, r.during, r.during) if sw else -1 for b, (r, sw) in
+             enumerate(zip(rec, switching, strict=True))], dtype=np.int64),
+        after=np.asarray(
+            [shape_index(b, r.after, configs[b].formation.initial) if sw else -1 for b, (r, sw)
+             in enumerate(zip(rec, switching, strict=True))], dtype=np.int64),
+    )  # fmt: skip
+    seeds = [np.random.SeedSequence(c.seed) for c in configs]
     return Setup(
         dt=first.time.dt,
         limits=limits,
@@ -321,6 +375,17 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         lead=part(limits, control, stop, slice(0, 1)),
         foll=part(limits, control, stop, slice(1, None)),
         wheelbase=np.broadcast_to(np.asarray(limits.wheelbase, dtype=np.float64), shape).copy(),
+        worlds=tuple(build_world(c.obstacles) for c in configs),
+        lidar=LidarSetup(
+            beams=beam_angles(first.lidar.fov, first.lidar.resolution),
+            spec=first.lidar,
+            perception=first.perception,
+            vehicle=first.vehicle,
+        ),
+        perception_lidar=first.perception.mode == "lidar",
+        avoid=avoid,
+        v_max_vehicle=np.asarray([[c.vehicle.v_max] for c in configs]),
+        rngs=tuple(np.random.default_rng(sq) for sq in seeds),
     )
 
 
@@ -367,4 +432,33 @@ def initial_state(configs: Sequence[ScenarioConfig]) -> FleetState:
         gamma=np.zeros((b_size, n)),
         stopped=np.zeros((b_size, n), dtype=bool),
         formation=formation,
+        avoid=AvoidState.initial(b_size),
+        tracks=tuple(() for _ in range(b_size)),
     )
+
+
+def start_problems(cfg: ScenarioConfig) -> list[str]:
+    """Vehicles that start inside an obstacle or overlapping another vehicle, as messages."""
+    starts = initial_poses(cfg)
+    feet = footprint_polygons(starts[:, 0], starts[:, 1], starts[:, 2], cfg.vehicle)
+    ids = cfg.vehicle_ids
+    paths = ["fleet.leader.start"] + [
+        f"fleet.followers.vehicles[{k}].offset" if cfg.fleet.followers.vehicles
+        else "fleet.followers.offset" for k in range(len(ids) - 1)
+    ]  # fmt: skip
+    problems = []
+    world = build_world(cfg.obstacles)
+    for i, foot in enumerate(feet):
+        for k, geom in enumerate(world.geometries):
+            if foot.intersects(geom):
+                problems.append(
+                    f"{paths[i]}: vehicle {ids[i]} starts overlapping obstacles[{k}]; "
+                    "move the start or the obstacle"
+                )
+        for j in range(i + 1, len(feet)):
+            if foot.intersects(feet[j]):
+                problems.append(
+                    f"{paths[j]}: vehicle {ids[j]} starts overlapping vehicle {ids[i]}; "
+                    "increase the formation spacing or change the offset"
+                )
+    return problems

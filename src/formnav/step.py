@@ -3,9 +3,13 @@
 ``step`` advances every vehicle of every batch member by one control period,
 in the order of SPEC §9 (leader at index 0, followers after it):
 
-1. formation triggers — scheduled switches start a reconfiguration (SFR);
-2. leader set-point — its goal or reference motion at ``t``;
-3. behaviour selection — the ``mode`` of each vehicle (target reaching);
+1. sense — the obstacles each fleet perceives (oracle ellipses, or LIDAR scans
+   segmented into tracked ellipses);
+2. behaviour — the leader's hierarchical action selection (target reaching or
+   limit-cycle avoidance, SPEC §6.3); scheduled and obstacle-driven formation
+   switches start a reconfiguration (SFR, SPEC §6.6);
+3. leader set-point — its goal or reference at ``t``, or the limit cycle's
+   orientation-only target (Eqs. (6)-(11), SPEC §6.4);
 4. leader law — Eqs. (2)-(5), (12)-(14);
 5. penalty — ψ of every vehicle from the positions at ``t`` (Eqs. (22)-(23));
    the leader's final command: ψ, then acceleration limit, then stop rule;
@@ -32,7 +36,10 @@ from formnav.control import (
     target_reaching_law,
     tracking_errors,
 )
+from formnav.avoidance import cycle_setpoint, select
 from formnav.formation import sfr_longitudinal, virtual_targets
+from formnav.perception import TrackedObstacle
+from formnav.sensing import perceive, track_ellipses
 from formnav.penalty import inter_vehicle_penalty
 from formnav.shapes import optimal_assignment
 from formnav.state import FleetState, FormationState, Part, Setup
@@ -56,7 +63,9 @@ class StepRecord:
     ``l`` are the formation coordinates in force (0 for the leader), ``psi`` the
     penalty factor, ``nearest`` the distance to the nearest vehicle within
     ``R_ext`` (``inf`` if none), ``feasible`` the node condition ``1 − l cL > 0``
-    and ``shape`` the index of the formation shape in force.
+    and ``shape`` the index of the formation shape in force.  ``cycle`` ``(B, 5)``
+    is the leader's limit-cycle ellipse (NaN before any avoidance) and ``m``
+    ``(B,)`` its direction; the leader's ``mode`` says whether it is followed.
     """
 
     x: FloatArray
@@ -84,33 +93,44 @@ class StepRecord:
     l: FloatArray
     feasible: BoolArray
     shape: IntArray
+    cycle: FloatArray
+    m: FloatArray
 
 
-def reconfigure(fstate: FormationState, state: FleetState, setup: Setup) -> FormationState:
-    """Apply the scheduled switches due at ``state.t`` (SFR, Eqs. (20)-(21)).
+def reconfigure(
+    fstate: FormationState, state: FleetState, setup: Setup, requests: IntArray | None = None
+) -> FormationState:
+    """Apply the switches due at ``state.t`` (SFR, Eqs. (20)-(21)).
 
-    At a switch time ``t_r`` the former coordinates are the *current* ones
-    ``h_i(t_r)`` (SPEC §7.2), the new ones the nominal nodes of the new shape;
-    ``e_h = h^n − h^f`` and ``l`` steps to ``l^n``.  Node labels are kept unless
+    Scheduled switches (``formation.switches``) come first, then the requests of
+    the behaviour stage (``requests[b]``: shape index, or −1).  At a switch time
+    ``t_r`` the former coordinates are the *current* ones ``h_i(t_r)`` (SPEC
+    §7.2), the new ones the nominal nodes of the new shape; ``e_h = h^n − h^f``
+    and ``l`` steps to ``l^n``.  Node labels are kept unless
     ``formation.assignment`` is ``optimal`` (minimum total squared distance
     between the followers, in the leader frame, and the new nodes).
     """
     t = state.t
-    w_max = setup.switch_times.shape[1]
-    if w_max == 0:
-        return fstate
-    nxt = np.minimum(fstate.next_switch, w_max - 1)
-    rows = np.arange(setup.switch_times.shape[0])
-    due = (fstate.next_switch < w_max) & (setup.switch_times[rows, nxt] <= t + 1e-9)
-    if not due.any():
+    b_size, w_max = setup.switch_times.shape
+    todo: list[list[int]] = [[] for _ in range(b_size)]
+    next_sw = fstate.next_switch.copy()
+    if w_max:
+        for b in range(b_size):
+            while next_sw[b] < w_max and setup.switch_times[b, next_sw[b]] <= t + 1e-9:
+                todo[b].append(int(setup.switch_to[b, next_sw[b]]))
+                next_sw[b] += 1
+    if requests is not None:
+        for b in np.flatnonzero(requests >= 0):
+            todo[b].append(int(requests[b]))
+    if not any(todo):
         return fstate
     h_new, l_new = fstate.h_new.copy(), fstate.l.copy()
     e_h, t_sw = fstate.e_h.copy(), fstate.t_switch.copy()
-    shape, next_sw, count = fstate.shape.copy(), fstate.next_switch.copy(), fstate.switches.copy()
-    for b in np.flatnonzero(due):
-        while next_sw[b] < w_max and setup.switch_times[b, next_sw[b]] <= t + 1e-9:
+    shape, count = fstate.shape.copy(), fstate.switches.copy()
+    for b, targets in enumerate(todo):
+        for to in targets:
             h_now, _ = sfr_longitudinal(h_new[b], e_h[b], setup.k_r[b], t - t_sw[b])
-            nodes = setup.shape_nodes[b, setup.switch_to[b, next_sw[b]]].copy()
+            nodes = setup.shape_nodes[b, to].copy()
             if setup.optimal_assignment and nodes.shape[0] > 2:
                 c, s = np.cos(state.theta[b, 0]), np.sin(state.theta[b, 0])
                 dx, dy = state.x[b, 1:] - state.x[b, 0], state.y[b, 1:] - state.y[b, 0]
@@ -119,8 +139,7 @@ def reconfigure(fstate: FormationState, state: FleetState, setup: Setup) -> Form
             h_new[b], l_new[b] = nodes[:, 0], nodes[:, 1]
             e_h[b] = h_new[b] - h_now
             t_sw[b] = t
-            shape[b] = setup.switch_to[b, next_sw[b]]
-            next_sw[b] += 1
+            shape[b] = to
             count[b] += 1
     return FormationState(h_new, l_new, e_h, t_sw, shape, next_sw, count)
 
@@ -175,14 +194,41 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
     """
     lead, foll = slice(0, 1), slice(1, None)
     wheelbase = setup.wheelbase
-    # 1 formation triggers
-    fstate = reconfigure(state.formation, state, setup)
-    # 2 leader set-point
+    # 1 sense: the obstacles each fleet perceives
+    tracks, obstacles, obstacle_ids = sense(state, setup)
+    # 2 behaviour: the leader's action selection on its goal; obstacle-driven switches
     ref = target_state(setup.tracks, state.t)
-    # 3 behaviour selection: every vehicle reaches its target
-    mode = np.full(state.shape, Mode.TARGET, dtype=np.int64)
+    avoid, requests = select(
+        state.avoid,
+        state.x,
+        state.y,
+        ref.x[:, 0],
+        ref.y[:, 0],
+        obstacles,
+        obstacle_ids,
+        state.formation.l,
+        state.formation.shape,
+        setup.avoid,
+    )
+    fstate = reconfigure(state.formation, state, setup, requests)
+    active = avoid.active[:, None]
+    mode = np.zeros(state.shape, dtype=np.int64)
+    mode[:, 0] = np.where(avoid.active, Mode.AVOID, Mode.TARGET)
+    # 3 leader set-point: its reference, or the limit cycle's orientation-only target
+    lead_target = (ref.x, ref.y, ref.theta, ref.v, ref.c)
+    if setup.avoid.enabled:
+        theta_d, v_avoid, c_avoid = cycle_setpoint(
+            state.x[:, lead], state.y[:, lead], setup.v_max_vehicle, avoid, setup.avoid
+        )
+        lead_target = (
+            np.where(active, state.x[:, lead], ref.x),
+            np.where(active, state.y[:, lead], ref.y),
+            np.where(active, theta_d, ref.theta),
+            np.where(active, v_avoid, ref.v),
+            np.where(active, c_avoid, ref.c),
+        )
     # 4 leader law
-    err_l, law_l = _law(state, lead, (ref.x, ref.y, ref.theta, ref.v, ref.c), setup.lead)
+    err_l, law_l = _law(state, lead, lead_target, setup.lead)
     # 5 penalty from the positions at t; leader's final command
     if setup.penalty_enabled:
         psi, nearest = inter_vehicle_penalty(
@@ -191,7 +237,7 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
     else:
         psi, nearest = np.ones(state.shape), np.full(state.shape, np.inf)
     v_l, stop_l = _final_speed(
-        law_l, err_l, setup.static_mask, state, lead, psi, setup.lead, setup.dt
+        law_l, err_l, setup.static_mask & ~active, state, lead, psi, setup.lead, setup.dt
     )
     c_l = np.tan(law_l.gamma) / wheelbase[:, lead]
     c_l_prev = np.tan(state.gamma[:, lead]) / wheelbase[:, lead]
@@ -231,6 +277,8 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
         gamma=gamma,
         stopped=stopped,
         formation=fstate,
+        avoid=avoid,
+        tracks=tracks,
     )
 
     def both(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -247,11 +295,11 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
         v_raw=both(law_l.v_raw, law_f.v_raw),
         gamma_raw=both(law_l.gamma_raw, law_f.gamma_raw),
         mode=mode,
-        target_x=both(ref.x, nodes.x),
-        target_y=both(ref.y, nodes.y),
-        target_theta=both(ref.theta, nodes.theta),
-        target_v=both(ref.v, node_v),
-        target_c=both(ref.c, nodes.c),
+        target_x=both(lead_target[0], nodes.x),
+        target_y=both(lead_target[1], nodes.y),
+        target_theta=both(lead_target[2], nodes.theta),
+        target_v=both(lead_target[3], node_v),
+        target_c=both(lead_target[4], nodes.c),
         ex=err.ex,
         ey=err.ey,
         etheta=err.etheta,
@@ -264,5 +312,29 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
         l=fstate.l,
         feasible=np.concatenate((np.ones(v_l.shape, dtype=bool), nodes.feasible), axis=1),
         shape=np.broadcast_to(fstate.shape[:, None], state.shape),
+        cycle=avoid.cycle,
+        m=avoid.m,
     )
     return new, rec
+
+
+def sense(
+    state: FleetState, setup: Setup
+) -> tuple[tuple[tuple[TrackedObstacle, ...], ...], list[FloatArray], list[IntArray]]:
+    """Pipeline stage 1: update the fleets' perception; the obstacle ellipses of each member.
+
+    ``oracle``: the true enclosing ellipses.  ``lidar``: a scan by every vehicle every
+    ``lidar.scan_every`` steps feeds the fleet's tracks; between scans the tracks hold.
+    """
+    if not setup.perception_lidar:
+        ids = [np.arange(w.enclosing.shape[0]) for w in setup.worlds]
+        return state.tracks, [w.enclosing for w in setup.worlds], ids
+    tracks = list(state.tracks)
+    if state.k % setup.lidar.spec.scan_every == 0:
+        for b, world in enumerate(setup.worlds):
+            tracks[b], _ = perceive(
+                state.x[b], state.y[b], state.theta[b], tracks[b], state.k, world, setup.lidar,
+                setup.rngs[b],
+            )  # fmt: skip
+    ids = [np.asarray([t.id for t in member], dtype=np.int64) for member in tracks]
+    return tuple(tracks), [track_ellipses(t) for t in tracks], ids

@@ -1,0 +1,153 @@
+r"""Elliptic limit cycles for obstacle avoidance -- Eqs. (6)-(11) in [P1] (SPEC §6).
+
+The cycle is the ellipse ``E(xs, ys) = A xs² + B ys² + C xs ys = 1`` with
+semi-axes ``(a_lc, b_lc)`` rotated by ``Ω`` (Eqs. (8)-(10)), where
+``(xs, ys)`` is the position relative to the ellipse centre in world-aligned
+axes.  The field (Eqs. (6)-(7)) is
+
+.. math::
+    \dot x_s = m\,k\,(B y_s + \tfrac12 C x_s) + \mu\,x_s (1 - E),\qquad
+    \dot y_s = -m\,k\,(A x_s + \tfrac12 C y_s) + \mu\,y_s (1 - E)
+
+with ``m = +1`` clockwise, ``m = −1`` counter-clockwise.  The paper prints
+``k = μ = 1`` (``field: literal``); the default ``normalised`` field uses
+``k = a_lc·b_lc`` and ``μ = μ0`` — in normalised coordinates this is the
+canonical unit-circle cycle, whose approach does not degenerate into a radial
+dive for metre-sized ellipses (SPEC §6.1, check C16).
+
+Symbol table: ``xs, ys`` → (x_s, y_s); ``m`` → m; ``k_tan`` → tangential scale;
+``mu`` → μ; ``a, b, omega`` → a_lc, b_lc, Ω.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from formnav._typing import ArrayOrFloat, FloatArray
+
+
+class EllipseCoefficients(NamedTuple):
+    """``A, B, C`` of Eqs. (8)-(10)."""
+
+    a_coef: FloatArray
+    b_coef: FloatArray
+    c_coef: FloatArray
+
+
+def ellipse_coefficients(
+    a: ArrayOrFloat, b: ArrayOrFloat, omega: ArrayOrFloat
+) -> EllipseCoefficients:
+    r"""Coefficients of the rotated ellipse -- Eqs. (8)-(10) in [P1].
+
+    .. math::
+        A = (\sin\Omega/b)^2 + (\cos\Omega/a)^2,\quad
+        B = (\cos\Omega/b)^2 + (\sin\Omega/a)^2,\quad
+        C = (1/a^2 - 1/b^2)\sin 2\Omega
+
+    Examples
+    --------
+    >>> [abs(float(v)) for v in ellipse_coefficients(2.0, 1.0, 0.0)]
+    [0.25, 1.0, 0.0]
+    """
+    s, c = np.sin(omega), np.cos(omega)
+    return EllipseCoefficients(
+        np.asarray((s / b) ** 2 + (c / a) ** 2),
+        np.asarray((c / b) ** 2 + (s / a) ** 2),
+        np.asarray((1.0 / a**2 - 1.0 / b**2) * np.sin(2.0 * omega)),
+    )
+
+
+def ellipse_value(xs: ArrayOrFloat, ys: ArrayOrFloat, coef: EllipseCoefficients) -> FloatArray:
+    """``E = A xs² + B ys² + C xs ys`` (1 on the cycle, < 1 inside)."""
+    return np.asarray(coef.a_coef * xs * xs + coef.b_coef * ys * ys + coef.c_coef * xs * ys)
+
+
+def limit_cycle_field(
+    xs: ArrayOrFloat,
+    ys: ArrayOrFloat,
+    coef: EllipseCoefficients,
+    m: ArrayOrFloat,
+    k_tan: ArrayOrFloat,
+    mu: ArrayOrFloat,
+) -> tuple[FloatArray, FloatArray]:
+    """Limit-cycle vector field -- Eqs. (6)-(7) in [P1].
+
+    Parameters
+    ----------
+    xs, ys : (...) float arrays
+        Position relative to the ellipse centre (world-aligned axes) [m].
+    coef : EllipseCoefficients
+    m : (...) float array
+        ``+1`` clockwise, ``−1`` counter-clockwise.
+    k_tan, mu : float or (...) arrays
+        Tangential scale and radial gain (``1, 1`` literal; ``a·b, μ0`` normalised).
+
+    Returns
+    -------
+    tuple of (...) float arrays
+        ``(xs_dot, ys_dot)``.
+    """
+    e = ellipse_value(xs, ys, coef)
+    radial = mu * (1.0 - e)
+    xd = m * k_tan * (coef.b_coef * ys + 0.5 * coef.c_coef * xs) + radial * xs
+    yd = -m * k_tan * (coef.a_coef * xs + 0.5 * coef.c_coef * ys) + radial * ys
+    return np.asarray(xd), np.asarray(yd)
+
+
+def field_heading(xd: ArrayOrFloat, yd: ArrayOrFloat) -> FloatArray:
+    """Desired heading ``θd = atan2(ẏs, ẋs)`` -- Eq. (11) in [P1] (atan2, not atan)."""
+    return np.asarray(np.arctan2(yd, xd))
+
+
+def field_curvature(
+    xs: ArrayOrFloat,
+    ys: ArrayOrFloat,
+    coef: EllipseCoefficients,
+    m: ArrayOrFloat,
+    k_tan: ArrayOrFloat,
+    mu: ArrayOrFloat,
+) -> FloatArray:
+    r"""Signed curvature of the field's integral curve through ``(xs, ys)`` (SPEC §6.4).
+
+    .. math:: \kappa = \frac{F_x (JF)_y - F_y (JF)_x}{|F|^3}
+
+    with ``J = ∂F/∂(xs, ys)``.  Used as the target curvature ``cT`` of the
+    orientation-only target; 0 where the field vanishes (the ellipse centre).
+    """
+    a_c, b_c, c_c = coef
+    e = ellipse_value(xs, ys, coef)
+    ex = 2.0 * a_c * xs + c_c * ys
+    ey = 2.0 * b_c * ys + c_c * xs
+    fx, fy = limit_cycle_field(xs, ys, coef, m, k_tan, mu)
+    j11 = m * k_tan * 0.5 * c_c + mu * (1.0 - e) - mu * xs * ex
+    j12 = m * k_tan * b_c - mu * xs * ey
+    j21 = -m * k_tan * a_c - mu * ys * ex
+    j22 = -m * k_tan * 0.5 * c_c + mu * (1.0 - e) - mu * ys * ey
+    jfx = j11 * fx + j12 * fy
+    jfy = j21 * fx + j22 * fy
+    norm3 = np.hypot(fx, fy) ** 3
+    safe = norm3 > 1e-300
+    return np.asarray(np.where(safe, (fx * jfy - fy * jfx) / np.where(safe, norm3, 1.0), 0.0))
+
+
+def field_scales(
+    a: ArrayOrFloat, b: ArrayOrFloat, mu0: float, literal: bool
+) -> tuple[FloatArray, FloatArray]:
+    """Tangential scale ``k`` and radial gain ``μ`` of the field (SPEC §6.1).
+
+    Examples
+    --------
+    >>> [float(v) for v in field_scales(6.0, 4.5, 1.0, literal=False)]
+    [27.0, 1.0]
+    >>> [float(v) for v in field_scales(6.0, 4.5, 1.0, literal=True)]
+    [1.0, 1.0]
+    """
+    if literal:
+        return np.ones_like(np.asarray(a, dtype=np.float64)), np.ones_like(
+            np.asarray(a, dtype=np.float64)
+        )
+    return np.asarray(np.asarray(a) * b, dtype=np.float64), np.full_like(
+        np.asarray(a, dtype=np.float64), mu0
+    )

@@ -1,0 +1,179 @@
+"""Static obstacles, vehicle footprints, and exact collision and clearance queries.
+
+Obstacles come from the scenario as circles, ellipses, rectangles and polygons.
+:func:`build_world` turns them into
+
+* exact shapely geometries, for collisions and clearances (metrics, validation);
+* LIDAR primitives: analytic ellipses ``(Me, 5)`` (circles and ellipses) and
+  edges ``(Ms, 4)`` (rectangles and polygons), see :mod:`formnav.lidar`;
+* the enclosing ellipse ``(cx, cy, a, b, Ω)`` of each obstacle, ``a ≥ b`` — what
+  ``oracle`` perception hands to the avoidance (SPEC §6.2, §6.7).
+
+A vehicle's footprint is a rectangle around its rear-axle reference point:
+``length`` long, ``width`` wide, ``rear_overhang`` of it behind the point.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from formnav._typing import FloatArray, IntArray
+from formnav.config import (
+    CircleObstacle,
+    EllipseObstacle,
+    PolygonObstacle,
+    RectangleObstacle,
+    VehicleConfig,
+)
+from formnav.behaviour import ellipse_signed_distance
+from formnav.perception import enclosing_ellipse
+
+ObstacleConfig = CircleObstacle | EllipseObstacle | RectangleObstacle | PolygonObstacle
+
+#: Segments used to draw an ellipse as a shapely polygon: only for collision/clearance of
+#: elliptic obstacles (LIDAR is analytic); the chord error is a·(1 − cos(π/512)) ≈ 2e-5·a.
+ELLIPSE_VERTICES = 512
+
+
+@dataclass(frozen=True)
+class World:
+    """Static obstacles of one scenario.
+
+    Attributes
+    ----------
+    geometries : tuple of shapely geometries
+        Exact obstacles (ellipses as fine polygons).
+    ellipses : (Me, 5) float array
+        LIDAR ellipses ``[cx, cy, a, b, omega]`` (circles have ``a == b``).
+    segments : (Ms, 4) float array
+        LIDAR edges ``[x1, y1, x2, y2]`` of rectangles and polygons.
+    segment_group : (Ms,) int array
+        Obstacle index of each edge.
+    enclosing : (M, 5) float array
+        Enclosing ellipse of every obstacle, ``a ≥ b``.
+    """
+
+    geometries: tuple[shapely.Geometry, ...]
+    ellipses: FloatArray
+    segments: FloatArray
+    segment_group: IntArray
+    enclosing: FloatArray
+
+    @property
+    def union(self) -> shapely.Geometry:
+        """All obstacles as one geometry (empty if none)."""
+        return shapely.union_all(list(self.geometries))
+
+
+def ellipse_polygon(cx: float, cy: float, a: float, b: float, omega: float) -> shapely.Polygon:
+    """Fine polygon of an ellipse (vertices on the ellipse)."""
+    t = np.linspace(0.0, 2.0 * np.pi, ELLIPSE_VERTICES, endpoint=False)
+    c, s = math.cos(omega), math.sin(omega)
+    ex, ey = a * np.cos(t), b * np.sin(t)
+    return shapely.Polygon(np.column_stack((cx + c * ex - s * ey, cy + s * ex + c * ey)))
+
+
+def rectangle_vertices(
+    cx: float, cy: float, length: float, width: float, omega: float
+) -> FloatArray:
+    """Corners ``(4, 2)`` of a rectangle, counter-clockwise."""
+    c, s = math.cos(omega), math.sin(omega)
+    local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * [0.5 * length, 0.5 * width]
+    return np.column_stack(
+        (cx + c * local[:, 0] - s * local[:, 1], cy + s * local[:, 0] + c * local[:, 1])
+    )
+
+
+def _edges(vertices: FloatArray) -> FloatArray:
+    return np.column_stack((vertices, np.roll(vertices, -1, axis=0)))
+
+
+def build_world(obstacles: Sequence[ObstacleConfig]) -> World:
+    """Geometries, LIDAR primitives and enclosing ellipses of the scenario's obstacles."""
+    geoms: list[shapely.Geometry] = []
+    ellipses: list[tuple[float, ...]] = []
+    segments: list[FloatArray] = []
+    groups: list[IntArray] = []
+    enclosing: list[tuple[float, ...]] = []
+    for k, obs in enumerate(obstacles):
+        if isinstance(obs, CircleObstacle):
+            cx, cy = obs.center
+            geoms.append(shapely.Point(cx, cy).buffer(obs.radius, quad_segs=128))
+            ellipses.append((cx, cy, obs.radius, obs.radius, 0.0))
+            enclosing.append((cx, cy, obs.radius, obs.radius, 0.0))
+        elif isinstance(obs, EllipseObstacle):
+            cx, cy = obs.center
+            a, b, om = obs.a, obs.b, obs.omega
+            if b > a:
+                a, b, om = b, a, om + math.pi / 2
+            om = math.atan(math.tan(om)) if math.cos(om) != 0.0 else math.pi / 2
+            geoms.append(ellipse_polygon(cx, cy, a, b, om))
+            ellipses.append((cx, cy, a, b, om))
+            enclosing.append((cx, cy, a, b, om))
+        else:
+            if isinstance(obs, RectangleObstacle):
+                verts = rectangle_vertices(*obs.center, obs.length, obs.width, obs.omega)
+            else:
+                verts = np.asarray(obs.vertices, dtype=np.float64)
+            geoms.append(shapely.Polygon(verts))
+            segments.append(_edges(verts))
+            groups.append(np.full(len(verts), k, dtype=np.int64))
+            enclosing.append(tuple(float(v) for v in enclosing_ellipse(verts)))
+    return World(
+        geometries=tuple(geoms),
+        ellipses=np.asarray(ellipses, dtype=np.float64).reshape(-1, 5),
+        segments=np.concatenate(segments) if segments else np.zeros((0, 4)),
+        segment_group=np.concatenate(groups) if groups else np.zeros(0, dtype=np.int64),
+        enclosing=np.asarray(enclosing, dtype=np.float64).reshape(-1, 5),
+    )
+
+
+def footprint_corners(
+    x: FloatArray, y: FloatArray, theta: FloatArray, vehicle: VehicleConfig
+) -> FloatArray:
+    """Footprint corners ``(..., 4, 2)`` of vehicles at rear-axle poses ``(...)``."""
+    front = vehicle.length - vehicle.rear_overhang
+    half = 0.5 * vehicle.width
+    lx = np.array([front, -vehicle.rear_overhang, -vehicle.rear_overhang, front])
+    ly = np.array([half, half, -half, -half])
+    c, s = np.cos(theta)[..., None], np.sin(theta)[..., None]
+    xs = np.asarray(x)[..., None] + c * lx - s * ly
+    ys = np.asarray(y)[..., None] + s * lx + c * ly
+    return np.stack((xs, ys), axis=-1)
+
+
+def footprint_segments(
+    x: FloatArray, y: FloatArray, theta: FloatArray, vehicle: VehicleConfig
+) -> FloatArray:
+    """Footprint edges ``(..., 4, 4)`` as ``[x1, y1, x2, y2]``."""
+    corners = footprint_corners(x, y, theta, vehicle)
+    return np.concatenate((corners, np.roll(corners, -1, axis=-2)), axis=-1)
+
+
+def footprint_polygons(
+    x: FloatArray, y: FloatArray, theta: FloatArray, vehicle: VehicleConfig
+) -> np.ndarray:
+    """Footprints as a shapely polygon array of shape ``(...)``."""
+    return shapely.polygons(footprint_corners(x, y, theta, vehicle))
+
+
+def clearance_to_obstacles(footprints: np.ndarray, world: World) -> FloatArray:
+    """Distance from each footprint to the nearest obstacle, 0 when touching or overlapping."""
+    if not world.geometries:
+        return np.full(np.shape(footprints), np.inf)
+    return np.asarray(shapely.distance(footprints, world.union), dtype=np.float64)
+
+
+def point_clearance_to_ellipses(x: FloatArray, y: FloatArray, ellipses: FloatArray) -> FloatArray:
+    """Signed distance from points ``(...)`` to the nearest ellipse boundary, < 0 inside.
+
+    The clearance of SPEC check C15 (reference point to the obstacle's enclosing ellipse).
+    """
+    if ellipses.shape[0] == 0:
+        return np.full(np.shape(x), np.inf)
+    return np.asarray(ellipse_signed_distance(x, y, ellipses).min(axis=-1))
