@@ -27,19 +27,19 @@ __all__ = [
     "AvoidanceConfig",
     "CircleObstacle",
     "CircleTarget",
-    "EllipseObstacle",
-    "LidarConfig",
-    "PerceptionConfig",
-    "PolygonObstacle",
-    "RectangleObstacle",
     "ControlConfig",
+    "EllipseObstacle",
     "FleetConfig",
     "FollowerSpec",
     "FollowersConfig",
     "FormationConfig",
     "GainsConfig",
+    "LidarConfig",
     "LineTarget",
     "PenaltyConfig",
+    "PerceptionConfig",
+    "PolygonObstacle",
+    "RectangleObstacle",
     "ScenarioConfig",
     "SfrConfig",
     "ShapeConfig",
@@ -641,12 +641,16 @@ class ScenarioConfig(_Model):
                 )
         rec = self.avoidance.reconfigure
         if self.obstacles and self.avoidance.enabled and rec.enabled and n:
-            for key, name in (("during", rec.during), ("after", rec.after)):
-                if name is not None and name not in self.formation.shapes:
+            named: tuple[tuple[str, str | None], ...] = (
+                ("during", rec.during),
+                ("after", rec.after),
+            )
+            for key, wanted in named:
+                if wanted is not None and wanted not in self.formation.shapes:
                     raise field_error(
                         f"avoidance.reconfigure.{key}",
-                        f"unknown shape '{name}'"
-                        + _did_you_mean(name, list(self.formation.shapes)),
+                        f"unknown shape '{wanted}'"
+                        + _did_you_mean(wanted, list(self.formation.shapes)),
                     )
         ids = self.vehicle_ids
         dup = sorted({i for i in ids if ids.count(i) > 1})

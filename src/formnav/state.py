@@ -15,6 +15,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from formnav._typing import BoolArray, FloatArray, IntArray
+from formnav.avoidance import AvoidParams, AvoidState
 from formnav.config import (
     ScenarioConfig,
     ShapeConfig,
@@ -22,14 +23,13 @@ from formnav.config import (
     stop_rule,
     vehicle_limits,
 )
-from formnav.avoidance import AvoidParams, AvoidState
 from formnav.formation import node_position
-from formnav.lidar import beam_angles
-from formnav.perception import TrackedObstacle
-from formnav.sensing import LidarSetup
 from formnav.geometry import wrap_to_pi
+from formnav.lidar import beam_angles
 from formnav.params import ControlParams, StopRule, VehicleLimits
 from formnav.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
+from formnav.perception import TrackedObstacle
+from formnav.sensing import LidarSetup
 from formnav.shapes import abreast, diamond, line, triangle, v_shape
 from formnav.targets import STATIC, TargetTrack, track_from_configs
 from formnav.world import World, build_world, footprint_polygons

@@ -28,6 +28,7 @@ from enum import IntEnum
 import numpy as np
 
 from formnav._typing import BoolArray, FloatArray, IntArray
+from formnav.avoidance import cycle_setpoint, select
 from formnav.control import (
     LawOutput,
     TrackingErrors,
@@ -36,11 +37,10 @@ from formnav.control import (
     target_reaching_law,
     tracking_errors,
 )
-from formnav.avoidance import cycle_setpoint, select
 from formnav.formation import sfr_longitudinal, virtual_targets
+from formnav.penalty import inter_vehicle_penalty
 from formnav.perception import TrackedObstacle
 from formnav.sensing import perceive, track_ellipses
-from formnav.penalty import inter_vehicle_penalty
 from formnav.shapes import optimal_assignment
 from formnav.state import FleetState, FormationState, Part, Setup
 from formnav.targets import target_state
@@ -120,8 +120,8 @@ def reconfigure(
                 todo[b].append(int(setup.switch_to[b, next_sw[b]]))
                 next_sw[b] += 1
     if requests is not None:
-        for b in np.flatnonzero(requests >= 0):
-            todo[b].append(int(requests[b]))
+        for b_req in np.flatnonzero(requests >= 0):
+            todo[int(b_req)].append(int(requests[b_req]))
     if not any(todo):
         return fstate
     h_new, l_new = fstate.h_new.copy(), fstate.l.copy()

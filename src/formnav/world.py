@@ -23,6 +23,7 @@ import numpy as np
 import shapely
 
 from formnav._typing import FloatArray, IntArray
+from formnav.behaviour import ellipse_signed_distance
 from formnav.config import (
     CircleObstacle,
     EllipseObstacle,
@@ -30,7 +31,6 @@ from formnav.config import (
     RectangleObstacle,
     VehicleConfig,
 )
-from formnav.behaviour import ellipse_signed_distance
 from formnav.perception import enclosing_ellipse
 
 ObstacleConfig = CircleObstacle | EllipseObstacle | RectangleObstacle | PolygonObstacle
@@ -159,7 +159,7 @@ def footprint_polygons(
     x: FloatArray, y: FloatArray, theta: FloatArray, vehicle: VehicleConfig
 ) -> np.ndarray:
     """Footprints as a shapely polygon array of shape ``(...)``."""
-    return shapely.polygons(footprint_corners(x, y, theta, vehicle))
+    return np.asarray(shapely.polygons(footprint_corners(x, y, theta, vehicle)))
 
 
 def clearance_to_obstacles(footprints: np.ndarray, world: World) -> FloatArray:
