@@ -128,7 +128,12 @@ Coord = Annotated[float, Field(ge=-MAX_COORD_M, le=MAX_COORD_M)]
 
 
 class VehicleConfig(_Model):
-    """Tricycle geometry and limits (Eq. (1) and its constraints; SPEC §3)."""
+    """Tricycle geometry and limits (Eq. (1) and its constraints; SPEC §3).
+
+    The default footprint (1.4 m × 0.8 m, 0.5 m behind the reference point) lies
+    within 0.99 m of the rear-axle point: the vehicle size that the paper's
+    vehicle margin Mv = 1 m and radii R_int ≈ 2 m imply (SPEC §6.2, §7.3).
+    """
 
     angle_fields: ClassVar[tuple[str, ...]] = ("gamma_max",)
 
@@ -140,11 +145,11 @@ class VehicleConfig(_Model):
     )
     a_max: float = Field(1.0, gt=0.0, description="acceleration bound |v̇| ≤ amax [m/s²]")
     length: float = Field(
-        2.0, gt=0.0, le=30.0, description="footprint length [m] (collisions, LIDAR)"
+        1.4, gt=0.0, le=30.0, description="footprint length [m] (collisions, LIDAR)"
     )
-    width: float = Field(1.2, gt=0.0, le=10.0, description="footprint width [m]")
+    width: float = Field(0.8, gt=0.0, le=10.0, description="footprint width [m]")
     rear_overhang: float = Field(
-        0.4, ge=0.0, description="footprint behind the rear-axle reference point [m]"
+        0.5, ge=0.0, description="footprint behind the rear-axle reference point [m]"
     )
 
     @model_validator(mode="after")

@@ -161,12 +161,13 @@ def compute_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
     """
     cfg = log.configs[b]
     ids = log.vehicle_ids(b)
-    # ``nearest`` is inf by design when no vehicle is within R_ext: only NaN counts there.
+    # By design ``nearest`` is inf when no vehicle is within R_ext, and ``cycle`` is NaN
+    # before the first avoidance: only the other fields must be finite everywhere.
     any_nan = any(
-        bool(np.isnan(arr[:, b]).any()) if name == "nearest" else not np.all(np.isfinite(arr[:, b]))
+        not np.all(np.isfinite(arr[:, b]))
         for name, arr in log.data.items()
-        if arr.dtype.kind == "f"
-    )
+        if arr.dtype.kind == "f" and name not in ("nearest", "cycle")
+    ) or bool(np.isnan(log["nearest"][:, b]).any())
     n = len(ids)
     pairs = pair_min_distances(log, b) if n <= MAX_PAIRS_VEHICLES else {}
     nearest = log["nearest"][:, b, :]
@@ -190,7 +191,77 @@ def compute_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
         "r_ext_m": cfg.penalty.r_ext,
         "reconfigurations": int(log.final.formation.switches[b]),
         "settling_time_s": settling_times(log, b) if n > 1 else {},
+        **obstacle_metrics(log, b),
         "vehicles": {vid: vehicle_metrics(log, b, i) for i, vid in enumerate(ids)},
+    }
+
+
+def _contact_episodes(contact: np.ndarray) -> int:
+    """Number of separate intervals in which a boolean ``(T,)`` series is true."""
+    if contact.size == 0:
+        return 0
+    return int(contact[0]) + int(np.count_nonzero(contact[1:] & ~contact[:-1]))
+
+
+def obstacle_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
+    """Collisions, clearances and avoidance events of batch member ``b``.
+
+    Collisions are contact *episodes* (a footprint touching an obstacle or another
+    footprint over consecutive samples counts once), from exact shapely tests of
+    the vehicle footprints at every recorded sample.
+    """
+    import shapely
+
+    from formnav.world import build_world, footprint_polygons, point_clearance_to_ellipses
+
+    cfg = log.configs[b]
+    world = build_world(cfg.obstacles)
+    ids = log.vehicle_ids(b)
+    x, y, th = log["x"][:, b, :], log["y"][:, b, :], log["theta"][:, b, :]
+    feet = footprint_polygons(x, y, th, cfg.vehicle)  # (T, N)
+    per_vehicle: dict[str, dict[str, Any]] = {}
+    obstacle_hits = 0
+    if world.geometries:
+        union = world.union
+        touching = np.asarray(shapely.intersects(feet, union))
+        clearance = np.asarray(shapely.distance(feet, union))
+        point_cl = point_clearance_to_ellipses(x, y, world.enclosing)
+    for i, vid in enumerate(ids):
+        entry: dict[str, Any] = {}
+        if world.geometries:
+            hits = _contact_episodes(touching[:, i])
+            obstacle_hits += hits
+            entry["obstacle_collisions"] = hits
+            entry["min_clearance_m"] = float(clearance[:, i].min())
+            entry["min_point_clearance_m"] = float(point_cl[:, i].min())
+        per_vehicle[vid] = entry
+    vehicle_hits = 0
+    n = len(ids)
+    reach = cfg.vehicle.length + cfg.vehicle.width  # footprints farther apart cannot touch
+    for i in range(n):
+        for j in range(i + 1, n):
+            near = np.hypot(x[:, i] - x[:, j], y[:, i] - y[:, j]) < reach
+            contact = np.zeros(len(log.t), dtype=bool)
+            if near.any():
+                contact[near] = shapely.intersects(feet[near, i], feet[near, j])
+            vehicle_hits += _contact_episodes(contact)
+    mode = log["mode"][:, b, 0]
+    on = np.flatnonzero(np.diff(mode.astype(np.int64)) > 0) + 1
+    off = np.flatnonzero(np.diff(mode.astype(np.int64)) < 0) + 1
+    if mode.size and mode[0] == 1:
+        on = np.concatenate(([0], on))
+    dt_log = log.dt * cfg.time.log_every
+    return {
+        "collisions": obstacle_hits + vehicle_hits,
+        "vehicle_obstacle_collisions": obstacle_hits,
+        "vehicle_vehicle_collisions": vehicle_hits,
+        "min_clearance_m": {k: v.get("min_clearance_m") for k, v in per_vehicle.items()},
+        "min_point_clearance_m": {
+            k: v.get("min_point_clearance_m") for k, v in per_vehicle.items()
+        },
+        "time_in_avoidance_s": float(np.count_nonzero(mode == 1) * dt_log),
+        "avoidance_on_s": [float(log.t[k]) for k in on],
+        "avoidance_off_s": [float(log.t[k]) for k in off],
     }
 
 
