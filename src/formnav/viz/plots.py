@@ -26,12 +26,13 @@ __all__ = [
     "plot_distances",
     "plot_errors",
     "plot_formation_coordinates",
+    "plot_lidar_scan",
     "plot_trajectory",
     "save_figures",
 ]
 
 #: Every figure ``save_figures`` may write, without the ``.png`` suffix.
-FIGURE_NAMES = ("trajectory", "errors", "commands", "distances", "formation")
+FIGURE_NAMES = ("trajectory", "errors", "commands", "distances", "formation", "lidar")
 #: Fleets up to this size get one curve per pair in :func:`plot_distances`.
 MAX_PAIR_CURVES = 6
 
@@ -52,11 +53,68 @@ class PlotHandle:
     lines: dict[str, Any] = field(default_factory=dict)
 
 
+def _ellipse_xy(e: np.ndarray, n: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    t = np.linspace(0.0, 2.0 * np.pi, n)
+    c, s = np.cos(e[4]), np.sin(e[4])
+    ex, ey = e[2] * np.cos(t), e[3] * np.sin(t)
+    return e[0] + c * ex - s * ey, e[1] + s * ex + c * ey
+
+
+def _draw_obstacles(ax: Axes, log: RunLog, b: int, handle: PlotHandle) -> None:
+    """True obstacles (filled), their enclosing ellipses, and the limit cycles followed."""
+    import shapely
+
+    from formnav.world import build_world
+
+    world = build_world(log.configs[b].obstacles)
+    for k, geom in enumerate(world.geometries):
+        xs, ys = shapely.get_coordinates(geom.exterior).T
+        (patch,) = ax.fill(xs, ys, color="0.55", alpha=0.8, lw=0)
+        handle.lines[f"obstacle:{k}"] = patch
+        ex, ey = _ellipse_xy(world.enclosing[k])
+        (line,) = ax.plot(ex, ey, color="k", lw=0.8, ls="--")
+        handle.lines[f"enclosing:{k}"] = line
+    if world.geometries:
+        handle.lines["enclosing:0"].set_label("enclosing ellipse")
+    cycles = log["cycle"][:, b, :]
+    seen: list[np.ndarray] = []
+    for k in np.flatnonzero(log["mode"][:, b, 0] == 1):
+        cyc = cycles[k]
+        if not seen or not np.allclose(cyc, seen[-1]):
+            seen.append(cyc)
+    # at most a few distinct cycles (a LIDAR track can grow): draw the first and the last
+    for j, cyc in enumerate(seen[:1] + seen[-1:] if len(seen) > 1 else seen):
+        ex, ey = _ellipse_xy(cyc)
+        (line,) = ax.plot(ex, ey, color="#e377c2", lw=1.2, ls=":")
+        handle.lines[f"cycle:{j}"] = line
+    if seen:
+        handle.lines["cycle:0"].set_label("limit cycle (enlarged ellipse)")
+
+
+def _draw_footprints(ax: Axes, log: RunLog, b: int, every_s: float = 10.0) -> None:
+    from formnav.world import footprint_corners
+
+    cfg = log.configs[b]
+    step = max(1, round(every_s / (log.dt * cfg.time.log_every)))
+    for i in range(log.shape[2]):
+        corners = footprint_corners(
+            log["x"][::step, b, i], log["y"][::step, b, i], log["theta"][::step, b, i], cfg.vehicle
+        )
+        for quad in corners:
+            ax.fill(quad[:, 0], quad[:, 1], facecolor="none", edgecolor=vehicle_colour(i), lw=0.7)
+
+
 def plot_trajectory(log: RunLog, b: int = 0) -> PlotHandle:
-    """Paths of every vehicle and of its target in the plane (equal axes)."""
-    fig = Figure(figsize=(7, 5.5), layout="constrained")
+    """Paths of every vehicle and its target, obstacles, cycles and footprints (paper Fig. 9).
+
+    Footprints are drawn every 10 s; obstacles filled grey, their enclosing
+    ellipses dashed, and the limit cycles the leader followed dotted.
+    """
+    fig = Figure(figsize=(9, 5.5), layout="constrained")
     ax = fig.subplots()
     handle = PlotHandle(fig, {"xy": ax})
+    _draw_obstacles(ax, log, b, handle)
+    _draw_footprints(ax, log, b)
     for i, vid in enumerate(log.vehicle_ids(b)):
         col = vehicle_colour(i)
         x, y = log["x"][:, b, i], log["y"][:, b, i]
@@ -77,7 +135,7 @@ def plot_trajectory(log: RunLog, b: int = 0) -> PlotHandle:
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(f"{log.configs[b].name}: trajectories (o start, ■ end)")
+    ax.set_title(f"{log.configs[b].name}: trajectories (o start, ■ end, footprints every 10 s)")
     ax.grid(alpha=0.3)
     if len(log.vehicle_ids(b)) <= 8:
         ax.legend(loc="best", fontsize=8)
@@ -212,6 +270,63 @@ def plot_formation_coordinates(log: RunLog, b: int = 0) -> PlotHandle:
     return handle
 
 
+def plot_lidar_scan(log: RunLog, b: int = 0, t: float | None = None) -> PlotHandle:
+    """One LIDAR scan of every vehicle at time ``t`` with the obstacle ellipses perceived.
+
+    ``t`` defaults to 4 s after the first activation of avoidance, when the
+    obstacle is well inside the range (else the middle of the run).  The scan is recomputed from the logged poses and the scenario's world
+    (a pure function of both); the ellipses shown are what the perception mode
+    hands to the avoidance: the true enclosing ellipses (``oracle``) or the
+    fleet's tracks at the end of the run (``lidar``; they never shrink).
+    """
+    from formnav.lidar import beam_angles, hit_points
+    from formnav.sensing import LidarSetup, fleet_scan, track_ellipses
+    from formnav.world import build_world, footprint_corners
+
+    cfg = log.configs[b]
+    mode = log["mode"][:, b, 0]
+    if t is None:
+        on = np.flatnonzero(mode == 1)
+        t = float(log.t[on[0]]) + 4.0 if on.size else float(log.t[len(log.t) // 2])
+    k = int(np.argmin(np.abs(log.t - t)))
+    world = build_world(cfg.obstacles)
+    lidar = LidarSetup(
+        beams=beam_angles(cfg.lidar.fov, cfg.lidar.resolution),
+        spec=cfg.lidar,
+        perception=cfg.perception,
+        vehicle=cfg.vehicle,
+    )
+    x, y, th = log["x"][k, b, :], log["y"][k, b, :], log["theta"][k, b, :]
+    ranges = fleet_scan(x, y, th, world, lidar)
+    pts = hit_points(x, y, th, lidar.beams, ranges, cfg.lidar.max_range)
+    fig = Figure(figsize=(8, 6), layout="constrained")
+    ax = fig.subplots()
+    handle = PlotHandle(fig, {"xy": ax})
+    _draw_obstacles(ax, log, b, handle)
+    for i, vid in enumerate(log.vehicle_ids(b)):
+        col = vehicle_colour(i)
+        (dots,) = ax.plot(pts[i, :, 0], pts[i, :, 1], ".", ms=2, color=col, label=f"{vid} returns")
+        handle.lines[f"{vid}:returns"] = dots
+        quad = footprint_corners(x[i], y[i], th[i], cfg.vehicle)
+        ax.fill(quad[:, 0], quad[:, 1], facecolor=col, edgecolor=col, alpha=0.35)
+    detected = (
+        track_ellipses(log.final.tracks[b]) if cfg.perception.mode == "lidar" else world.enclosing
+    )
+    for j, e in enumerate(detected):
+        ex, ey = _ellipse_xy(e)
+        (line,) = ax.plot(ex, ey, color="#ff7f0e", lw=1.5)
+        handle.lines[f"detected:{j}"] = line
+    if detected.shape[0]:
+        handle.lines["detected:0"].set_label(f"perceived ellipses ({cfg.perception.mode})")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"LIDAR scan at t = {log.t[k]:.2f} s (range {cfg.lidar.max_range:g} m)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return handle
+
+
 def save_figures(log: RunLog, out_dir: Path, b: int = 0, dpi: int = 120) -> list[Path]:
     """Write the figures of member ``b`` as PNG.
 
@@ -228,6 +343,8 @@ def save_figures(log: RunLog, out_dir: Path, b: int = 0, dpi: int = 120) -> list
     ]
     if log.shape[2] > 1:
         figures += [("distances", plot_distances), ("formation", plot_formation_coordinates)]
+    if log.configs[b].obstacles:
+        figures += [("lidar", plot_lidar_scan)]
     for name, fn in figures:
         handle = fn(log, b)
         path = out_dir / f"{name}.png"
