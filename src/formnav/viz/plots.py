@@ -78,8 +78,8 @@ def _draw_obstacles(ax: Axes, log: RunLog, b: int, handle: PlotHandle) -> None:
         handle.lines["enclosing:0"].set_label("enclosing ellipse")
     cycles = log["cycle"][:, b, :]
     seen: list[np.ndarray] = []
-    for k in np.flatnonzero(log["mode"][:, b, 0] == 1):
-        cyc = cycles[k]
+    for idx in np.flatnonzero(log["mode"][:, b, 0] == 1):
+        cyc = cycles[idx]
         if not seen or not np.allclose(cyc, seen[-1]):
             seen.append(cyc)
     # at most a few distinct cycles (a LIDAR track can grow): draw the first and the last
@@ -274,10 +274,11 @@ def plot_lidar_scan(log: RunLog, b: int = 0, t: float | None = None) -> PlotHand
     """One LIDAR scan of every vehicle at time ``t`` with the obstacle ellipses perceived.
 
     ``t`` defaults to 4 s after the first activation of avoidance, when the
-    obstacle is well inside the range (else the middle of the run).  The scan is recomputed from the logged poses and the scenario's world
-    (a pure function of both); the ellipses shown are what the perception mode
-    hands to the avoidance: the true enclosing ellipses (``oracle``) or the
-    fleet's tracks at the end of the run (``lidar``; they never shrink).
+    obstacle is well inside the range (else the middle of the run).  The scan is
+    recomputed from the logged poses and the scenario's world (a pure function of
+    both); the ellipses shown are what the perception mode hands to the
+    avoidance: the true enclosing ellipses (``oracle``) or the fleet's tracks at
+    the end of the run (``lidar``; they never shrink).
     """
     from formnav.lidar import beam_angles, hit_points
     from formnav.sensing import LidarSetup, fleet_scan, track_ellipses
