@@ -32,6 +32,7 @@ test: lint
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_step.py
+	$(PY) benchmarks/bench_lidar.py
 
 clean:
 	rm -rf out .pytest_cache .mypy_cache .ruff_cache

@@ -23,7 +23,7 @@ formation:
 penalty: {enabled: true, r_ext: 2.7, combine: min, scope: all}
 obstacles:
   - {kind: ellipse, center: [40.0, 0.5], a: 3.0, b: 1.5, omega_deg: 30}
-lidar: {fov_deg: 270, resolution_deg: 0.5, max_range: 10.0}
+lidar: {fov_deg: 270, resolution_deg: 0.5, max_range: 10.0, scan_every: 10}   # 10 Hz scans
 perception: {mode: oracle}
 avoidance:
   margin: 1.0

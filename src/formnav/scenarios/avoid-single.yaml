@@ -10,6 +10,6 @@ fleet:
     v_cap: 1.0
 obstacles:
   - {kind: ellipse, center: [30.0, 0.5], a: 3.0, b: 1.5, omega_deg: 30}
-lidar: {fov_deg: 270, resolution_deg: 0.5, max_range: 10.0}
+lidar: {fov_deg: 270, resolution_deg: 0.5, max_range: 10.0, scan_every: 10}   # 10 Hz scans
 perception: {mode: oracle}
 avoidance: {margin: 1.0, field: normalised, mu0: 1.0, speed_factor: 0.5}
