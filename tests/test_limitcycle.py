@@ -13,6 +13,7 @@ clockwise (a right turn, κ < 0).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -33,20 +34,17 @@ from tolerances import ORACLE, SAME_FORMULA
 #: Radial gain μ0 of the normalised field in the tests (the scenarios use 1).
 MU0_VALUES = (0.25, 1.0, 2.0)
 #: Central-difference step along the field for the heading derivative [m].  The
-#: truncation error is h²·|θ'''|/6 ≈ 1e-8·|θ'''| for h = 1e-4, the rounding error
-#: about eps/h ≈ 2e-12; the tolerance below is FD_CURVATURE.
-FD_STEP = 1e-4
-#: Analytic κ vs central difference of θd along F/|F| (absolute, 1/m; measured below 1e-8
-#: for the sampled points, which stay at least 0.2 in E away from the centre).
+#: truncation error is h²·|θ'''|/6 (|θ'''| ~ κ³, up to ~2e4 /m³ near the centre of small
+#: cycles: about 3e-7 /m for h = 1e-5), the rounding error about eps·|p|·|∇θ|/h ≈ 1e-9.
+FD_STEP = 1e-5
+#: Analytic κ vs central difference of θd along F/|F| (relative and absolute, 1/m).
 FD_CURVATURE = 1e-6
 #: Analytic κ integrated along an integral curve (solve_ivp, DOP853, rtol = atol = 1e-12)
 #: against the heading change over the same curve [rad]; measured about 1e-11.
 ARC_HEADING = 1e-8
 
 
-def _random_ellipses(
-    rng: np.random.Generator, n: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _random_ellipses(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Semi-axes in [0.3, 20] m (either may be the larger) and Ω in [−π, π]."""
     a = rng.uniform(0.3, 20.0, n)
     b = rng.uniform(0.3, 20.0, n)
@@ -126,8 +124,13 @@ def test_c11_field_is_tangent_on_the_cycle(
     k, mu = _scales(scaling, a, b)
     fx, fy = limit_cycle_field(xs, ys, coef, m, k, mu)
     gx, gy = _gradient(xs, ys, coef)
-    cos_angle = (fx * gx + fy * gy) / (np.hypot(fx, fy) * np.hypot(gx, gy))
-    np.testing.assert_allclose(cos_angle, 0.0, atol=SAME_FORMULA)
+    grad = np.hypot(gx, gy)
+    # Relative to the size of the two terms of F·∇E (the radial one is μ(1 − E) r·∇E, with
+    # 1 − E a rounding residue of a few ulps).  In the literal field |F| itself is tiny on
+    # large cycles (k = 1), so cos(F, ∇E) would measure that residue amplified by
+    # μ|r|/(k|∇E|/2) ≈ a²: up to 3e-12 observed for a = 20 m.
+    size = grad * (0.5 * np.abs(k) * grad + mu * np.hypot(xs, ys))
+    np.testing.assert_allclose((fx * gx + fy * gy) / size, 0.0, atol=SAME_FORMULA)
 
 
 @pytest.mark.parametrize("scaling", SCALINGS)
@@ -140,9 +143,7 @@ def test_c11_field_points_outward_inside_and_inward_outside(
     a, b, omega = _random_ellipses(rng, n)
     t = rng.uniform(-math.pi, math.pi, n)
     # √E away from 1 by at least 1 % so that the sign is not decided by rounding
-    scale = np.where(
-        rng.random(n) < 0.5, rng.uniform(0.05, 0.99, n), rng.uniform(1.01, 5.0, n)
-    )
+    scale = np.where(rng.random(n) < 0.5, rng.uniform(0.05, 0.99, n), rng.uniform(1.01, 5.0, n))
     xs, ys = _ellipse_points(a, b, omega, t, scale)
     coef = ellipse_coefficients(a, b, omega)
     k, mu = _scales(scaling, a, b)
@@ -211,21 +212,21 @@ def test_c11_direction_rule_keeps_the_vehicle_on_its_side(rng: np.random.Generat
 
 
 def test_literal_field_dives_radially_outside_metre_sized_cycles() -> None:
-    """SPEC §6.1 scaling problem: at 1.4× the a = 6, b = 4.5 ellipse the literal flow is
-    almost anti-parallel to ∇E; the normalised flow keeps a large tangential part."""
+    """SPEC §6.1 scaling problem: at 1.4× the a = 6, b = 4.5 ellipse the literal flow
+    points almost straight at the centre (measured cos(F, −r) ≥ 0.9987); the normalised
+    flow keeps a large tangential part (measured cos(F, −r) in [0.51, 0.81])."""
     a, b, om = 6.0, 4.5, 0.3
     t = np.linspace(-math.pi, math.pi, 73)
     xs, ys = _ellipse_points(np.full_like(t, a), np.full_like(t, b), np.full_like(t, om), t, 1.4)
     coef = ellipse_coefficients(a, b, om)
-    gx, gy = _gradient(xs, ys, coef)
     cos = {}
     for literal in (True, False):
         k, mu = field_scales(a, b, 1.0, literal=literal)
         fx, fy = limit_cycle_field(xs, ys, coef, 1.0, k, mu)
-        cos[literal] = (fx * gx + fy * gy) / (np.hypot(fx, fy) * np.hypot(gx, gy))
-    assert cos[True].max() < -0.99
-    assert cos[False].max() < 0.0
-    assert cos[False].min() > -0.9
+        cos[literal] = -(fx * xs + fy * ys) / (np.hypot(fx, fy) * np.hypot(xs, ys))
+    assert cos[True].min() > 0.998
+    assert cos[False].min() > 0.0  # still attracted towards the cycle
+    assert cos[False].max() < 0.9
 
 
 # --------------------------------------------------------------------------- scalings
@@ -279,7 +280,7 @@ def test_field_heading_uses_atan2() -> None:
 # --------------------------------------------------------------------------- curvature
 
 
-def _unit_field(coef: EllipseCoefficients, m: float, k: float, mu: float):  # noqa: ANN202
+def _unit_field(coef: EllipseCoefficients, m: float, k: float, mu: float) -> Callable:
     def rhs(_s: float, p: np.ndarray) -> np.ndarray:
         fx, fy = limit_cycle_field(p[0], p[1], coef, m, k, mu)
         norm = math.hypot(float(fx), float(fy))
@@ -305,12 +306,8 @@ def test_curvature_is_the_heading_rate_along_the_field(
     fx, fy = limit_cycle_field(xs, ys, coef, m, k, mu)
     norm = np.hypot(fx, fy)
     ux, uy = fx / norm, fy / norm
-    th_p = field_heading(
-        *limit_cycle_field(xs + FD_STEP * ux, ys + FD_STEP * uy, coef, m, k, mu)
-    )
-    th_m = field_heading(
-        *limit_cycle_field(xs - FD_STEP * ux, ys - FD_STEP * uy, coef, m, k, mu)
-    )
+    th_p = field_heading(*limit_cycle_field(xs + FD_STEP * ux, ys + FD_STEP * uy, coef, m, k, mu))
+    th_m = field_heading(*limit_cycle_field(xs - FD_STEP * ux, ys - FD_STEP * uy, coef, m, k, mu))
     fd = np.angle(np.exp(1j * (th_p - th_m))) / (2.0 * FD_STEP)
     kappa = field_curvature(xs, ys, coef, m, k, mu)
     np.testing.assert_allclose(kappa, fd, rtol=FD_CURVATURE, atol=FD_CURVATURE)
