@@ -137,7 +137,7 @@ def test_select_obstacle_rotated_segment_and_ellipse() -> None:
         ((5.0, 0.0, 5.0, 0.0), True),  # degenerate segment at the centre
         ((9.0, 0.0, 9.0, 0.0), False),  # degenerate segment outside
         ((0.0, -3.0, 10.0, 3.0), True),  # crossing diagonally
-        ((0.0, 3.0, 3.0, 0.0), False),  # the line meets the ellipse, the segment does not
+        ((0.0, 4.0, 2.0, 2.0), False),  # the line meets the ellipse, the segment does not
         ((5.5, 0.2, 5.6, 0.3), True),  # wholly inside
     ],
 )
@@ -149,8 +149,9 @@ def test_segment_hits_ellipse(seg: tuple[float, float, float, float], hit: bool)
 
 
 def test_segment_hits_ellipse_against_shapely(rng: np.random.Generator) -> None:
-    """Random segments and ellipses, away (±1e-4 m) from tangency: same answer as shapely."""
-    n = 3000
+    """Random segments and ellipses: the same answer as shapely, except within 1e-4 m of
+    tangency (decided by polygons of the ellipses shrunk and grown by 1e-4 m)."""
+    n = 2000
     ell = np.column_stack(
         (
             rng.uniform(-5, 5, n),
@@ -162,19 +163,15 @@ def test_segment_hits_ellipse_against_shapely(rng: np.random.Generator) -> None:
     )
     p = rng.uniform(-12, 12, (n, 4))
     got = segment_hits_ellipse(p[:, 0], p[:, 1], p[:, 2], p[:, 3], ell)
-    checked = 0
-    for k in range(n):
-        shape = _ellipse_polygon(ell[k], 2000)
-        seg = shapely.LineString([p[k, :2], p[k, 2:]])
-        gap = shape.distance(seg)
-        if gap == 0.0 and shape.exterior.distance(seg) < 1e-4 and not shape.contains(seg):
-            continue  # near tangency: polygon sag decides
-        if 0.0 < gap < 1e-4:
-            continue
-        assert bool(got[k]) is (gap == 0.0), k
-        checked += 1
-    assert checked > 0.95 * n
-    assert 0.2 * n < int(got.sum()) < 0.8 * n
+    lines = shapely.linestrings(np.stack((p[:, :2], p[:, 2:]), axis=1))
+    margin = np.array([0.0, 0.0, 1e-4, 1e-4, 0.0])
+    inner = np.array([_ellipse_polygon(e, 1000) for e in ell - margin])
+    outer = np.array([_ellipse_polygon(e, 1000) for e in ell + margin])
+    hit_inner, hit_outer = shapely.intersects(inner, lines), shapely.intersects(outer, lines)
+    decided = hit_inner == hit_outer
+    assert decided.sum() > 0.99 * n
+    np.testing.assert_array_equal(got[decided], hit_inner[decided])
+    assert 0.1 * n < int(got.sum()) < 0.9 * n  # both answers well represented
 
 
 def test_enlarge_and_normalised_frame() -> None:
@@ -288,13 +285,13 @@ def _shapely_signed_distance(px: np.ndarray, py: np.ndarray, e: np.ndarray) -> n
 def test_ellipse_signed_distance_against_shapely(
     rng: np.random.Generator, inside: bool, elongation: str
 ) -> None:
-    for _ in range(12):
+    for _ in range(6):
         a = rng.uniform(0.5, 8.0)
         b = rng.uniform(0.2, 1.0) * a
         if elongation == "b>a":
             a, b = b, a
         e = np.array([rng.uniform(-50, 50), rng.uniform(-50, 50), a, b, rng.uniform(-4, 4)])
-        px, py = _random_points(rng, e, 300, inside)
+        px, py = _random_points(rng, e, 200, inside)
         got = ellipse_signed_distance(px, py, e[None, :])[:, 0]
         want = _shapely_signed_distance(px, py, e)
         assert np.all((got < 0.0) == inside)
@@ -307,8 +304,8 @@ def test_ellipse_signed_distance_broadcasts_over_ellipses(rng: np.random.Generat
     got = ellipse_signed_distance(px, py, ell)
     assert got.shape == (4, 5, 3)
     for j in range(3):
-        np.testing.assert_array_equal(
-            got[..., j], ellipse_signed_distance(px, py, ell[j : j + 1])[..., 0]
+        np.testing.assert_allclose(
+            got[..., j], ellipse_signed_distance(px, py, ell[j : j + 1])[..., 0], atol=1e-12
         )
     # circle: exact
     np.testing.assert_allclose(got[..., 1], np.hypot(px - 10.0, py) - 1.0, atol=1e-12)

@@ -334,7 +334,10 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         return shapes_of[b].index(name if name is not None else fallback)
 
     rec = [c.avoidance.reconfigure for c in configs]
-    switching = [r.enabled and c.fleet.followers.n > 0 for r, c in zip(rec, configs, strict=True)]
+    switching = [
+        r.enabled and c.fleet.followers.n > 0 and bool(c.obstacles) and c.avoidance.enabled
+        for r, c in zip(rec, configs, strict=True)
+    ]
     av = first.avoidance
     avoid = AvoidParams(
         enabled=av.enabled and any(c.obstacles for c in configs),
