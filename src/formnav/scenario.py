@@ -49,6 +49,10 @@ _FIXES = {
 }
 
 
+#: Tags pydantic inserts into error locations of discriminated unions (not user keys).
+_UNION_TAGS = ("static", "line", "circle", "sine", "ellipse", "rectangle", "polygon")
+
+
 class ScenarioError(ValueError):
     """A scenario could not be loaded; ``problems`` lists one message per bad key."""
 
@@ -72,7 +76,7 @@ def _format_loc(loc: Iterable[Any]) -> str:
 def _format_errors(exc: ValidationError) -> list[str]:
     problems = []
     for err in exc.errors():
-        loc = [p for p in err["loc"] if p not in ("static", "line", "circle", "sine")]
+        loc = [p for p in err["loc"] if p not in _UNION_TAGS]
         ctx = err.get("ctx") or {}
         if err["type"] == "formnav_field":
             parts = [int(p) if p.isdigit() else p for p in str(ctx["path"]).split(".")]
@@ -80,7 +84,11 @@ def _format_errors(exc: ValidationError) -> list[str]:
             problems.append(f"{path}: {ctx['message']}")
             continue
         if err["type"] == "union_tag_not_found":
-            kinds = "static | line | circle | sine"
+            kinds = (
+                "circle | ellipse | rectangle | polygon"
+                if "obstacles" in loc
+                else "static | line | circle | sine"
+            )
             problems.append(f"{_format_loc([*loc, 'kind'])}: missing; add kind: {kinds}")
             continue
         if err["type"] == "union_tag_invalid":
