@@ -1,7 +1,9 @@
 """Writers of a run directory.  They only read the :class:`~formnav.log.RunLog`.
 
 A run directory holds ``trajectory.csv``, ``run.json``, ``metrics.json``,
-``scenario.resolved.yaml`` and ``figures/``.  Writing never destroys what a
+``scenario.resolved.yaml``, ``log.npz`` (the whole :class:`~formnav.log.RunLog`,
+read back with :meth:`~formnav.log.RunLog.load`), ``figures/`` and, on request,
+``animation.gif``.  Writing never destroys what a
 user made: an existing directory is reused only if it is a formnav run
 directory (it has a ``run.json``), and only formnav's own files are replaced.
 """
@@ -25,7 +27,28 @@ from formnav.scenario import dump_scenario
 from formnav.state import initial_poses
 from formnav.step import Mode
 
-__all__ = ["OutputError", "prepare_run_dir", "write_run_dir", "write_trajectory_csv"]
+__all__ = [
+    "LOG_NAME",
+    "OWN_FILES",
+    "OutputError",
+    "prepare_run_dir",
+    "write_run_dir",
+    "write_trajectory_csv",
+]
+
+#: File name of the saved :class:`~formnav.log.RunLog` in a run directory.
+LOG_NAME = "log.npz"
+#: Files formnav writes (and may replace) at the top of a run directory; ``run.json``
+#: is written last and marks a complete run.  ``animation.gif`` is written only by
+#: ``formnav run --animate`` (or ``formnav animate``).
+OWN_FILES: tuple[str, ...] = (
+    "trajectory.csv",
+    "scenario.resolved.yaml",
+    "metrics.json",
+    LOG_NAME,
+    "animation.gif",
+    "run.json",
+)
 
 #: Columns of ``trajectory.csv``, after ``t`` and ``vehicle``.
 CSV_COLUMNS: tuple[str, ...] = (
@@ -173,6 +196,7 @@ def write_run_dir(
     write_trajectory_csv(log, out_dir / "trajectory.csv", b)
     _atomic_write(out_dir / "scenario.resolved.yaml", dump_scenario(log.configs[b]))
     _atomic_write(out_dir / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    log.save(out_dir / LOG_NAME)  # atomic (temporary name, then rename)
     from formnav.viz.plots import FIGURE_NAMES, save_figures
 
     for name in FIGURE_NAMES:  # formnav's own figures of an earlier run must not linger

@@ -3,22 +3,131 @@
 A :class:`RunLog` holds ``(T, B, N)`` arrays of every recorded quantity, the
 sample times ``(T,)``, the final state, and the resolved scenarios as
 provenance.  Nothing downstream reaches back into the simulation.
+
+:meth:`RunLog.save` writes one compressed ``.npz`` file (no pickled objects) and
+:meth:`RunLog.load` rebuilds an equal log from it.  The archive holds:
+
+``format``
+    Layout version of the file (:data:`LOG_FORMAT`).
+``version``
+    formnav version that produced the log.
+``t``, ``data/<field>``
+    Sample times and every recorded ``(T, B, ...)`` array, dtypes kept.
+``configs``
+    ``(B,)`` strings: the resolved scenario of each member as YAML
+    (:func:`~formnav.scenario.dump_scenario`).
+``final/t``, ``final/k``, ``final/<field>``, ``final/formation/<field>``, ``final/avoid/<field>``
+    The final :class:`~formnav.state.FleetState` and its sub-states.
+``final/tracks/<b>/{ids,ellipses,last_seen,counts,points}``
+    Member ``b``'s tracks: ``(K,)`` ids, ``(K, 5)`` ellipses, ``(K,)`` last-seen steps,
+    ``(K,)`` point counts and the ``(sum(counts), 2)`` points of every track, concatenated
+    in track order.
 """
 
 from __future__ import annotations
 
+import os
+import pickle
+import zipfile
 from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+import yaml
 
 from formnav import __version__
 from formnav._typing import FloatArray
+from formnav.avoidance import AvoidState
 from formnav.config import ScenarioConfig
-from formnav.state import FleetState
+from formnav.perception import Ellipse, TrackedObstacle
+from formnav.state import FleetState, FormationState
 from formnav.step import StepRecord
+
+__all__ = ["LOG_FORMAT", "RECORD_FIELDS", "LogError", "Recorder", "RunLog"]
 
 #: Recorded quantities, in the order of :class:`~formnav.step.StepRecord`.
 RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(StepRecord))
+#: Layout version of the ``.npz`` files written by :meth:`RunLog.save`.
+LOG_FORMAT = 1
+#: ``(B, N)`` array fields of :class:`~formnav.state.FleetState` stored in a log file.
+_FLEET_ARRAYS = ("x", "y", "theta", "v", "gamma", "stopped")
+_RERUN = "re-run the scenario with `formnav run SCENARIO -o DIR` to write DIR/log.npz again"
+
+
+class LogError(ValueError):
+    """A run-log file is missing, corrupt or not a formnav log."""
+
+
+def _final_arrays(final: FleetState) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {
+        "final/t": np.asarray(final.t, dtype=np.float64),
+        "final/k": np.asarray(final.k, dtype=np.int64),
+    }
+    for name in _FLEET_ARRAYS:
+        out[f"final/{name}"] = np.asarray(getattr(final, name))
+    for f in fields(FormationState):
+        out[f"final/formation/{f.name}"] = np.asarray(getattr(final.formation, f.name))
+    for f in fields(AvoidState):
+        out[f"final/avoid/{f.name}"] = np.asarray(getattr(final.avoid, f.name))
+    for b, tracks in enumerate(final.tracks):
+        key = f"final/tracks/{b}"
+        out[f"{key}/ids"] = np.asarray([trk.id for trk in tracks], dtype=np.int64)
+        out[f"{key}/ellipses"] = np.asarray(
+            [tuple(trk.ellipse) for trk in tracks], dtype=np.float64
+        ).reshape(-1, 5)
+        out[f"{key}/last_seen"] = np.asarray([trk.last_seen_step for trk in tracks], dtype=np.int64)
+        out[f"{key}/counts"] = np.asarray([len(trk.points) for trk in tracks], dtype=np.int64)
+        out[f"{key}/points"] = (
+            np.concatenate([np.asarray(trk.points, dtype=np.float64) for trk in tracks])
+            if tracks
+            else np.zeros((0, 2))
+        ).reshape(-1, 2)
+    return out
+
+
+def _read_only(arr: np.ndarray) -> np.ndarray:
+    arr = np.array(arr, copy=True)
+    arr.setflags(write=False)
+    return arr
+
+
+def _load_tracks(z: Any, b: int) -> tuple[TrackedObstacle, ...]:
+    key = f"final/tracks/{b}"
+    ids, ellipses, last_seen = z[f"{key}/ids"], z[f"{key}/ellipses"], z[f"{key}/last_seen"]
+    counts, points = z[f"{key}/counts"], z[f"{key}/points"]
+    if not (ids.shape[0] == ellipses.shape[0] == last_seen.shape[0] == counts.shape[0]):
+        raise ValueError(f"track arrays of member {b} have different lengths")
+    if int(counts.sum()) != points.shape[0]:
+        raise ValueError(f"track point counts of member {b} do not match the points")
+    ends = np.cumsum(counts)
+    out = []
+    for j in range(ids.shape[0]):
+        pts = points[ends[j] - counts[j] : ends[j]]
+        out.append(
+            TrackedObstacle(
+                id=int(ids[j]),
+                points=_read_only(pts),
+                ellipse=Ellipse(*(float(v) for v in ellipses[j])),
+                last_seen_step=int(last_seen[j]),
+            )
+        )
+    return tuple(out)
+
+
+def _load_final(z: Any, b_size: int) -> FleetState:
+    formation = FormationState(
+        **{f.name: z[f"final/formation/{f.name}"] for f in fields(FormationState)}
+    )
+    avoid = AvoidState(**{f.name: z[f"final/avoid/{f.name}"] for f in fields(AvoidState)})
+    return FleetState(
+        t=float(z["final/t"]),
+        k=int(z["final/k"]),
+        **{name: z[f"final/{name}"] for name in _FLEET_ARRAYS},
+        formation=formation,
+        avoid=avoid,
+        tracks=tuple(_load_tracks(z, b) for b in range(b_size)),
+    )
 
 
 @dataclass(frozen=True)
@@ -68,6 +177,103 @@ class RunLog:
     def roles(self, b: int = 0) -> list[str]:
         """``'leader'`` or ``'follower'`` per vehicle of batch member ``b``."""
         return ["leader"] + ["follower"] * (self.configs[b].n_vehicles - 1)
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the log to one compressed ``.npz`` file; return its path.
+
+        The file is written under a temporary name and renamed, so ``path``
+        either holds a complete log or is left as it was.  The path is used as
+        given (no ``.npz`` suffix is added).  See the module docstring for the
+        layout; nothing is pickled.
+        """
+        from formnav.scenario import dump_scenario
+
+        path = Path(path)
+        arrays: dict[str, np.ndarray] = {
+            "format": np.asarray(LOG_FORMAT, dtype=np.int64),
+            "version": np.asarray(self.version),
+            "t": np.asarray(self.t),
+            "configs": np.asarray([dump_scenario(cfg) for cfg in self.configs]),
+        }
+        for name, arr in self.data.items():
+            arrays[f"data/{name}"] = np.asarray(arr)
+        arrays.update(_final_arrays(self.final))
+        tmp = path.with_name(f".{path.name}.tmp")
+        try:
+            with tmp.open("wb") as fh:
+                np.savez_compressed(fh, allow_pickle=False, **arrays)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> RunLog:
+        """Read a log written by :meth:`save`.
+
+        Raises
+        ------
+        LogError
+            If the file is missing, is not a formnav log, is truncated or
+            corrupt, or was written in an unknown layout.  The message names the
+            file and how to get a good one.
+        """
+        from formnav.scenario import ScenarioError, load_scenario
+
+        path = Path(path)
+        if not path.is_file():
+            what = "is a directory" if path.is_dir() else "does not exist"
+            raise LogError(f"run log '{path}' {what}; {_RERUN}")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                keys = set(z.files)
+                if "format" not in keys or "configs" not in keys:
+                    raise LogError(
+                        f"'{path}' is an .npz archive but not a formnav run log "
+                        f"(no 'format'/'configs' entries); {_RERUN}"
+                    )
+                fmt = int(z["format"])
+                if fmt != LOG_FORMAT:
+                    raise LogError(
+                        f"run log '{path}' has layout {fmt}, this formnav (version "
+                        f"{__version__}) reads layout {LOG_FORMAT}; {_RERUN}"
+                    )
+                texts = [str(text) for text in z["configs"]]
+                configs = tuple(load_scenario(yaml.safe_load(text)) for text in texts)
+                data = {key[5:]: z[key] for key in z.files if key.startswith("data/")}
+                missing = [name for name in RECORD_FIELDS if name not in data]
+                if missing:
+                    raise LogError(
+                        f"run log '{path}' lacks the recorded fields {', '.join(missing)} "
+                        f"(written by formnav {z['version']}?); {_RERUN}"
+                    )
+                return cls(
+                    t=z["t"],
+                    data=data,
+                    final=_load_final(z, len(configs)),
+                    configs=configs,
+                    version=str(z["version"]),
+                )
+        except LogError:
+            raise
+        except ScenarioError as exc:
+            raise LogError(
+                f"the scenario stored in run log '{path}' does not validate with this formnav "
+                f"(version {__version__}): {exc}; {_RERUN}"
+            ) from None
+        except (
+            OSError,
+            EOFError,
+            KeyError,
+            ValueError,
+            TypeError,
+            zipfile.BadZipFile,
+            pickle.UnpicklingError,
+            yaml.YAMLError,
+        ) as exc:
+            raise LogError(
+                f"run log '{path}' is corrupt or truncated ({type(exc).__name__}: {exc}); {_RERUN}"
+            ) from None
 
 
 class Recorder:

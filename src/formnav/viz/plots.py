@@ -129,6 +129,12 @@ def plot_trajectory(log: RunLog, b: int = 0) -> PlotHandle:
             label=f"{vid} target",
         )
         ax.plot(x[0], y[0], "o", color=col, ms=6)
+        if i == 0 and log["target_v"][0, b, 0] == 0.0 and log["mode"][0, b, 0] == 0:
+            (goal,) = ax.plot(
+                log["target_x"][0, b, 0], log["target_y"][0, b, 0], "*", color="gold",
+                mec="k", ms=14, label="goal",
+            )  # fmt: skip
+            handle.lines["goal"] = goal
         ax.plot(log.final.x[b, i], log.final.y[b, i], "s", color=col, ms=6)
         handle.lines[vid] = line
         handle.lines[f"{vid}:target"] = tline
@@ -143,18 +149,27 @@ def plot_trajectory(log: RunLog, b: int = 0) -> PlotHandle:
 
 
 def plot_errors(log: RunLog, b: int = 0) -> PlotHandle:
-    """Distance ``d`` and heading error ``eθ`` w.r.t. the target over time (paper Fig. 7)."""
+    """Distance ``d`` and heading error ``eθ`` w.r.t. the target over time (paper Fig. 7).
+
+    With followers, the followers' errors w.r.t. their virtual targets (the
+    leader's distance to its far goal would flatten them); a lone vehicle's own.
+    """
     fig = Figure(figsize=(8, 5.5), layout="constrained")
     (ax_d, ax_e) = fig.subplots(2, 1, sharex=True)
     handle = PlotHandle(fig, {"d": ax_d, "etheta": ax_e})
-    for i, vid in enumerate(log.vehicle_ids(b)):
+    ids = log.vehicle_ids(b)
+    for i, vid in enumerate(ids):
+        if len(ids) > 1 and i == 0:
+            continue
         col = vehicle_colour(i)
         (ld,) = ax_d.plot(log.t, log["d"][:, b, i], color=col, label=vid)
         (le,) = ax_e.plot(log.t, np.degrees(log["etheta"][:, b, i]), color=col, label=vid)
         handle.lines[f"{vid}:d"] = ld
         handle.lines[f"{vid}:etheta"] = le
     ax_d.set_ylabel("d [m]")
-    ax_d.set_title("errors w.r.t. the target")
+    ax_d.set_title(
+        "errors w.r.t. the (virtual) target (dashed: reconfigurations, shaded: avoidance)"
+    )
     ax_e.set_ylabel("eθ [deg]")
     ax_e.set_xlabel("t [s]")
     for ax in (ax_d, ax_e):
@@ -193,10 +208,30 @@ def plot_commands(log: RunLog, b: int = 0) -> PlotHandle:
     return handle
 
 
+def event_times(log: RunLog, b: int = 0) -> dict[str, list[float]]:
+    """Reconfiguration times and avoidance on/off times of member ``b``, from the log."""
+    shape = log["shape"][:, b, 0]
+    mode = log["mode"][:, b, 0]
+    k_sw = np.flatnonzero(np.diff(shape) != 0) + 1
+    k_on = np.flatnonzero(np.diff(mode) > 0) + 1
+    k_off = np.flatnonzero(np.diff(mode) < 0) + 1
+    return {
+        "reconfigurations": [float(log.t[k]) for k in k_sw],
+        "avoid_on": [float(log.t[k]) for k in k_on] + ([0.0] if mode[0] == 1 else []),
+        "avoid_off": [float(log.t[k]) for k in k_off],
+    }
+
+
 def _switch_marks(ax: Axes, log: RunLog, b: int) -> None:
-    for sw in log.configs[b].formation.switches:
-        if log.t[0] <= sw.at_s <= log.t[-1]:
-            ax.axvline(sw.at_s, color="0.4", ls="--", lw=0.8)
+    """Shared time-axis marks: shaded avoidance intervals, dashed reconfigurations."""
+    ev = event_times(log, b)
+    ons = sorted(ev["avoid_on"])
+    offs = sorted(ev["avoid_off"])
+    for k, t_on in enumerate(ons):
+        t_off = offs[k] if k < len(offs) else float(log.t[-1])
+        ax.axvspan(t_on, t_off, color="#e377c2", alpha=0.12, lw=0)
+    for t_sw in ev["reconfigurations"]:
+        ax.axvline(t_sw, color="0.4", ls="--", lw=0.8)
 
 
 def plot_distances(log: RunLog, b: int = 0) -> PlotHandle:
@@ -239,7 +274,7 @@ def plot_distances(log: RunLog, b: int = 0) -> PlotHandle:
     _switch_marks(ax, log, b)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("distance [m]")
-    ax.set_title("inter-vehicle distances (dashed verticals: reconfigurations)")
+    ax.set_title("inter-vehicle distances (dashed: reconfigurations, shaded: avoidance)")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=8, ncol=2)
     return handle
