@@ -9,10 +9,12 @@ field in ``avoidance.field``, settings that are per batch, so they are separate 
 LIDAR runs scan at 10 Hz (``lidar.scan_every=10``, one scan every 10 control steps of
 0.01 s) instead of the 100 Hz default to keep the module's run time reasonable.
 
-Measured (oracle ``avoid-formation``): activation at 27.81 s with the boundary 6.97 m
-away, Fn → F at 61.56 s after deactivation at 46.18 s; min d_L1 / d_L2 / d_12 =
-3.35 / 3.44 / 2.08 m; min clearance to the enclosing ellipse 1.55 m (leader 3.00 m);
-ψ1 = 0 for 7.8 s; leader |γ| ≤ 11.3° on the cycle; final follower d 0.017 / 0.018 m.
+Measured (oracle ``avoid-formation``): activation at 27.81 s with the boundary 9.996 m
+away (m = −1), F → Fn at the same sample; deactivation at 46.18 s, Fn → F at 61.56 s;
+min d_L1 / d_L2 / d_12 = 3.35 / 3.39 / 2.087 m; min clearance of a reference point to the
+enclosing ellipse 1.55 m (leader 3.00 m); ψ1 = 0 for 7.27 s (31.89-39.15 s); leader
+|γ| ≤ 23.3° on the cycle; final follower d ≤ 0.018 m, |eθ| ≤ 0.007°.  Offset variant:
+3.35 → 4.09 / 3.39 / 2.086 m, clearance 1.54 m, ψ1 = 0 for 7.3 s.
 Literal field (C16): clearance −0.80 m by 75 s, −1.42 m at 85.8 s (the leader's
 reference point inside the obstacle's enclosing ellipse).
 """
@@ -231,9 +233,7 @@ def c15(formation_oracle: Runs) -> dict[str, float]:
             pre + "clearance": float(_clearance(r, member).min()),
             pre + "clearance_L": float(_clearance(r, member)[:, 0].min()),
             pre + "psi1_zero_s": float(np.count_nonzero(psi1_zero & during) * r.log.dt),
-            pre + "psi1_zero_outside_s": float(
-                np.count_nonzero(psi1_zero & ~during) * r.log.dt
-            ),
+            pre + "psi1_zero_outside_s": float(np.count_nonzero(psi1_zero & ~during) * r.log.dt),
             pre + "gamma_L_cycle_deg": math.degrees(
                 float(np.abs(r(member, "gamma")[on_cycle, 0]).max())
             ),

@@ -397,40 +397,30 @@ def test_select_batch_sequence() -> None:
     np.testing.assert_array_equal(st.cycle[1], [60.0, 0.0, 6.0, 4.5, 0.0])
     # 3: fleet 0 past the obstacle (x' > 0) with [leader, goal] clear: deactivated, waiting
     #    for the followers (x' about 4 and 7 < max(a_lc, b_lc) = 6 for one of them).
-    req = run(
-        [[(50.0, -3.0), (44.0, -3.0), (47.0, -3.0)], _follow((58.0, 6.0))]
-    )
+    req = run([[(50.0, -3.0), (44.0, -3.0), (47.0, -3.0)], _follow((58.0, 6.0))])
     st = run.state
     assert req.tolist() == [-1, -1]
     assert st.active.tolist() == [False, True]
     assert st.return_pending.tolist() == [True, False]
     assert st.m[0] == -1.0  # kept (recorded) after deactivation
     # 4: every follower of fleet 0 past x' > 6: Fn -> F.  Fleet 1 past its obstacle.
-    req = run(
-        [[(55.0, -3.0), (48.0, -3.0), (48.0, -2.0)], [(67.0, 5.0), (62.0, 5.0), (66.0, 5.0)]]
-    )
+    req = run([[(55.0, -3.0), (48.0, -3.0), (48.0, -2.0)], [(67.0, 5.0), (62.0, 5.0), (66.0, 5.0)]])
     st = run.state
     assert req.tolist() == [SHAPE_F, -1]
     assert st.active.tolist() == [False, False]
     assert st.return_pending.tolist() == [False, True]
     # 5: fleet 1's last follower exactly at x' = max(a_lc, b_lc) = 6: not yet (strict >)
-    req = run(
-        [[(58.0, -3.0), (51.0, -3.0), (51.0, -2.0)], [(68.0, 5.0), (66.0, 5.0), (67.0, 4.0)]]
-    )
+    req = run([[(58.0, -3.0), (51.0, -3.0), (51.0, -2.0)], [(68.0, 5.0), (66.0, 5.0), (67.0, 4.0)]])
     assert req.tolist() == [-1, -1]
     assert run.state.return_pending.tolist() == [False, True]
     # 6: both followers beyond: Fn -> F for fleet 1
-    req = run(
-        [[(60.0, -3.0), (53.0, -3.0), (53.0, -2.0)], [(69.0, 5.0), (66.5, 5.0), (67.0, 4.0)]]
-    )
+    req = run([[(60.0, -3.0), (53.0, -3.0), (53.0, -2.0)], [(69.0, 5.0), (66.5, 5.0), (67.0, 4.0)]])
     assert req.tolist() == [-1, SHAPE_F]
     st = run.state
     assert st.return_pending.tolist() == [False, False]
     assert run.shape.tolist() == [SHAPE_F, SHAPE_F]
     # 7: nothing left to do
-    req = run(
-        [[(61.0, -3.0), (54.0, -3.0), (54.0, -2.0)], [(70.0, 5.0), (67.5, 5.0), (68.0, 4.0)]]
-    )
+    req = run([[(61.0, -3.0), (54.0, -3.0), (54.0, -2.0)], [(70.0, 5.0), (67.5, 5.0), (68.0, 4.0)]])
     assert req.tolist() == [-1, -1]
     assert run.state.active.tolist() == [False, False]
 

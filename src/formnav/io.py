@@ -28,6 +28,7 @@ from formnav.state import initial_poses
 from formnav.step import Mode
 
 __all__ = [
+    "ANIMATION_NAME",
     "LOG_NAME",
     "OWN_FILES",
     "OutputError",
@@ -38,6 +39,8 @@ __all__ = [
 
 #: File name of the saved :class:`~formnav.log.RunLog` in a run directory.
 LOG_NAME = "log.npz"
+#: Default animation of a run directory (``formnav run --animate``, ``formnav animate``).
+ANIMATION_NAME = "animation.gif"
 #: Files formnav writes (and may replace) at the top of a run directory; ``run.json``
 #: is written last and marks a complete run.  ``animation.gif`` is written only by
 #: ``formnav run --animate`` (or ``formnav animate``).
@@ -46,7 +49,7 @@ OWN_FILES: tuple[str, ...] = (
     "scenario.resolved.yaml",
     "metrics.json",
     LOG_NAME,
-    "animation.gif",
+    ANIMATION_NAME,
     "run.json",
 )
 
@@ -190,7 +193,13 @@ def write_run_dir(
     figures: bool = True,
     argv: Sequence[str] | None = None,
 ) -> dict[str, Any]:
-    """Write every output of batch member ``b`` into ``out_dir``; return its metrics."""
+    """Write every output of batch member ``b`` into ``out_dir``; return its metrics.
+
+    ``log.npz`` holds the whole log (every batch member); the CSV, metrics,
+    figures and ``run.json`` describe member ``b``.  An ``animation.gif`` of an
+    earlier run in the directory is removed (write a new one with
+    :func:`formnav.viz.animate.animate`).
+    """
     out_dir = prepare_run_dir(Path(out_dir))
     metrics = compute_metrics(log, b)
     write_trajectory_csv(log, out_dir / "trajectory.csv", b)
@@ -201,6 +210,7 @@ def write_run_dir(
 
     for name in FIGURE_NAMES:  # formnav's own figures of an earlier run must not linger
         (out_dir / "figures" / f"{name}.png").unlink(missing_ok=True)
+    (out_dir / ANIMATION_NAME).unlink(missing_ok=True)  # nor its animation
     if figures:
         save_figures(log, out_dir / "figures", b=b)
     # run.json last: its presence marks a complete run directory.
