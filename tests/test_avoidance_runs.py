@@ -370,12 +370,6 @@ def test_c16_literal_field_is_unsafe(formation_literal: Runs) -> None:
 # --------------------------------------------------------------------------- batching
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="build_setup takes perception, lidar and avoidance settings from batch member 0 "
-    "and ignores the other members' (batch_shape does not compare them): a batch mixing "
-    "them silently runs member 1 with member 0's settings",
-)
 @pytest.mark.parametrize(
     ("override", "attribute"),
     [
@@ -387,7 +381,11 @@ def test_c16_literal_field_is_unsafe(formation_literal: Runs) -> None:
     ids=["field", "mu0", "perception", "detect-range"],
 )
 def test_batch_does_not_silently_drop_member_settings(override: str, attribute: object) -> None:
-    """Either the batch is refused (ValueError), or member 1 gets its own setting."""
+    """Either the batch is refused (ValueError), or member 1 gets its own setting.
+
+    Regression: build_setup used member 0's perception, lidar and avoidance settings for
+    the whole batch; batch_shape now refuses members that differ in them.
+    """
     base = load_scenario("avoid-formation")
     variant = load_scenario("avoid-formation", [override])
     try:

@@ -49,6 +49,14 @@ TOP_KEYS = {
     "r_ext_m",
     "reconfigurations",
     "settling_time_s",
+    "collisions",
+    "vehicle_obstacle_collisions",
+    "vehicle_vehicle_collisions",
+    "min_clearance_m",
+    "min_point_clearance_m",
+    "time_in_avoidance_s",
+    "avoidance_on_s",
+    "avoidance_off_s",
     "vehicles",
 }
 UNIT_SUFFIXES = ("_m", "_s", "_deg", "_mps")
@@ -59,6 +67,9 @@ DIMENSIONLESS_TOP_KEYS = {
     "vehicles_count",
     "non_finite_values",
     "reconfigurations",
+    "collisions",
+    "vehicle_obstacle_collisions",
+    "vehicle_vehicle_collisions",
     "vehicles",
 }
 DIMENSIONLESS_VEHICLE_KEYS = {
@@ -75,7 +86,9 @@ LONE_DEFAULTS = {"psi": 1.0, "nearest": math.inf, "feasible": True}
 def _hand_log(dt: float = 0.5, **arrays: list[float]) -> RunLog:
     """A one-vehicle RunLog built from hand-written per-sample values.
 
-    Quantities not given are zero, except those of :data:`LONE_DEFAULTS`.
+    Quantities not given are zero, except those of :data:`LONE_DEFAULTS` and the
+    leader's limit cycle ``cycle``, NaN as in a run that never avoids.  Shapes are
+    those of a real log: ``(T, 1, 1)``, ``cycle`` ``(T, 1, 5)`` and ``m`` ``(T, 1)``.
     """
     samples = len(next(iter(arrays.values())))
     cfg = load_scenario(
@@ -84,9 +97,13 @@ def _hand_log(dt: float = 0.5, **arrays: list[float]) -> RunLog:
     data = {}
     for name in RECORD_FIELDS:
         dtype = {"mode": np.int64, "shape": np.int64, "stopped": np.bool_, "feasible": np.bool_}
-        default = np.full(samples, LONE_DEFAULTS.get(name, 0))
+        if name == "cycle":
+            default = np.full((samples, 5), np.nan)
+        else:
+            default = np.full(samples, LONE_DEFAULTS.get(name, 0))
         values = np.asarray(arrays.get(name, default), dtype=dtype.get(name, np.float64))
-        data[name] = values.reshape(samples, 1, 1)
+        per_sample = {"cycle": (1, 5), "m": (1,)}.get(name, (1, 1))
+        data[name] = values.reshape(samples, *per_sample)
     assert set(arrays) <= set(data), set(arrays) - set(data)
     one = np.zeros((1, 1))
     final = replace(
@@ -208,6 +225,35 @@ def test_compute_metrics_hand_log_non_finite_values_flagged():
     assert compute_metrics(_hand_log(d=[1.0, 2.0], lyapunov=[0.0, np.inf]))["non_finite_values"]
 
 
+def test_compute_metrics_hand_log_nan_cycle_is_not_flagged_but_nan_m_is():
+    """``cycle`` is NaN by design before the first avoidance; ``m`` must always be finite."""
+    log = _hand_log(d=[1.0, 2.0])
+    assert np.isnan(log["cycle"]).all()  # the guard: the NaN really is there
+    assert compute_metrics(log)["non_finite_values"] is False
+    assert compute_metrics(_hand_log(d=[1.0, 2.0], m=[1.0, np.nan]))["non_finite_values"] is True
+
+
+def test_compute_metrics_hand_log_avoidance_times_from_leader_mode():
+    m = compute_metrics(_hand_log(mode=[0, 1, 1, 0, 0, 1]))
+    assert m["time_in_avoidance_s"] == 1.5  # three samples of dt = 0.5 s in mode 1
+    assert m["avoidance_on_s"] == [0.5, 2.5]
+    assert m["avoidance_off_s"] == [1.5]
+    starts_on = compute_metrics(_hand_log(mode=[1, 1, 0]))
+    assert starts_on["avoidance_on_s"] == [0.0]
+    assert starts_on["avoidance_off_s"] == [1.0]
+
+
+def test_compute_metrics_hand_log_without_obstacles_has_no_clearances_or_collisions():
+    m = compute_metrics(_hand_log(d=[1.0, 2.0]))
+    assert m["collisions"] == 0
+    assert m["vehicle_obstacle_collisions"] == 0
+    assert m["vehicle_vehicle_collisions"] == 0
+    assert m["min_clearance_m"] == {"L": None}
+    assert m["min_point_clearance_m"] == {"L": None}
+    assert m["time_in_avoidance_s"] == 0.0
+    assert (m["avoidance_on_s"], m["avoidance_off_s"]) == ([], [])
+
+
 def test_compute_metrics_hand_log_nearest_inf_is_not_flagged_but_nan_is():
     """``nearest`` is inf by design when nobody is within R_ext; a NaN there is a fault."""
     assert compute_metrics(_hand_log(nearest=[np.inf, np.inf]))["non_finite_values"] is False
@@ -291,9 +337,62 @@ def test_compute_metrics_short_run_has_documented_keys(line_metrics):
     assert line_metrics["non_finite_values"] is False
     assert set(line_metrics["vehicles"]) == {"L"}
     assert set(line_metrics["vehicles"]["L"]) == VEHICLE_KEYS
+    # no obstacles: nothing to collide with or to avoid, no clearance to measure
+    assert line_metrics["collisions"] == 0
+    assert line_metrics["min_clearance_m"] == {"L": None}
+    assert line_metrics["min_point_clearance_m"] == {"L": None}
+    assert line_metrics["time_in_avoidance_s"] == 0.0
+    assert line_metrics["avoidance_on_s"] == []
+    assert line_metrics["avoidance_off_s"] == []
 
 
-@pytest.mark.parametrize("which", ["line", "switch"])
+@pytest.fixture(scope="module")
+def avoid_log() -> RunLog:
+    """avoid-single with its obstacle moved 20 m closer: one avoidance in 25 s."""
+    return simulate(
+        load_scenario(
+            "avoid-single",
+            [
+                "time.duration=25",
+                "obstacles=[{kind: ellipse, center: [10.0, 0.5], a: 3.0, b: 1.5, omega_deg: 30}]",
+            ],
+        )
+    )
+
+
+@pytest.fixture(scope="module")
+def avoid_metrics(avoid_log: RunLog) -> dict:
+    return compute_metrics(avoid_log)
+
+
+def test_compute_metrics_obstacle_run_has_documented_keys(avoid_log, avoid_metrics):
+    assert set(avoid_metrics) == TOP_KEYS
+    assert set(avoid_metrics["vehicles"]["L"]) == VEHICLE_KEYS
+    assert avoid_metrics["non_finite_values"] is False  # the NaN cycle before avoiding is fine
+    assert np.isnan(avoid_log["cycle"][0]).all()  # the guard: the NaN really is there
+
+
+def test_compute_metrics_obstacle_run_values_match_log(avoid_log, avoid_metrics):
+    mode = avoid_log["mode"][:, 0, 0]
+    assert (mode == 1).any()  # the guard: the leader does avoid
+    assert avoid_metrics["time_in_avoidance_s"] == pytest.approx(np.count_nonzero(mode) * 0.01)
+    on = avoid_log.t[1:][np.diff(mode) > 0]
+    off = avoid_log.t[1:][np.diff(mode) < 0]
+    assert avoid_metrics["avoidance_on_s"] == on.tolist()
+    assert avoid_metrics["avoidance_off_s"] == off.tolist()
+    assert len(avoid_metrics["avoidance_on_s"]) >= 1
+    assert avoid_metrics["collisions"] == 0
+    assert avoid_metrics["vehicle_obstacle_collisions"] == 0
+    assert avoid_metrics["vehicle_vehicle_collisions"] == 0
+    clearance = avoid_metrics["min_clearance_m"]["L"]
+    point = avoid_metrics["min_point_clearance_m"]["L"]
+    assert set(avoid_metrics["min_clearance_m"]) == {"L"}
+    assert set(avoid_metrics["min_point_clearance_m"]) == {"L"}
+    assert 0.0 < clearance < 5.0
+    assert point > 0.0
+
+
+@pytest.mark.parametrize("which", ["line", "switch", "avoid"])
 def test_compute_metrics_short_run_keys_carry_units(request, which):
     metrics = request.getfixturevalue(f"{which}_metrics")
     for key in metrics:
@@ -313,7 +412,7 @@ def test_compute_metrics_short_run_keys_carry_units(request, which):
     assert set(metrics["vehicles"]["L"]) >= DIMENSIONLESS_VEHICLE_KEYS
 
 
-@pytest.mark.parametrize("which", ["line", "switch"])
+@pytest.mark.parametrize("which", ["line", "switch", "avoid"])
 def test_compute_metrics_short_run_is_json_ready(request, which):
     metrics = request.getfixturevalue(f"{which}_metrics")
     text = json.dumps(metrics, allow_nan=False)  # strict JSON: no NaN/Infinity literals
@@ -359,6 +458,11 @@ def test_compute_metrics_fleet_run_has_documented_keys(switch_metrics):
     assert list(switch_metrics["vehicles"]) == ["L", "F1", "F2"]
     for vehicle in switch_metrics["vehicles"].values():
         assert set(vehicle) == VEHICLE_KEYS
+    # one entry per vehicle, None without obstacles; no footprints touch in this run
+    assert switch_metrics["min_clearance_m"] == {"L": None, "F1": None, "F2": None}
+    assert switch_metrics["min_point_clearance_m"] == {"L": None, "F1": None, "F2": None}
+    assert switch_metrics["vehicle_vehicle_collisions"] == 0
+    assert switch_metrics["collisions"] == 0
 
 
 def test_compute_metrics_fleet_run_inf_nearest_is_not_a_non_finite_value(

@@ -271,9 +271,26 @@ def runs() -> RunLog:
 
 
 def _all_finite(log: RunLog) -> None:
+    """Every float field finite, except where the log documents otherwise.
+
+    ``nearest`` is +inf when nobody is within R_ext (never NaN); ``cycle`` ``(T, B, 5)``
+    is NaN until the leader's first avoidance and finite from then on; ``m`` is ``(T, B)``.
+    """
+    t_size, b_size, n = log.shape
+    ever_avoided = np.maximum.accumulate(log["mode"][:, :, 0] == 1, axis=0)  # (T, B)
     for name, arr in log.data.items():
+        if name == "cycle":
+            assert arr.shape == (t_size, b_size, 5), name
+            assert np.isnan(arr[~ever_avoided]).all(), name
+            assert np.isfinite(arr[ever_avoided]).all(), name
+            continue
+        if name == "m":
+            assert arr.shape == (t_size, b_size), name
+        else:
+            assert arr.shape == (t_size, b_size, n), name
         if name == "nearest":  # inf means "nobody within R_ext"
             assert not np.isnan(arr).any(), name
+            assert (np.isfinite(arr) | (arr == np.inf)).all(), name
         elif np.issubdtype(arr.dtype, np.floating):
             assert np.isfinite(arr).all(), name
 

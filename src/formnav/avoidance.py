@@ -10,7 +10,7 @@ deactivated it *and* the last follower has passed the obstacle
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -53,6 +53,12 @@ class AvoidState:
     obstacle_id : (B,) int array
         Identity of the avoided (or last avoided) obstacle: its index (oracle) or its
         track id (lidar); −1 before any avoidance.
+    free_width : (B,) float array
+        Last measured free width ahead of the leader (corridor trigger) [m].
+    corridor : (B,) bool array
+        The formation is in its corridor shape.
+    corridor_exit : (B, 3) float array
+        Leader pose where the width ahead fitted the wide shape again (NaN if none yet).
     """
 
     active: BoolArray
@@ -62,6 +68,9 @@ class AvoidState:
     alpha: FloatArray
     return_pending: BoolArray
     obstacle_id: IntArray
+    free_width: FloatArray
+    corridor: BoolArray
+    corridor_exit: FloatArray
 
     @staticmethod
     def initial(b_size: int) -> AvoidState:
@@ -74,6 +83,9 @@ class AvoidState:
             alpha=np.zeros(b_size),
             return_pending=np.zeros(b_size, dtype=bool),
             obstacle_id=np.full(b_size, -1, dtype=np.int64),
+            free_width=np.full(b_size, np.inf),
+            corridor=np.zeros(b_size, dtype=bool),
+            corridor_exit=np.full((b_size, 3), np.nan),
         )
 
 
@@ -95,6 +107,13 @@ class AvoidParams:
     detect_range: float
     during: IntArray
     after: IntArray
+    corridor: bool = False
+    corridor_lookahead: float = 10.0
+    corridor_probe: float = 10.0
+    corridor_margin: float = 0.5
+    corridor_during: IntArray | None = None
+    corridor_after: IntArray | None = None
+    vehicle_width: float = 0.8
 
 
 def select(
@@ -183,7 +202,80 @@ def select(
                 pending[b] = False
                 if shape[b] != params.after[b]:
                     requests[b] = params.after[b]
-    return AvoidState(active, m, cycle, obstacle, alpha, pending, ident), requests
+    new = replace(
+        avoid,
+        active=active,
+        m=m,
+        cycle=cycle,
+        obstacle=obstacle,
+        alpha=alpha,
+        return_pending=pending,
+        obstacle_id=ident,
+    )
+    return new, requests
+
+
+def corridor_update(
+    avoid: AvoidState,
+    x: FloatArray,
+    y: FloatArray,
+    theta: FloatArray,
+    width: FloatArray,
+    shape_l: FloatArray,
+    shape: IntArray,
+    params: AvoidParams,
+) -> tuple[AvoidState, IntArray]:
+    """The corridor trigger (see :class:`formnav.config.CorridorConfig`) for every member.
+
+    Parameters
+    ----------
+    avoid : AvoidState
+    x, y, theta : (B, N) float arrays
+    width : (B,) float array
+        Free width ahead of each leader [m].
+    shape_l : (B, S, N) float array
+        Lateral node coordinates of every shape (for the width each shape needs).
+    shape : (B,) int array
+        Shape in force.
+    params : AvoidParams
+
+    Returns
+    -------
+    tuple
+        ``(AvoidState, requests)``: requests[b] is a shape index or −1.
+    """
+    b_size = x.shape[0]
+    requests = np.full(b_size, -1, dtype=np.int64)
+    if not params.corridor or params.corridor_during is None or params.corridor_after is None:
+        return replace(avoid, free_width=width), requests
+    inside, exit_pose = avoid.corridor.copy(), avoid.corridor_exit.copy()
+    for b in range(b_size):
+        during, after = int(params.corridor_during[b]), int(params.corridor_after[b])
+        if during < 0:
+            continue
+        spans = shape_l[b].max(axis=-1) - shape_l[b].min(axis=-1)
+        need = spans + params.vehicle_width + 2.0 * params.corridor_margin  # (S,)
+        if not inside[b]:
+            if width[b] < need[shape[b]]:
+                inside[b] = True
+                exit_pose[b] = np.nan
+                if shape[b] != during:
+                    requests[b] = during
+        else:
+            if np.isnan(exit_pose[b, 0]):
+                if width[b] >= need[after]:
+                    exit_pose[b] = (x[b, 0], y[b, 0], theta[b, 0])
+            elif width[b] < need[after]:
+                exit_pose[b] = np.nan  # narrow again before the fleet got out
+            else:
+                ex, ey, eth = exit_pose[b]
+                along = (x[b, 1:] - ex) * np.cos(eth) + (y[b, 1:] - ey) * np.sin(eth)
+                if along.size == 0 or float(along.min()) > 0.0:
+                    inside[b] = False
+                    exit_pose[b] = np.nan
+                    if shape[b] != after:
+                        requests[b] = after
+    return replace(avoid, free_width=width, corridor=inside, corridor_exit=exit_pose), requests
 
 
 def _boundary_distance(x: float, y: float, obs: FloatArray, detect_range: float) -> FloatArray:

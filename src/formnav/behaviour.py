@@ -161,3 +161,33 @@ def ellipse_signed_distance(x: ArrayOrFloat, y: ArrayOrFloat, ellipses: FloatArr
             )
         dist = np.minimum(dist, np.hypot(px - a * np.cos(t), py - b * np.sin(t)))
     return np.asarray(np.where(inside, -dist, dist))
+
+
+def free_width_ahead(
+    x_local: FloatArray, y_local: FloatArray, lookahead: float, probe_width: float
+) -> FloatArray:
+    """Free width ahead from scan returns in the vehicle frame (corridor trigger).
+
+    Among the returns with ``0 ≤ x' ≤ lookahead`` and ``|y'| ≤ probe_width``
+    (NaN entries are no return), the nearest on the left (``y' > 0``) and on
+    the right (``y' < 0``); the width is their sum, ``inf`` when a side is open.
+
+    Parameters
+    ----------
+    x_local, y_local : (..., R) float arrays
+        Returns in the vehicle frame [m].
+
+    Returns
+    -------
+    (...) float array
+
+    Examples
+    --------
+    >>> xs = np.array([2.0, 3.0, 4.0, 20.0]); ys = np.array([1.5, -2.0, np.nan, 0.1])
+    >>> float(free_width_ahead(xs, ys, 10.0, 10.0))
+    3.5
+    """
+    band = (x_local >= 0.0) & (x_local <= lookahead) & (np.abs(y_local) <= probe_width)
+    left = np.where(band & (y_local > 0.0), y_local, np.inf).min(axis=-1)
+    right = np.where(band & (y_local < 0.0), -y_local, np.inf).min(axis=-1)
+    return np.asarray(left + right)

@@ -28,6 +28,7 @@ __all__ = [
     "CircleObstacle",
     "CircleTarget",
     "ControlConfig",
+    "CorridorConfig",
     "EllipseObstacle",
     "FleetConfig",
     "FollowerSpec",
@@ -36,6 +37,7 @@ __all__ = [
     "GainsConfig",
     "LidarConfig",
     "LineTarget",
+    "PathTarget",
     "PenaltyConfig",
     "PerceptionConfig",
     "PolygonObstacle",
@@ -292,8 +294,33 @@ class SineTarget(_Model):
     wavelength: float = Field(gt=0.0, description="wavelength along the axis [m]")
 
 
+class PathTarget(_Model):
+    """A target moving at constant speed along waypoints, corners rounded by arcs.
+
+    It stops at the last waypoint (then it is a static target: the stop rule applies).
+    """
+
+    kind: Literal["path"] = Field("path", description="target kind")
+    waypoints: list[tuple[Coord, Coord]] = Field(
+        min_length=2, description="route [[x, y], …], the first is the start [m]"
+    )
+    speed: float = Field(gt=0.0, description="vT along the path [m/s]")
+    turn_radius: float = Field(8.0, gt=0.0, description="radius of the arcs at corners [m]")
+
+    @model_validator(mode="after")
+    def _feasible(self) -> PathTarget:
+        from formnav.paths import PathError, fillet_path
+
+        try:
+            fillet_path(self.waypoints, self.turn_radius)
+        except PathError as exc:
+            raise field_error("waypoints", str(exc)) from None
+        return self
+
+
 Target = Annotated[
-    StaticTarget | LineTarget | CircleTarget | SineTarget, Field(discriminator="kind")
+    StaticTarget | LineTarget | CircleTarget | SineTarget | PathTarget,
+    Field(discriminator="kind"),
 ]
 
 
@@ -302,7 +329,9 @@ class VehicleSpec(_Model):
 
     id: str = Field("L", min_length=1, max_length=32, description="label used in outputs")
     start: StartState = Field(description="initial state")
-    target: Target = Field(description="goal or reference motion (kind: static|line|circle|sine)")
+    target: Target = Field(
+        description="goal or reference motion (kind: static|line|circle|sine|path)"
+    )
     r_int: float = Field(1.8, gt=0.0, description="R_int of the penalty (22) [m]")
     v_cap: float | None = Field(
         None, gt=0.0, description="speed cap below vehicle.v_max [m/s]; none = v_max"
@@ -575,6 +604,28 @@ class ReconfigureOnAvoid(_Model):
     )
 
 
+class CorridorConfig(_Model):
+    """Switch to a narrower shape where the free width ahead is too small (a "tight corridor").
+
+    The free width ahead is measured on the leader's scan (the true world in
+    ``oracle`` perception): the nearest returns left and right of its heading
+    within ``lookahead``.  When it is below the width of the shape in force
+    (``max l − min l``) plus one vehicle width plus ``2·margin``, the formation
+    switches to ``during``; once the width ahead fits ``after`` again, the
+    formation switches back when every follower has passed the point where the
+    leader found it wide.  Same SFR mechanism as every switch.
+    """
+
+    enabled: bool = Field(False, description="use the corridor trigger")
+    lookahead: float = Field(10.0, gt=0.0, description="distance ahead that is measured [m]")
+    probe_width: float = Field(
+        10.0, gt=0.0, description="half-width of the measured band left and right [m]"
+    )
+    margin: float = Field(0.5, ge=0.0, description="free space wanted on each side [m]")
+    during: str = Field("Fn", description="shape taken in the corridor")
+    after: str | None = Field(None, description="shape taken after it; none = initial")
+
+
 class AvoidanceConfig(_Model):
     """Elliptic limit-cycle avoidance and action selection (SPEC §6.1-§6.6)."""
 
@@ -595,6 +646,12 @@ class AvoidanceConfig(_Model):
     )
     reconfigure: ReconfigureOnAvoid = Field(
         default_factory=ReconfigureOnAvoid, description="formation switches while avoiding"
+    )
+    detect_range: float | None = Field(
+        None, gt=0.0, description="obstacle detection range [m]; none = lidar.max_range (D_max)"
+    )
+    corridor: CorridorConfig = Field(
+        default_factory=CorridorConfig, description="narrow-passage trigger"
     )
 
 
@@ -644,6 +701,15 @@ class ScenarioConfig(_Model):
                     f"formation.shapes.{name}.nodes",
                     f"{len(shape.nodes)} nodes for {n} followers; give one [h, l] per follower",
                 )
+        cor = self.avoidance.corridor
+        if cor.enabled and n:
+            for key, wanted in (("during", cor.during), ("after", cor.after)):
+                if wanted is not None and wanted not in self.formation.shapes:
+                    raise field_error(
+                        f"avoidance.corridor.{key}",
+                        f"unknown shape '{wanted}'"
+                        + _did_you_mean(wanted, list(self.formation.shapes)),
+                    )
         rec = self.avoidance.reconfigure
         if self.obstacles and self.avoidance.enabled and rec.enabled and n:
             named: tuple[tuple[str, str | None], ...] = (

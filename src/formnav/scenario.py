@@ -50,7 +50,7 @@ _FIXES = {
 
 
 #: Tags pydantic inserts into error locations of discriminated unions (not user keys).
-_UNION_TAGS = ("static", "line", "circle", "sine", "ellipse", "rectangle", "polygon")
+_UNION_TAGS = ("static", "line", "circle", "sine", "path", "ellipse", "rectangle", "polygon")
 
 
 class ScenarioError(ValueError):
@@ -87,7 +87,7 @@ def _format_errors(exc: ValidationError) -> list[str]:
             kinds = (
                 "circle | ellipse | rectangle | polygon"
                 if "obstacles" in loc
-                else "static | line | circle | sine"
+                else "static | line | circle | sine | path"
             )
             problems.append(f"{_format_loc([*loc, 'kind'])}: missing; add kind: {kinds}")
             continue

@@ -17,6 +17,7 @@ import numpy as np
 import shapely
 
 from formnav._typing import FloatArray
+from formnav.behaviour import free_width_ahead
 from formnav.config import LidarConfig, PerceptionConfig, VehicleConfig
 from formnav.lidar import add_noise, hit_points, scan
 from formnav.perception import TrackedObstacle, segment_scan, update_tracks
@@ -105,3 +106,31 @@ def track_ellipses(tracks: tuple[TrackedObstacle, ...]) -> FloatArray:
     if not tracks:
         return np.zeros((0, 5))
     return np.asarray([tuple(t.ellipse) for t in tracks], dtype=np.float64)
+
+
+def leader_free_width(
+    x: float,
+    y: float,
+    theta: float,
+    ranges: FloatArray,
+    lidar: LidarSetup,
+    lookahead: float,
+    probe_width: float,
+) -> float:
+    """Free width ahead of a leader from its scan ``ranges`` ``(R,)`` (corridor trigger)."""
+    pts = hit_points(
+        np.array([x]), np.array([y]), np.array([theta]), lidar.beams, ranges[None, :],
+        lidar.spec.max_range,
+    )[0]  # fmt: skip
+    c, s = np.cos(theta), np.sin(theta)
+    dx, dy = pts[:, 0] - x, pts[:, 1] - y
+    return float(free_width_ahead(c * dx + s * dy, -s * dx + c * dy, lookahead, probe_width))
+
+
+def world_scan(x: float, y: float, theta: float, world: World, lidar: LidarSetup) -> FloatArray:
+    """Noise-free ranges ``(R,)`` of one sensor against the static world only."""
+    return scan(
+        np.array([x]), np.array([y]), np.array([theta]), lidar.beams, lidar.spec.max_range,
+        world.ellipses, world.segments, np.full(world.segments.shape[0], -1, dtype=np.int64),
+        np.array([-1]),
+    )[0]  # fmt: skip

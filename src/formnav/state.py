@@ -27,11 +27,12 @@ from formnav.formation import node_position
 from formnav.geometry import wrap_to_pi
 from formnav.lidar import beam_angles
 from formnav.params import ControlParams, StopRule, VehicleLimits
+from formnav.paths import Path
 from formnav.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
 from formnav.perception import TrackedObstacle
 from formnav.sensing import LidarSetup
 from formnav.shapes import abreast, diamond, line, triangle, v_shape
-from formnav.targets import STATIC, TargetTrack, track_from_configs
+from formnav.targets import TargetTrack, paths_from_configs, track_from_configs
 from formnav.world import World, build_world, footprint_polygons
 
 
@@ -143,8 +144,8 @@ class Setup:
     stop : StopRule
     tracks : TargetTrack
         ``(B, 1)`` reference motions of the leaders.
-    static_mask : (B, 1) bool array
-        Leaders whose target is static.
+    paths : tuple of tuples of Path or None
+        Rounded routes of the leaders' path targets (``None`` for other kinds).
     shape_nodes : (B, S, N, 2) float array
         Node ``(h, l)`` of every vehicle in each of the S shapes (leader row 0).
     switch_times : (B, W) float array
@@ -182,7 +183,7 @@ class Setup:
     control: ControlParams
     stop: StopRule
     tracks: TargetTrack
-    static_mask: BoolArray
+    paths: tuple[tuple[Path | None, ...], ...]
     shape_nodes: FloatArray
     switch_times: FloatArray
     switch_to: IntArray
@@ -252,6 +253,9 @@ def batch_shape(configs: Sequence[ScenarioConfig]) -> tuple[int, int]:
             "formation.sfr.h_dot_in_speed",
             "formation.beta_rate",
             "formation.assignment",
+            "lidar",
+            "perception",
+            "avoidance",
         ):
             a, b = first, cfg
             for part in key.split("."):
@@ -347,7 +351,20 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         mu0=av.mu0,
         speed_factor=av.speed_factor,
         curvature_feedforward=av.curvature_feedforward,
-        detect_range=first.lidar.max_range,
+        detect_range=av.detect_range if av.detect_range is not None else first.lidar.max_range,
+        corridor=av.corridor.enabled and first.fleet.followers.n > 0,
+        corridor_lookahead=av.corridor.lookahead,
+        corridor_probe=av.corridor.probe_width,
+        corridor_margin=av.corridor.margin,
+        corridor_during=np.asarray(
+            [shape_index(b, c.avoidance.corridor.during, c.avoidance.corridor.during)
+             if c.avoidance.corridor.enabled and c.fleet.followers.n else -1
+             for b, c in enumerate(configs)], dtype=np.int64),
+        corridor_after=np.asarray(
+            [shape_index(b, c.avoidance.corridor.after, c.formation.initial)
+             if c.avoidance.corridor.enabled and c.fleet.followers.n else -1
+             for b, c in enumerate(configs)], dtype=np.int64),
+        vehicle_width=first.vehicle.width,
         during=np.asarray(
             [shape_index(b, r.during, r.during) if sw else -1 for b, (r, sw) in
              enumerate(zip(rec, switching, strict=True))], dtype=np.int64),
@@ -362,7 +379,7 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         control=control,
         stop=stop,
         tracks=tracks,
-        static_mask=tracks.kind == STATIC,
+        paths=paths_from_configs([[c.fleet.leader.target] for c in configs]),
         shape_nodes=nodes,
         switch_times=times,
         switch_to=to,

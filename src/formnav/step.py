@@ -28,7 +28,7 @@ from enum import IntEnum
 import numpy as np
 
 from formnav._typing import BoolArray, FloatArray, IntArray
-from formnav.avoidance import cycle_setpoint, select
+from formnav.avoidance import corridor_update, cycle_setpoint, select
 from formnav.control import (
     LawOutput,
     TrackingErrors,
@@ -40,7 +40,7 @@ from formnav.control import (
 from formnav.formation import sfr_longitudinal, virtual_targets
 from formnav.penalty import inter_vehicle_penalty
 from formnav.perception import TrackedObstacle
-from formnav.sensing import perceive, track_ellipses
+from formnav.sensing import leader_free_width, perceive, track_ellipses, world_scan
 from formnav.shapes import optimal_assignment
 from formnav.state import FleetState, FormationState, Part, Setup
 from formnav.targets import target_state
@@ -98,12 +98,17 @@ class StepRecord:
 
 
 def reconfigure(
-    fstate: FormationState, state: FleetState, setup: Setup, requests: IntArray | None = None
+    fstate: FormationState,
+    state: FleetState,
+    setup: Setup,
+    requests: IntArray | None = None,
+    scheduled: bool = True,
 ) -> FormationState:
     """Apply the switches due at ``state.t`` (SFR, Eqs. (20)-(21)).
 
     Scheduled switches (``formation.switches``) come first, then the requests of
-    the behaviour stage (``requests[b]``: shape index, or −1).  At a switch time
+    the behaviour stage (``requests[b]``: shape index, or −1); ``scheduled=False``
+    applies the requests only.  At a switch time
     ``t_r`` the former coordinates are the *current* ones ``h_i(t_r)`` (SPEC
     §7.2), the new ones the nominal nodes of the new shape; ``e_h = h^n − h^f``
     and ``l`` steps to ``l^n``.  Node labels are kept unless
@@ -114,7 +119,7 @@ def reconfigure(
     b_size, w_max = setup.switch_times.shape
     todo: list[list[int]] = [[] for _ in range(b_size)]
     next_sw = fstate.next_switch.copy()
-    if w_max:
+    if w_max and scheduled:
         for b in range(b_size):
             while next_sw[b] < w_max and setup.switch_times[b, next_sw[b]] <= t + 1e-9:
                 todo[b].append(int(setup.switch_to[b, next_sw[b]]))
@@ -195,22 +200,34 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
     lead, foll = slice(0, 1), slice(1, None)
     wheelbase = setup.wheelbase
     # 1 sense: the obstacles each fleet perceives
-    tracks, obstacles, obstacle_ids = sense(state, setup)
-    # 2 behaviour: the leader's action selection on its goal; obstacle-driven switches
-    ref = target_state(setup.tracks, state.t)
-    avoid, requests = select(
+    tracks, obstacles, obstacle_ids, width = sense(state, setup)
+    # 2 behaviour: corridor trigger, then the leader's action selection on its goal (with
+    #   the shape the corridor asked for), each switch through the SFR mechanism
+    ref = target_state(setup.tracks, state.t, setup.paths)
+    avoid, narrow = corridor_update(
         state.avoid,
+        state.x,
+        state.y,
+        state.theta,
+        width,
+        setup.shape_nodes[..., 1],
+        state.formation.shape,
+        setup.avoid,
+    )
+    fstate = reconfigure(state.formation, state, setup, narrow)
+    avoid, requests = select(
+        avoid,
         state.x,
         state.y,
         ref.x[:, 0],
         ref.y[:, 0],
         obstacles,
         obstacle_ids,
-        state.formation.l,
-        state.formation.shape,
+        fstate.l,
+        fstate.shape,
         setup.avoid,
     )
-    fstate = reconfigure(state.formation, state, setup, requests)
+    fstate = reconfigure(fstate, state, setup, requests, scheduled=False)
     active = avoid.active[:, None]
     mode = np.zeros(state.shape, dtype=np.int64)
     mode[:, 0] = np.where(avoid.active, Mode.AVOID, Mode.TARGET)
@@ -237,7 +254,7 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
     else:
         psi, nearest = np.ones(state.shape), np.full(state.shape, np.inf)
     v_l, stop_l = _final_speed(
-        law_l, err_l, setup.static_mask & ~active, state, lead, psi, setup.lead, setup.dt
+        law_l, err_l, (ref.v == 0.0) & ~active, state, lead, psi, setup.lead, setup.dt
     )
     c_l = np.tan(law_l.gamma) / wheelbase[:, lead]
     c_l_prev = np.tan(state.gamma[:, lead]) / wheelbase[:, lead]
@@ -320,21 +337,40 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
 
 def sense(
     state: FleetState, setup: Setup
-) -> tuple[tuple[tuple[TrackedObstacle, ...], ...], list[FloatArray], list[IntArray]]:
-    """Pipeline stage 1: update the fleets' perception; the obstacle ellipses of each member.
+) -> tuple[tuple[tuple[TrackedObstacle, ...], ...], list[FloatArray], list[IntArray], FloatArray]:
+    """Pipeline stage 1: update the fleets' perception.
 
-    ``oracle``: the true enclosing ellipses.  ``lidar``: a scan by every vehicle every
-    ``lidar.scan_every`` steps feeds the fleet's tracks; between scans the tracks hold.
+    Returns the tracks, the obstacle ellipses and their ids for each member, and
+    the free width ahead of each leader (corridor trigger; the last measurement
+    between scans).  ``oracle``: the true enclosing ellipses and a leader scan of
+    the true world.  ``lidar``: a scan by every vehicle every ``lidar.scan_every``
+    steps feeds the fleet's tracks; between scans the tracks hold.
     """
-    if not setup.perception_lidar:
-        ids = [np.arange(w.enclosing.shape[0]) for w in setup.worlds]
-        return state.tracks, [w.enclosing for w in setup.worlds], ids
+    av = setup.avoid
+    scan_now = state.k % setup.lidar.spec.scan_every == 0
+    width = state.avoid.free_width.copy()
     tracks = list(state.tracks)
-    if state.k % setup.lidar.spec.scan_every == 0:
-        for b, world in enumerate(setup.worlds):
-            tracks[b], _ = perceive(
+    for b, world in enumerate(setup.worlds):
+        if not scan_now:
+            break
+        ranges = None
+        if setup.perception_lidar:
+            tracks[b], fleet_ranges = perceive(
                 state.x[b], state.y[b], state.theta[b], tracks[b], state.k, world, setup.lidar,
                 setup.rngs[b],
             )  # fmt: skip
+            ranges = fleet_ranges[0]
+        if av.corridor:
+            if ranges is None:
+                ranges = world_scan(
+                    state.x[b, 0], state.y[b, 0], state.theta[b, 0], world, setup.lidar
+                )
+            width[b] = leader_free_width(
+                state.x[b, 0], state.y[b, 0], state.theta[b, 0], ranges, setup.lidar,
+                av.corridor_lookahead, av.corridor_probe,
+            )  # fmt: skip
+    if not setup.perception_lidar:
+        ids = [np.arange(w.enclosing.shape[0]) for w in setup.worlds]
+        return state.tracks, [w.enclosing for w in setup.worlds], ids, width
     ids = [np.asarray([t.id for t in member], dtype=np.int64) for member in tracks]
-    return tuple(tracks), [track_ellipses(t) for t in tracks], ids
+    return tuple(tracks), [track_ellipses(t) for t in tracks], ids, width

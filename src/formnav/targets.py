@@ -13,11 +13,12 @@ from typing import NamedTuple
 import numpy as np
 
 from formnav._typing import FloatArray, IntArray
-from formnav.config import CircleTarget, LineTarget, SineTarget, StaticTarget
+from formnav.config import CircleTarget, LineTarget, PathTarget, SineTarget, StaticTarget
 from formnav.geometry import wrap_to_pi
+from formnav.paths import Path, fillet_path, path_pose
 
-STATIC, LINE, CIRCLE, SINE = 0, 1, 2, 3
-KIND_CODES = {"static": STATIC, "line": LINE, "circle": CIRCLE, "sine": SINE}
+STATIC, LINE, CIRCLE, SINE, PATH = 0, 1, 2, 3, 4
+KIND_CODES = {"static": STATIC, "line": LINE, "circle": CIRCLE, "sine": SINE, "path": PATH}
 
 
 class TargetTrack(NamedTuple):
@@ -52,9 +53,13 @@ class TargetState(NamedTuple):
 
 
 def track_from_configs(
-    targets: Sequence[Sequence[StaticTarget | LineTarget | CircleTarget | SineTarget]],
+    targets: Sequence[Sequence[StaticTarget | LineTarget | CircleTarget | SineTarget | PathTarget]],
 ) -> TargetTrack:
-    """Stack target configurations, indexed ``[b][i]``, into a ``(B, N)`` track."""
+    """Stack target configurations, indexed ``[b][i]``, into a ``(B, N)`` track.
+
+    Path targets get kind ``PATH`` and their speed here; their geometry is built
+    by :func:`paths_from_configs` and evaluated by :func:`target_state`.
+    """
     rows = []
     for member in targets:
         row: list[tuple[float, ...]] = []
@@ -66,6 +71,8 @@ def track_from_configs(
             elif isinstance(tgt, SineTarget):
                 values = (SINE, tgt.x, tgt.y, tgt.theta, tgt.speed, 0, 0)
                 values += (tgt.amplitude, tgt.wavelength, 1.0)
+            elif isinstance(tgt, PathTarget):
+                values = (PATH, *tgt.waypoints[0], 0.0, tgt.speed, 0, 0, 1.0, 0, 1.0)
             elif isinstance(tgt, LineTarget):
                 values = (LINE, tgt.x, tgt.y, tgt.theta, tgt.speed, 0, 0, 1.0, 0, 1.0)
             else:
@@ -77,13 +84,31 @@ def track_from_configs(
     return TargetTrack(fields[0].astype(np.int64), *fields[1:])
 
 
-def target_state(track: TargetTrack, t: float) -> TargetState:
+def paths_from_configs(
+    targets: Sequence[Sequence[StaticTarget | LineTarget | CircleTarget | SineTarget | PathTarget]],
+) -> tuple[tuple[Path | None, ...], ...]:
+    """Rounded paths of the path targets, indexed ``[b][i]`` (``None`` elsewhere)."""
+    return tuple(
+        tuple(
+            fillet_path(t.waypoints, t.turn_radius) if isinstance(t, PathTarget) else None
+            for t in member
+        )
+        for member in targets
+    )
+
+
+def target_state(
+    track: TargetTrack,
+    t: float,
+    paths: tuple[tuple[Path | None, ...], ...] | None = None,
+) -> TargetState:
     r"""Pose, speed and curvature of each target at time ``t``.
 
     Line: :math:`p(t) = p_0 + v t (\cos\theta_0, \sin\theta_0)`, :math:`c_T = 0`.
     Sine: axis coordinate :math:`s = v t`, lateral :math:`w = A\sin(2\pi s/\lambda)`,
     heading :math:`\theta_0 + \arctan w'`, speed :math:`v\sqrt{1 + w'^2}`,
-    curvature :math:`w''/(1 + w'^2)^{3/2}`.
+    curvature :math:`w''/(1 + w'^2)^{3/2}`.  Path: the pose at arc length
+    :math:`v t` along the rounded route (``paths``), static at its end.
     Circle: polar angle :math:`\varphi = \varphi_0 + s\,v t/R`, heading
     :math:`\varphi + s\pi/2`, :math:`c_T = s/R` with turn sign ``s``.
 
@@ -116,4 +141,14 @@ def target_state(track: TargetTrack, t: float) -> TargetState:
     stretch = np.sqrt(1.0 + w1 * w1)
     v = np.where(track.kind == STATIC, 0.0, track.speed * stretch)
     c = np.where(is_circle, track.turn / track.radius, w2 / stretch**3)
+    if paths is not None and np.any(track.kind == PATH):
+        x, y, theta, v, c = (np.array(a, dtype=np.float64) for a in (x, y, theta, v, c))
+        for b, i in zip(*np.nonzero(track.kind == PATH), strict=True):
+            path = paths[b][i]
+            assert path is not None
+            s_now = float(track.speed[b, i]) * t
+            x[b, i], y[b, i], theta[b, i], c[b, i] = path_pose(path, s_now)
+            moving = s_now < path.total_length
+            v[b, i] = track.speed[b, i] if moving else 0.0
+            c[b, i] = c[b, i] if moving else 0.0
     return TargetState(x, y, theta, v, c)

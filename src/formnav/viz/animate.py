@@ -1,0 +1,392 @@
+"""Animation of a :class:`~formnav.log.RunLog` as a GIF or an MP4 file.
+
+:func:`animate` draws one batch member frame by frame: obstacles and their
+enclosing ellipses (the helpers of :mod:`formnav.viz.plots`), each vehicle's
+footprint at its pose, its past path, its virtual target and a line to it, the
+leader's limit cycle while it avoids, optionally the leader's LIDAR rays, the
+formation in force and the time.  The figure is made once and its artists are
+updated in place; each frame is handed to the writer as soon as it is drawn, so
+memory does not grow with the number of frames.
+
+Frame times
+-----------
+With ``Δ = speed / fps`` seconds of simulated time per frame, frame ``k`` shows
+the run at ``t_k = t_0 + k·Δ`` for every ``t_k ≤ t_end``, where ``t_0 = log.t[0]``
+and ``t_end = log.final.t`` (the final state, one step after the last logged
+sample): :func:`frame_count` frames, ``floor((t_end − t_0) / Δ) + 1``.  A 130 s
+run at ``fps=20, speed=4`` gives ``Δ = 0.2 s`` and 651 frames, played in 32.55 s.
+Each frame shows the last logged sample at or before ``t_k`` (the final state
+at ``t_end``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from io import BytesIO
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.animation import AbstractMovieWriter, FFMpegWriter, PillowWriter
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Polygon
+
+from formnav._typing import FloatArray, IntArray
+from formnav.log import RunLog
+from formnav.viz.plots import PlotHandle, _draw_obstacles, _ellipse_xy, vehicle_colour
+
+__all__ = ["SUPPORTED_SUFFIXES", "animate", "frame_count", "frame_times"]
+
+#: Output suffixes :func:`animate` can write.
+SUPPORTED_SUFFIXES = (".gif", ".mp4")
+#: Tolerance on frame times, in frames (float round-off of ``k·Δ``).
+_FRAME_TOL = 1e-6
+#: Figure width [in]; the height follows the extent of the run, within limits.
+_WIDTH_IN = 10.0
+_HEIGHT_IN = (4.0, 8.0)
+
+
+def _frame_step(fps: float, speed: float) -> float:
+    if not (math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    if not (math.isfinite(speed) and speed > 0):
+        raise ValueError(f"speed must be a positive number, got {speed!r}")
+    return speed / fps
+
+
+def frame_count(log: RunLog, fps: float = 20, speed: float = 1.0) -> int:
+    """Number of frames :func:`animate` writes: ``floor((t_end − t_0)·fps/speed) + 1``.
+
+    ``t_0`` is the first logged time and ``t_end`` the time of the final state.
+
+    Examples
+    --------
+    >>> from formnav import load_scenario, simulate
+    >>> log = simulate(load_scenario("target-line", ["time.duration=4"]))
+    >>> frame_count(log, fps=5, speed=2.0)
+    11
+    """
+    step = _frame_step(fps, speed)
+    span = float(log.final.t) - float(log.t[0])
+    return int(math.floor(span / step + _FRAME_TOL)) + 1
+
+
+def frame_times(log: RunLog, fps: float = 20, speed: float = 1.0) -> FloatArray:
+    """Simulated times ``t_k = t_0 + k·speed/fps`` of the frames, ``(frame_count,)`` [s]."""
+    step = _frame_step(fps, speed)
+    return float(log.t[0]) + step * np.arange(frame_count(log, fps, speed))
+
+
+def _sample_indices(log: RunLog, times: FloatArray, step: float) -> IntArray:
+    """Index into ``(log.t, log.final.t)`` of the last sample at or before each time."""
+    t_ext = np.append(log.t, log.final.t)
+    idx = np.searchsorted(t_ext, times + _FRAME_TOL * step, side="right") - 1
+    return np.clip(idx, 0, t_ext.size - 1).astype(np.int64)
+
+
+def _writer(suffix: str, fps: float) -> AbstractMovieWriter:
+    if suffix == ".gif":
+        return _StreamingPillowWriter(fps=fps)
+    if suffix == ".mp4":
+        return FFMpegWriter(fps=fps, codec="h264")
+    raise ValueError(
+        f"cannot write an animation with suffix '{suffix}'; "
+        f"use one of {', '.join(SUPPORTED_SUFFIXES)}"
+    )
+
+
+class _StreamingPillowWriter(PillowWriter):
+    """:class:`~matplotlib.animation.PillowWriter` that writes each frame as it is grabbed.
+
+    The stock writer keeps every frame in a list and encodes them all in
+    ``finish``, so its memory grows with the number of frames.  This one writes
+    the GIF header with the first frame and then one image block per frame
+    (adaptive 256-colour palette each, via Pillow's ``GifImagePlugin.getheader``
+    / ``getdata``), keeping nothing but the open file.  Every grabbed frame
+    becomes one GIF frame (identical frames are not merged).
+    """
+
+    def setup(self, fig: Figure, outfile: Any, dpi: float | None = None) -> None:
+        AbstractMovieWriter.setup(self, fig, outfile, dpi=dpi)
+        self._fh = Path(outfile).open("wb")
+        self._count = 0
+        self._ms = round(1000.0 / self.fps)
+
+    def grab_frame(self, **savefig_kwargs: Any) -> None:
+        from PIL import GifImagePlugin, Image
+
+        buf = BytesIO()
+        self.fig.savefig(buf, **{**savefig_kwargs, "format": "rgba", "dpi": self.dpi})
+        rgba = Image.frombuffer("RGBA", self.frame_size, buf.getbuffer(), "raw", "RGBA", 0, 1)
+        frame = rgba.convert("RGB").quantize(256)
+        if self._count == 0:
+            header, _ = GifImagePlugin.getheader(frame, info={"loop": 0, "duration": self._ms})
+            for chunk in header:
+                self._fh.write(chunk)
+        for chunk in GifImagePlugin.getdata(
+            frame, (0, 0), duration=self._ms, include_color_table=True
+        ):
+            self._fh.write(chunk)
+        self._count += 1
+
+    def finish(self) -> None:
+        try:
+            if self._count:
+                self._fh.write(b";")
+        finally:
+            self._fh.close()
+
+
+def _extent(log: RunLog, b: int) -> tuple[float, float, float, float]:
+    """Axis limits covering every pose, target, obstacle and limit cycle of member ``b``."""
+    from formnav.world import build_world
+
+    cfg = log.configs[b]
+    reach = cfg.vehicle.length + cfg.vehicle.width  # a footprint around its reference point
+    xs = [log["x"][:, b, :], log["target_x"][:, b, :], log.final.x[b]]
+    ys = [log["y"][:, b, :], log["target_y"][:, b, :], log.final.y[b]]
+    x = np.concatenate([np.ravel(a) for a in xs])
+    y = np.concatenate([np.ravel(a) for a in ys])
+    x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+    lo_x, hi_x = float(x.min()) - reach, float(x.max()) + reach
+    lo_y, hi_y = float(y.min()) - reach, float(y.max()) + reach
+    for geom in build_world(cfg.obstacles).geometries:
+        gx0, gy0, gx1, gy1 = geom.bounds
+        lo_x, lo_y, hi_x, hi_y = min(lo_x, gx0), min(lo_y, gy0), max(hi_x, gx1), max(hi_y, gy1)
+    on = log["mode"][:, b, 0] == 1
+    if on.any():
+        cyc = log["cycle"][on, b, :]
+        cyc = cyc[np.isfinite(cyc).all(axis=-1)]
+        if cyc.size:
+            r = np.maximum(cyc[:, 2], cyc[:, 3])
+            lo_x, hi_x = (
+                min(lo_x, float((cyc[:, 0] - r).min())),
+                max(hi_x, float((cyc[:, 0] + r).max())),
+            )
+            lo_y, hi_y = (
+                min(lo_y, float((cyc[:, 1] - r).min())),
+                max(hi_y, float((cyc[:, 1] + r).max())),
+            )
+    pad = 0.03 * max(hi_x - lo_x, hi_y - lo_y)
+    return lo_x - pad, hi_x + pad, lo_y - pad, hi_y + pad
+
+
+def _figure(extent: tuple[float, float, float, float], dpi: float) -> Figure:
+    """A figure of even pixel size (H.264 needs it) shaped roughly like the run."""
+    x0, x1, y0, y1 = extent
+    height = min(max(_WIDTH_IN * (y1 - y0) / (x1 - x0) + 1.0, _HEIGHT_IN[0]), _HEIGHT_IN[1])
+    w_px = 2 * round(_WIDTH_IN * dpi / 2)
+    h_px = 2 * round(height * dpi / 2)
+    fig = Figure(figsize=(w_px / dpi, h_px / dpi), dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+class _Scene:
+    """The artists of one animation and how to move them to a sample."""
+
+    def __init__(self, log: RunLog, b: int, fig: Figure, lidar_rays: bool) -> None:
+        from formnav.world import footprint_corners
+
+        self._footprint_corners = footprint_corners
+        cfg = log.configs[b]
+        self.cfg = cfg
+        self.log = log
+        self.b = b
+        n = log.shape[2]
+        # poses at the logged samples followed by the final state: (T + 1, N)
+        self.x = np.vstack((log["x"][:, b, :], log.final.x[b][None]))
+        self.y = np.vstack((log["y"][:, b, :], log.final.y[b][None]))
+        self.theta = np.vstack((log["theta"][:, b, :], log.final.theta[b][None]))
+        self.t = np.append(log.t, log.final.t)
+        self.shape_names = list(cfg.formation.shapes)
+
+        ax = fig.subplots()
+        self.ax = ax
+        handle = PlotHandle(fig, {"xy": ax})
+        _draw_obstacles(ax, log, b, handle)
+        for name, artist in handle.lines.items():  # the static plot's cycles of the whole run
+            if name.startswith("cycle:"):
+                artist.remove()
+        x0, x1, y0, y1 = _extent(log, b)
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_autoscale_on(False)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_title(f"{cfg.name}: batch member {b}" if log.shape[1] > 1 else cfg.name)
+        ax.grid(alpha=0.3)
+
+        self.rays: LineCollection | None = None
+        self.returns: Line2D | None = None
+        if lidar_rays:
+            from formnav.lidar import beam_angles
+            from formnav.sensing import LidarSetup, fleet_scan
+            from formnav.world import build_world
+
+            self._fleet_scan = fleet_scan
+            self.world = build_world(cfg.obstacles)
+            self.lidar = LidarSetup(
+                beams=beam_angles(cfg.lidar.fov, cfg.lidar.resolution),
+                spec=cfg.lidar,
+                perception=cfg.perception,
+                vehicle=cfg.vehicle,
+            )
+            self.rays = LineCollection([], colors="#17becf", linewidths=0.4, alpha=0.35, zorder=1)
+            ax.add_collection(self.rays)
+            (self.returns,) = ax.plot([], [], ".", ms=2.5, color="#17becf", zorder=2)
+            self.returns.set_label(f"{log.vehicle_ids(b)[0]} LIDAR (recomputed, noise-free)")
+
+        (self.cycle,) = ax.plot([], [], color="#e377c2", lw=1.4, ls=":", zorder=2)
+        self.cycle.set_label("limit cycle followed")
+        self.paths: list[Line2D] = []
+        self.links: list[Line2D] = []
+        self.targets: list[Line2D] = []
+        self.bodies: list[Polygon] = []
+        for i, vid in enumerate(log.vehicle_ids(b)):
+            col = vehicle_colour(i)
+            (path,) = ax.plot([], [], color=col, lw=1.5, label=vid, zorder=3)
+            (link,) = ax.plot([], [], color=col, lw=0.8, ls="--", alpha=0.8, zorder=3)
+            (target,) = ax.plot([], [], "x", color=col, ms=7, mew=1.8, zorder=5)
+            body = Polygon(
+                np.zeros((4, 2)), closed=True, facecolor=col, edgecolor="k", lw=0.6,
+                alpha=0.75, zorder=4,
+            )  # fmt: skip
+            ax.add_patch(body)
+            self.paths.append(path)
+            self.links.append(link)
+            self.targets.append(target)
+            self.bodies.append(body)
+        if n <= 8:
+            ax.legend(loc="upper right", fontsize=8)
+        self.stamp = ax.text(
+            0.01, 0.98, "", transform=ax.transAxes, va="top", ha="left", fontsize=10,
+            family="monospace", bbox={"facecolor": "white", "alpha": 0.8, "lw": 0},
+            zorder=6,
+        )  # fmt: skip
+
+    def update(self, p: int, t: float) -> None:
+        """Show pose sample ``p`` of ``(log.t, log.final.t)`` at frame time ``t``."""
+        log, b = self.log, self.b
+        j = min(p, log.shape[0] - 1)  # logged quantities: the last record at the end
+        x, y, th = self.x[p], self.y[p], self.theta[p]
+        corners = self._footprint_corners(x, y, th, self.cfg.vehicle)
+        tx, ty = log["target_x"][j, b], log["target_y"][j, b]
+        for i in range(x.shape[0]):
+            self.paths[i].set_data(self.x[: p + 1, i], self.y[: p + 1, i])
+            self.bodies[i].set_xy(corners[i])
+            self.targets[i].set_data([tx[i]], [ty[i]])
+            self.links[i].set_data([x[i], tx[i]], [y[i], ty[i]])
+        avoiding = int(log["mode"][j, b, 0]) == 1
+        cyc = log["cycle"][j, b]
+        if avoiding and np.isfinite(cyc).all():
+            self.cycle.set_data(*_ellipse_xy(cyc))
+            self.cycle.set_visible(True)
+        else:
+            self.cycle.set_visible(False)
+        if self.rays is not None and self.returns is not None:
+            ranges = self._fleet_scan(x, y, th, self.world, self.lidar)[0]
+            ang = th[0] + self.lidar.beams
+            ends = np.column_stack((x[0] + ranges * np.cos(ang), y[0] + ranges * np.sin(ang)))
+            starts = np.broadcast_to(np.array([x[0], y[0]]), ends.shape)
+            self.rays.set_segments(np.stack((starts, ends), axis=1))
+            hit = ranges < self.cfg.lidar.max_range
+            self.returns.set_data(ends[hit, 0], ends[hit, 1])
+        text = f"t = {t:7.2f} s"
+        if x.shape[0] > 1:
+            text += f"   formation: {self.shape_names[int(log['shape'][j, b, 0])]}"
+        text += "   leader: " + ("avoiding" if avoiding else "tracking")
+        self.stamp.set_text(text)
+
+
+def animate(
+    log: RunLog,
+    out_path: str | os.PathLike[str],
+    b: int = 0,
+    fps: float = 20,
+    speed: float = 1.0,
+    lidar_rays: bool = False,
+    progress: bool = False,
+    dpi: float = 100,
+) -> int:
+    """Write an animation of batch member ``b`` to ``out_path``; return the frame count.
+
+    Parameters
+    ----------
+    log : RunLog
+    out_path : path
+        ``.gif`` (Pillow, written frame by frame) or ``.mp4`` (H.264 through the
+        ffmpeg binary of ``imageio-ffmpeg``).  Written under a temporary name and
+        renamed when complete.
+    b : int
+        Batch member.
+    fps : float
+        Frames per second of the output.
+    speed : float
+        Simulated seconds per second of playback: a frame every ``speed / fps``
+        simulated seconds (see the module docstring for the exact count,
+        :func:`frame_count`).
+    lidar_rays : bool
+        Draw the leader's LIDAR beams, recomputed noise-free from the logged poses
+        with :func:`formnav.sensing.fleet_scan` (slower).
+    progress : bool
+        A progress bar on stderr.
+    dpi : float
+        Pixels per inch; the figure is 10 in wide.
+
+    Returns
+    -------
+    int
+        Number of frames written, ``frame_count(log, fps, speed)``.
+
+    Raises
+    ------
+    ValueError
+        For an unsupported suffix, a batch index out of range, or a
+        non-positive ``fps`` or ``speed``.
+    """
+    import matplotlib as mpl
+    from tqdm.auto import tqdm
+
+    out_path = Path(out_path)
+    suffix = out_path.suffix.lower()
+    writer = _writer(suffix, fps)
+    b_size = log.shape[1]
+    if not 0 <= b < b_size:
+        raise ValueError(f"batch index {b} is out of range for a log of {b_size} member(s)")
+    step = _frame_step(fps, speed)
+    times = frame_times(log, fps, speed)
+    samples = _sample_indices(log, times, step)
+    fig = _figure(_extent(log, b), dpi)
+    scene = _Scene(log, b, fig, lidar_rays)
+    scene.update(int(samples[0]), float(times[0]))
+    fig.canvas.draw()
+    fig.set_layout_engine("none")  # freeze the layout: same axes in every frame, faster
+    rc: dict[str, Any] = {}
+    if suffix == ".mp4":
+        import imageio_ffmpeg
+
+        rc["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+    tmp = out_path.with_name(f".{out_path.stem}.tmp{out_path.suffix}")
+    try:
+        with (
+            mpl.rc_context(rc),
+            writer.saving(fig, str(tmp), dpi),
+            tqdm(
+                total=len(times), disable=not progress, desc=out_path.name, unit="frame",
+                leave=False,
+            ) as bar,
+        ):  # fmt: skip
+            for p, t in zip(samples, times, strict=True):
+                scene.update(int(p), float(t))
+                writer.grab_frame()
+                bar.update()
+        os.replace(tmp, out_path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return len(times)
