@@ -233,7 +233,7 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
     mode[:, 0] = np.where(avoid.active, Mode.AVOID, Mode.TARGET)
     # 3 leader set-point: its reference, or the limit cycle's orientation-only target
     lead_target = (ref.x, ref.y, ref.theta, ref.v, ref.c)
-    if setup.avoid.enabled:
+    if setup.avoid.enabled and avoid.active.any():
         theta_d, v_avoid, c_avoid = cycle_setpoint(
             state.x[:, lead], state.y[:, lead], setup.v_max_vehicle, avoid, setup.avoid
         )
