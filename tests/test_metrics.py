@@ -348,13 +348,13 @@ def test_compute_metrics_short_run_has_documented_keys(line_metrics):
 
 @pytest.fixture(scope="module")
 def avoid_log() -> RunLog:
-    """avoid-single with its obstacle moved 20 m closer: one avoidance in 25 s."""
+    """avoid-single with its obstacle moved 15 m closer: one avoidance (≈ 3-20 s) in 25 s."""
     return simulate(
         load_scenario(
             "avoid-single",
             [
                 "time.duration=25",
-                "obstacles=[{kind: ellipse, center: [10.0, 0.5], a: 3.0, b: 1.5, omega_deg: 30}]",
+                "obstacles=[{kind: ellipse, center: [15.0, 0.5], a: 3.0, b: 1.5, omega_deg: 30}]",
             ],
         )
     )
@@ -380,7 +380,8 @@ def test_compute_metrics_obstacle_run_values_match_log(avoid_log, avoid_metrics)
     off = avoid_log.t[1:][np.diff(mode) < 0]
     assert avoid_metrics["avoidance_on_s"] == on.tolist()
     assert avoid_metrics["avoidance_off_s"] == off.tolist()
-    assert len(avoid_metrics["avoidance_on_s"]) >= 1
+    assert len(avoid_metrics["avoidance_on_s"]) == len(avoid_metrics["avoidance_off_s"]) == 1
+    assert 0.0 < avoid_metrics["avoidance_on_s"][0] < avoid_metrics["avoidance_off_s"][0]
     assert avoid_metrics["collisions"] == 0
     assert avoid_metrics["vehicle_obstacle_collisions"] == 0
     assert avoid_metrics["vehicle_vehicle_collisions"] == 0

@@ -352,7 +352,10 @@ def runs() -> Runs:
     batch = formnav.simulate_batch(configs)
     out = {}
     for b, (name, cfg) in enumerate(zip(SCENARIOS, configs, strict=True)):
-        fast = {key: value[:, b, 0] for key, value in batch.data.items()}
+        per_vehicle = {k: v for k, v in batch.data.items() if v.shape == batch["x"].shape}
+        assert set(batch.data) - set(per_vehicle) == {"cycle", "m"}
+        assert np.isnan(batch["cycle"][:, b]).all()  # no obstacles: the limit cycle never runs
+        fast = {key: value[:, b, 0] for key, value in per_vehicle.items()}
         fast["t"] = batch.t
         target_fn, static = _reference_target(cfg)
         start = cfg.fleet.leader.start

@@ -242,7 +242,8 @@ def test_load_missing_fleet_names_fleet_and_says_add_it():
 def test_load_unknown_target_kind_names_target_and_lists_kinds():
     msg = _message(_error(_raw(), ["fleet.leader.target.kind=spiral"]))
     assert msg == (
-        "fleet.leader.target.kind: unknown kind 'spiral'; use one of static, line, circle, sine"
+        "fleet.leader.target.kind: unknown kind 'spiral'; "
+        "use one of static, line, circle, sine, path"
     )
 
 
@@ -250,7 +251,9 @@ def test_load_missing_target_kind_says_add_kind_with_choices():
     data = _raw()
     del data["fleet"]["leader"]["target"]["kind"]
     msg = _message(_error(data))
-    assert msg == "fleet.leader.target.kind: missing; add kind: static | line | circle | sine"
+    assert msg == (
+        "fleet.leader.target.kind: missing; add kind: static | line | circle | sine | path"
+    )
 
 
 def test_load_theta_and_theta_deg_both_given_names_key_and_says_pick_one():
@@ -534,11 +537,6 @@ def test_packaged_scenarios_include_the_three_targets_with_descriptions():
         assert len(description) > 10, name
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: packaged_scenarios sorts by file name, so 'paper-two-obstacles.yaml' "
-    "('-' < '.') comes before 'paper.yaml' and the names are not in sorted order",
-)
 def test_packaged_scenarios_are_listed_in_name_order():
     found = packaged_scenarios()
     assert list(found) == sorted(found)
@@ -632,7 +630,9 @@ def test_load_leader_footprint_touching_an_obstacle_is_rejected():
 def test_load_follower_starting_inside_an_obstacle_names_the_follower():
     # formation-straight: F1 starts at node (-4, -2) plus offset (1, 0.5) = (-3, -1.5)
     msg = _message(
-        _error("formation-straight", ["obstacles=[{kind: circle, center: [-3.0, -1.5], radius: 0.5}]"])
+        _error(
+            "formation-straight", ["obstacles=[{kind: circle, center: [-3.0, -1.5], radius: 0.5}]"]
+        )
     )
     assert msg.startswith("fleet.followers.vehicles[0]")
     assert "F1" in msg

@@ -72,6 +72,27 @@ def _large_formation_batch() -> list[ScenarioConfig]:
     ]
 
 
+def _avoid_batch() -> list[ScenarioConfig]:
+    """Three avoid-single runs: avoiding from 2.8 s, from 1.5 s (two obstacles), never."""
+    short = ["time.duration=6"]
+    return [
+        load_scenario(
+            "avoid-single",
+            [*short, "obstacles=[{kind: ellipse, center: [15, 0.5], a: 3, b: 1.5, omega_deg: 30}]"],
+        ),
+        load_scenario(
+            "avoid-single",
+            [
+                *short,
+                "fleet.leader.start.y=0.5",
+                "obstacles=[{kind: circle, center: [13, 1.5], radius: 2},"
+                " {kind: rectangle, center: [30, -3], length: 4, width: 2}]",
+            ],
+        ),
+        load_scenario("avoid-single", [*short, "obstacles=[]"]),
+    ]
+
+
 def _assert_member_equal(batch: RunLog, b: int, alone: RunLog) -> None:
     assert alone.shape[1] == 1
     np.testing.assert_array_equal(batch.t, alone.t)
@@ -82,7 +103,9 @@ def _assert_member_equal(batch: RunLog, b: int, alone: RunLog) -> None:
 # ------------------------------------------------------------------ batch invariance
 
 
-@pytest.mark.parametrize("make", [_single_vehicle_batch, _formation_batch, _large_formation_batch])
+@pytest.mark.parametrize(
+    "make", [_single_vehicle_batch, _formation_batch, _large_formation_batch, _avoid_batch]
+)
 def test_simulate_batch_mixed_members_equal_each_run_alone(make) -> None:  # type: ignore[no-untyped-def]
     configs = make()
     batch = simulate_batch(configs)
@@ -98,6 +121,18 @@ def test_simulate_batch_large_formation_exercises_penalty() -> None:
     log = simulate(_large_formation_batch()[0])
     assert np.isfinite(log["nearest"]).any()
     assert log["psi"].min() < 1.0
+
+
+def test_simulate_batch_avoid_members_start_avoiding_at_different_times() -> None:
+    """Guard for the obstacle case above: NaN cycles and avoidance onsets differ by member."""
+    log = simulate_batch(_avoid_batch())
+    mode = log["mode"][:, :, 0]
+    onsets = [int(np.argmax(mode[:, b] == 1)) for b in (0, 1)]
+    assert 0 < onsets[1] < onsets[0]
+    assert not mode[:, 2].any()
+    assert np.isnan(log["cycle"][:, 2]).all()
+    assert np.isnan(log["cycle"][: onsets[0], 0]).all()
+    assert np.isfinite(log["cycle"][onsets[1] :, 1]).all()
 
 
 def test_step_batch_state_equals_each_member_stepped_alone() -> None:
@@ -247,8 +282,11 @@ def test_step_returns_batch_shaped_record_and_advances_time() -> None:
     state = initial_state(configs)
     new, rec = step(state, build_setup(configs))
     assert (new.k, new.t) == (1, configs[0].time.dt)
+    batch_level = {"cycle": (3, 5), "m": (3,)}  # the leader's limit cycle and direction
     for name in StepRecord.__dataclass_fields__:
-        assert np.shape(getattr(rec, name)) == (3, 3), name
+        assert np.shape(getattr(rec, name)) == batch_level.get(name, (3, 3)), name
+    assert np.isnan(rec.cycle).all()  # no obstacles: never avoided
+    assert np.isfinite(rec.m).all()
     assert np.array_equal(rec.x, state.x)
     assert np.array_equal(rec.v, new.v)
     assert np.array_equal(rec.gamma, new.gamma)

@@ -260,12 +260,29 @@ def test_save_figures_writes_three_pngs(log, tmp_path):
         assert len(data) > 1000, path.name
 
 
+def test_save_figures_with_obstacles_adds_lidar(tmp_path):
+    log = simulate(load_scenario("avoid-single", ["time.duration=0.5"]))
+    out = tmp_path / "avoid"
+    written = save_figures(log, out, dpi=40)
+    assert [p.name for p in written] == [
+        "trajectory.png",
+        "errors.png",
+        "commands.png",
+        "lidar.png",
+    ]
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in written)
+    for path in written:
+        data = path.read_bytes()
+        assert data[:8] == PNG_MAGIC, path.name
+        assert len(data) > 1000, path.name
+
+
 def test_save_figures_fleet_adds_distances_and_formation(fleet_log, tmp_path):
     out = tmp_path / "fleet"
     written = save_figures(fleet_log, out, dpi=40)
     names = ["trajectory", "errors", "commands", "distances", "formation"]
     assert [p.name for p in written] == [f"{n}.png" for n in names]
-    assert set(names) == set(FIGURE_NAMES)
+    assert set(names) | {"lidar"} == set(FIGURE_NAMES)  # lidar only with obstacles
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in written)
     for path in written:
         data = path.read_bytes()

@@ -1,8 +1,8 @@
 """The ``formnav`` command: thin adapters over the library.
 
-Subcommands: ``run``, ``validate``, ``scenarios``.  ``main(argv)`` returns an
-exit code: 0 on success, 2 on a usage or scenario error, 1 when outputs cannot
-be written.
+Subcommands: ``run``, ``animate``, ``validate``, ``scenarios``.  ``main(argv)``
+returns an exit code: 0 on success, 2 on a usage, scenario or run-directory
+error, 1 when outputs cannot be written.
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from formnav import __version__
-from formnav.io import OutputError, prepare_run_dir, write_run_dir
+from formnav.io import ANIMATION_NAME, LOG_NAME, OutputError, prepare_run_dir, write_run_dir
+from formnav.log import LogError, RunLog
 from formnav.run import simulate
 from formnav.scenario import (
     ScenarioError,
@@ -47,7 +48,36 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--seed", type=int, help="override the scenario's seed")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument(
+        "--animate",
+        action="store_true",
+        help=f"also write {ANIMATION_NAME} (at most about {ANIMATION_TARGET_S:g} s long)",
+    )
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+
+    anim = sub.add_parser("animate", help=f"animate a run directory's {LOG_NAME} as GIF or MP4")
+    anim.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="written by `formnav run`")
+    anim.add_argument(
+        "-o",
+        "--out",
+        type=Path,
+        metavar="FILE",
+        help=f"FILE.gif or FILE.mp4 (default RUN_DIR/{ANIMATION_NAME})",
+    )
+    anim.add_argument("--fps", type=_positive_int, default=20, help="frames per second (20)")
+    anim.add_argument(
+        "--speed",
+        type=_positive_float,
+        help=(
+            "simulated seconds per second of playback (default max(1, duration/"
+            f"{ANIMATION_TARGET_S:g}))"
+        ),
+    )
+    anim.add_argument("--lidar-rays", action="store_true", help="draw the leader's LIDAR beams")
+    anim.add_argument(
+        "--batch-index", type=int, default=0, metavar="B", help="batch member to draw (0)"
+    )
+    anim.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
 
     val = sub.add_parser("validate", help="check a scenario and print it resolved (SI, radians)")
     val.add_argument("scenario", help="a scenario file or a packaged name")
@@ -55,6 +85,39 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("scenarios", help="list the packaged scenarios")
     return parser
+
+
+#: ``run --animate`` and ``animate`` pick a speed so that playback lasts at most this long [s].
+ANIMATION_TARGET_S = 40.0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def default_speed(duration: float) -> float:
+    """Playback speed ``max(1, duration / 40)``: real time, or at most about 40 s of playback."""
+    return max(1.0, duration / ANIMATION_TARGET_S)
+
+
+class RunDirError(ValueError):
+    """A path given as a run directory is not one (or has no saved log)."""
 
 
 def _fmt(value: Any, unit: str = "", digits: int = 3) -> str:
@@ -86,8 +149,71 @@ def _cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     prepare_run_dir(out_dir, create=False)  # refuse an unsafe directory before the run, not after
     log = simulate(cfg, progress=not args.quiet)
     metrics = write_run_dir(log, out_dir, figures=not args.no_figures, argv=["formnav", *argv])
+    if args.animate:
+        from formnav.viz.animate import animate
+
+        animate(
+            log,
+            out_dir / ANIMATION_NAME,
+            speed=default_speed(cfg.time.duration),
+            progress=not args.quiet,
+        )
     if not args.quiet:
         _summary(metrics, out_dir, sys.stdout)
+    return 0
+
+
+def _load_run_dir(run_dir: Path) -> RunLog:
+    hint = f"write one with `formnav run SCENARIO -o {run_dir}`"
+    if not run_dir.is_dir():
+        what = "is not a directory" if run_dir.exists() else "does not exist"
+        raise RunDirError(f"run directory '{run_dir}' {what}; {hint}")
+    if not (run_dir / "run.json").is_file():
+        raise RunDirError(
+            f"'{run_dir}' is not a formnav run directory (no run.json, or the run did not "
+            f"finish); {hint}"
+        )
+    if not (run_dir / LOG_NAME).is_file():
+        raise RunDirError(
+            f"run directory '{run_dir}' has no {LOG_NAME} (written by an older formnav?); "
+            f"re-run it: {hint}"
+        )
+    return RunLog.load(run_dir / LOG_NAME)
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from formnav.viz.animate import SUPPORTED_SUFFIXES, animate
+
+    out = args.out if args.out is not None else args.run_dir / ANIMATION_NAME
+    if out.suffix.lower() not in SUPPORTED_SUFFIXES:
+        raise RunDirError(
+            f"cannot write '{out}': use a file name ending in {' or '.join(SUPPORTED_SUFFIXES)}"
+        )
+    log = _load_run_dir(args.run_dir)
+    b_size = log.shape[1]
+    if not 0 <= args.batch_index < b_size:
+        raise RunDirError(
+            f"--batch-index {args.batch_index} is out of range: the log has {b_size} member(s)"
+        )
+    if not out.parent.is_dir():
+        raise OutputError(f"cannot write '{out}': directory '{out.parent}' does not exist")
+    speed = args.speed
+    if speed is None:
+        speed = default_speed(float(log.final.t) - float(log.t[0]))
+    frames = animate(
+        log,
+        out,
+        b=args.batch_index,
+        fps=args.fps,
+        speed=speed,
+        lidar_rays=args.lidar_rays,
+        progress=not args.quiet,
+    )
+    if not args.quiet:
+        print(
+            f"{out}: {frames} frames at {args.fps} fps ({frames / args.fps:.1f} s, "
+            f"{speed:g}× real time)"
+        )
     return 0
 
 
@@ -112,14 +238,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _cmd_run(args, argv)
+        if args.command == "animate":
+            return _cmd_animate(args)
         if args.command == "validate":
             return _cmd_validate(args)
         return _cmd_scenarios()
-    except ScenarioError as exc:
+    except (ScenarioError, LogError, RunDirError) as exc:
         print(f"formnav: {exc}", file=sys.stderr)
         return 2
     except OutputError as exc:
         print(f"formnav: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:  # an output file or directory that cannot be written
+        if args.command != "animate":
+            raise
+        print(f"formnav: cannot write the animation: {exc}", file=sys.stderr)
         return 1
 
 

@@ -119,7 +119,8 @@ def packaged_scenarios() -> dict[str, str]:
     True
     """
     out = {}
-    for entry in sorted(resources.files(_PACKAGE).iterdir(), key=lambda e: e.name):
+    entries = [e for e in resources.files(_PACKAGE).iterdir() if e.name.endswith(".yaml")]
+    for entry in sorted(entries, key=lambda e: e.name[: -len(".yaml")]):
         if entry.name.endswith(".yaml"):
             data = yaml.safe_load(entry.read_text(encoding="utf-8")) or {}
             out[entry.name[: -len(".yaml")]] = str(data.get("description", ""))

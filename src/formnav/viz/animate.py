@@ -21,14 +21,17 @@ at ``t_end``).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
-from io import BytesIO
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from matplotlib.animation import AbstractMovieWriter, FFMpegWriter, PillowWriter
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
@@ -48,6 +51,8 @@ _FRAME_TOL = 1e-6
 #: Figure width [in]; the height follows the extent of the run, within limits.
 _WIDTH_IN = 10.0
 _HEIGHT_IN = (4.0, 8.0)
+#: At most this many LIDAR rays are drawn (every k-th beam); every return is drawn.
+_MAX_RAYS = 120
 
 
 def _frame_step(fps: float, speed: float) -> float:
@@ -72,13 +77,15 @@ def frame_count(log: RunLog, fps: float = 20, speed: float = 1.0) -> int:
     """
     step = _frame_step(fps, speed)
     span = float(log.final.t) - float(log.t[0])
-    return int(math.floor(span / step + _FRAME_TOL)) + 1
+    return math.floor(span / step + _FRAME_TOL) + 1
 
 
 def frame_times(log: RunLog, fps: float = 20, speed: float = 1.0) -> FloatArray:
     """Simulated times ``t_k = t_0 + k·speed/fps`` of the frames, ``(frame_count,)`` [s]."""
     step = _frame_step(fps, speed)
-    return float(log.t[0]) + step * np.arange(frame_count(log, fps, speed))
+    k = np.arange(frame_count(log, fps, speed), dtype=np.float64)
+    times: FloatArray = float(log.t[0]) + step * k
+    return times
 
 
 def _sample_indices(log: RunLog, times: FloatArray, step: float) -> IntArray:
@@ -88,15 +95,25 @@ def _sample_indices(log: RunLog, times: FloatArray, step: float) -> IntArray:
     return np.clip(idx, 0, t_ext.size - 1).astype(np.int64)
 
 
-def _writer(suffix: str, fps: float) -> AbstractMovieWriter:
+def _writer(suffix: str, fps: int) -> AbstractMovieWriter:
     if suffix == ".gif":
         return _StreamingPillowWriter(fps=fps)
     if suffix == ".mp4":
-        return FFMpegWriter(fps=fps, codec="h264")
+        return _CanvasFFMpegWriter(fps=fps, codec="h264")
     raise ValueError(
         f"cannot write an animation with suffix '{suffix}'; "
         f"use one of {', '.join(SUPPORTED_SUFFIXES)}"
     )
+
+
+def _canvas_rgba(fig: Figure, size: tuple[int, int]) -> npt.NDArray[np.uint8]:
+    """The ``(H, W, 4)`` RGBA pixels :meth:`_Scene.render` left on the canvas (no redraw)."""
+    canvas = fig.canvas
+    assert isinstance(canvas, FigureCanvasAgg)
+    buf: npt.NDArray[np.uint8] = np.asarray(canvas.buffer_rgba())  # type: ignore[no-untyped-call]
+    if (buf.shape[1], buf.shape[0]) != size:
+        raise RuntimeError(f"canvas is {buf.shape[1]}x{buf.shape[0]} px, the writer expects {size}")
+    return buf
 
 
 class _StreamingPillowWriter(PillowWriter):
@@ -105,24 +122,24 @@ class _StreamingPillowWriter(PillowWriter):
     The stock writer keeps every frame in a list and encodes them all in
     ``finish``, so its memory grows with the number of frames.  This one writes
     the GIF header with the first frame and then one image block per frame
-    (adaptive 256-colour palette each, via Pillow's ``GifImagePlugin.getheader``
-    / ``getdata``), keeping nothing but the open file.  Every grabbed frame
-    becomes one GIF frame (identical frames are not merged).
+    (adaptive palette each, via Pillow's ``GifImagePlugin.getheader`` /
+    ``getdata``), keeping nothing but the open file.  Every grabbed frame
+    becomes one GIF frame (identical frames are not merged).  The frame is the
+    canvas as the scene left it (blitted), not a new ``savefig``.
     """
 
     def setup(self, fig: Figure, outfile: Any, dpi: float | None = None) -> None:
         AbstractMovieWriter.setup(self, fig, outfile, dpi=dpi)
-        self._fh = Path(outfile).open("wb")
+        self._fh = Path(outfile).open("wb")  # noqa: SIM115 -- closed in finish()
         self._count = 0
         self._ms = round(1000.0 / self.fps)
 
     def grab_frame(self, **savefig_kwargs: Any) -> None:
         from PIL import GifImagePlugin, Image
 
-        buf = BytesIO()
-        self.fig.savefig(buf, **{**savefig_kwargs, "format": "rgba", "dpi": self.dpi})
-        rgba = Image.frombuffer("RGBA", self.frame_size, buf.getbuffer(), "raw", "RGBA", 0, 1)
-        frame = rgba.convert("RGB").quantize(256)
+        size = self.frame_size
+        rgba = Image.frombuffer("RGBA", size, _canvas_rgba(self.fig, size), "raw", "RGBA", 0, 1)
+        frame = rgba.convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE)
         if self._count == 0:
             header, _ = GifImagePlugin.getheader(frame, info={"loop": 0, "duration": self._ms})
             for chunk in header:
@@ -139,6 +156,13 @@ class _StreamingPillowWriter(PillowWriter):
                 self._fh.write(b";")
         finally:
             self._fh.close()
+
+
+class _CanvasFFMpegWriter(FFMpegWriter):
+    """:class:`~matplotlib.animation.FFMpegWriter` piping the canvas as the scene left it."""
+
+    def grab_frame(self, **savefig_kwargs: Any) -> None:
+        self._proc.stdin.write(_canvas_rgba(self.fig, self.frame_size))  # type: ignore[attr-defined]
 
 
 def _extent(log: RunLog, b: int) -> tuple[float, float, float, float]:
@@ -178,7 +202,7 @@ def _extent(log: RunLog, b: int) -> tuple[float, float, float, float]:
 def _figure(extent: tuple[float, float, float, float], dpi: float) -> Figure:
     """A figure of even pixel size (H.264 needs it) shaped roughly like the run."""
     x0, x1, y0, y1 = extent
-    height = min(max(_WIDTH_IN * (y1 - y0) / (x1 - x0) + 1.0, _HEIGHT_IN[0]), _HEIGHT_IN[1])
+    height = min(max(0.8 * _WIDTH_IN * (y1 - y0) / (x1 - x0) + 1.2, _HEIGHT_IN[0]), _HEIGHT_IN[1])
     w_px = 2 * round(_WIDTH_IN * dpi / 2)
     h_px = 2 * round(height * dpi / 2)
     fig = Figure(figsize=(w_px / dpi, h_px / dpi), dpi=dpi, layout="constrained")
@@ -186,8 +210,19 @@ def _figure(extent: tuple[float, float, float, float], dpi: float) -> Figure:
     return fig
 
 
+def _fit_equal(ax: Axes, extent: tuple[float, float, float, float]) -> None:
+    """Set limits containing ``extent`` with equal scales on the axes box as laid out."""
+    x0, x1, y0, y1 = extent
+    box = ax.get_window_extent()
+    per_px = max((x1 - x0) / box.width, (y1 - y0) / box.height)
+    cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+    hw, hh = 0.5 * per_px * box.width, 0.5 * per_px * box.height
+    ax.set_xlim(cx - hw, cx + hw)
+    ax.set_ylim(cy - hh, cy + hh)
+
+
 class _Scene:
-    """The artists of one animation and how to move them to a sample."""
+    """The artists of one animation: a static background drawn once, moving artists blitted."""
 
     def __init__(self, log: RunLog, b: int, fig: Figure, lidar_rays: bool) -> None:
         from formnav.world import footprint_corners
@@ -197,12 +232,12 @@ class _Scene:
         self.cfg = cfg
         self.log = log
         self.b = b
+        self.fig = fig
         n = log.shape[2]
         # poses at the logged samples followed by the final state: (T + 1, N)
         self.x = np.vstack((log["x"][:, b, :], log.final.x[b][None]))
         self.y = np.vstack((log["y"][:, b, :], log.final.y[b][None]))
         self.theta = np.vstack((log["theta"][:, b, :], log.final.theta[b][None]))
-        self.t = np.append(log.t, log.final.t)
         self.shape_names = list(cfg.formation.shapes)
 
         ax = fig.subplots()
@@ -212,16 +247,17 @@ class _Scene:
         for name, artist in handle.lines.items():  # the static plot's cycles of the whole run
             if name.startswith("cycle:"):
                 artist.remove()
-        x0, x1, y0, y1 = _extent(log, b)
+        self.extent = _extent(log, b)
+        x0, x1, y0, y1 = self.extent
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.set_autoscale_on(False)
-        ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
-        ax.set_title(f"{cfg.name}: batch member {b}" if log.shape[1] > 1 else cfg.name)
+        ax.set_title(f"{cfg.name} (batch member {b})" if log.shape[1] > 1 else cfg.name)
         ax.grid(alpha=0.3)
 
+        self.moving: list[Artist] = []
         self.rays: LineCollection | None = None
         self.returns: Line2D | None = None
         if lidar_rays:
@@ -237,38 +273,71 @@ class _Scene:
                 perception=cfg.perception,
                 vehicle=cfg.vehicle,
             )
-            self.rays = LineCollection([], colors="#17becf", linewidths=0.4, alpha=0.35, zorder=1)
+            every = max(1, math.ceil(self.lidar.beams.size / _MAX_RAYS))
+            self.ray_beams = np.arange(0, self.lidar.beams.size, every)
+            self.rays = LineCollection([], colors="#17becf", linewidths=0.5, alpha=0.4)
             ax.add_collection(self.rays)
-            (self.returns,) = ax.plot([], [], ".", ms=2.5, color="#17becf", zorder=2)
-            self.returns.set_label(f"{log.vehicle_ids(b)[0]} LIDAR (recomputed, noise-free)")
+            (self.returns,) = ax.plot([], [], ".", ms=2.5, color="#0e7c87")
+            self.returns.set_label(f"{log.vehicle_ids(b)[0]} LIDAR returns (noise-free)")
+            self.moving += [self.rays, self.returns]
 
-        (self.cycle,) = ax.plot([], [], color="#e377c2", lw=1.4, ls=":", zorder=2)
+        (self.cycle,) = ax.plot([], [], color="#e377c2", lw=1.6, ls=":")
         self.cycle.set_label("limit cycle followed")
+        self.moving.append(self.cycle)
         self.paths: list[Line2D] = []
         self.links: list[Line2D] = []
         self.targets: list[Line2D] = []
         self.bodies: list[Polygon] = []
         for i, vid in enumerate(log.vehicle_ids(b)):
             col = vehicle_colour(i)
-            (path,) = ax.plot([], [], color=col, lw=1.5, label=vid, zorder=3)
-            (link,) = ax.plot([], [], color=col, lw=0.8, ls="--", alpha=0.8, zorder=3)
-            (target,) = ax.plot([], [], "x", color=col, ms=7, mew=1.8, zorder=5)
+            (path,) = ax.plot([], [], color=col, lw=1.5, label=vid)
+            (link,) = ax.plot([], [], color=col, lw=0.8, ls="--", alpha=0.8)
+            (target,) = ax.plot([], [], "x", color=col, ms=7, mew=1.8)
             body = Polygon(
-                np.zeros((4, 2)), closed=True, facecolor=col, edgecolor="k", lw=0.6,
-                alpha=0.75, zorder=4,
-            )  # fmt: skip
+                np.zeros((4, 2)), closed=True, facecolor=col, edgecolor="k", lw=0.6, alpha=0.8
+            )
             ax.add_patch(body)
             self.paths.append(path)
             self.links.append(link)
             self.targets.append(target)
             self.bodies.append(body)
+        self.moving += [*self.paths, *self.links, *self.bodies, *self.targets]
         if n <= 8:
-            ax.legend(loc="upper right", fontsize=8)
+            target_key = Line2D([], [], ls="none", marker="x", color="0.3", mew=1.8)
+            handles, labels = ax.get_legend_handles_labels()
+            fig.legend(
+                [*handles, target_key], [*labels, "virtual target"], loc="outside right upper",
+                fontsize=8,
+            )  # fmt: skip
+        box = {"facecolor": "white", "alpha": 0.85, "lw": 0}
         self.stamp = ax.text(
-            0.01, 0.98, "", transform=ax.transAxes, va="top", ha="left", fontsize=10,
-            family="monospace", bbox={"facecolor": "white", "alpha": 0.8, "lw": 0},
-            zorder=6,
-        )  # fmt: skip
+            0.01, 0.965, "", transform=ax.transAxes, va="top", ha="left", fontsize=10, bbox=box
+        )
+        # the formation and the leader's behaviour change a few times per run: they are part of
+        # the background, which is redrawn when they change (text rendering is slow)
+        self.status = ax.text(
+            0.99, 0.965, "", transform=ax.transAxes, va="top", ha="right", fontsize=10, bbox=box
+        )
+        self.moving.append(self.stamp)
+        for artist in self.moving:
+            artist.set_animated(True)  # left out of the background, drawn by render()
+        self._background: Any = None
+
+    def freeze(self) -> None:
+        """Fix the layout and the equal-scale limits, and draw the static background once."""
+        canvas = self.fig.canvas
+        assert isinstance(canvas, FigureCanvasAgg)
+        for _ in range(2):  # the tick labels of the fitted limits can move the axes box a little
+            canvas.draw()  # type: ignore[no-untyped-call]
+            _fit_equal(self.ax, self.extent)
+        self.fig.set_layout_engine("none")
+        self._redraw_background()
+
+    def _redraw_background(self) -> None:
+        canvas = self.fig.canvas
+        assert isinstance(canvas, FigureCanvasAgg)
+        canvas.draw()  # type: ignore[no-untyped-call]
+        self._background = canvas.copy_from_bbox(self.fig.bbox)  # type: ignore[no-untyped-call]
 
     def update(self, p: int, t: float) -> None:
         """Show pose sample ``p`` of ``(log.t, log.final.t)`` at frame time ``t``."""
@@ -293,22 +362,33 @@ class _Scene:
             ranges = self._fleet_scan(x, y, th, self.world, self.lidar)[0]
             ang = th[0] + self.lidar.beams
             ends = np.column_stack((x[0] + ranges * np.cos(ang), y[0] + ranges * np.sin(ang)))
-            starts = np.broadcast_to(np.array([x[0], y[0]]), ends.shape)
-            self.rays.set_segments(np.stack((starts, ends), axis=1))
+            ray_ends = ends[self.ray_beams]
+            starts = np.broadcast_to(np.array([x[0], y[0]]), ray_ends.shape)
+            self.rays.set_segments(list(np.stack((starts, ray_ends), axis=1)))
             hit = ranges < self.cfg.lidar.max_range
             self.returns.set_data(ends[hit, 0], ends[hit, 1])
-        text = f"t = {t:7.2f} s"
+        self.stamp.set_text(f"t = {t:.2f} s")
+        status = "leader: " + ("avoiding" if avoiding else "tracking")
         if x.shape[0] > 1:
-            text += f"   formation: {self.shape_names[int(log['shape'][j, b, 0])]}"
-        text += "   leader: " + ("avoiding" if avoiding else "tracking")
-        self.stamp.set_text(text)
+            status = f"formation: {self.shape_names[int(log['shape'][j, b, 0])]}   {status}"
+        if status != self.status.get_text():
+            self.status.set_text(status)
+            self._redraw_background()
+
+    def render(self) -> None:
+        """Restore the background and draw the moving artists onto the canvas."""
+        canvas = self.fig.canvas
+        assert isinstance(canvas, FigureCanvasAgg)
+        canvas.restore_region(self._background)  # type: ignore[no-untyped-call]
+        for artist in self.moving:
+            self.ax.draw_artist(artist)
 
 
 def animate(
     log: RunLog,
     out_path: str | os.PathLike[str],
     b: int = 0,
-    fps: float = 20,
+    fps: int = 20,
     speed: float = 1.0,
     lidar_rays: bool = False,
     progress: bool = False,
@@ -321,19 +401,20 @@ def animate(
     log : RunLog
     out_path : path
         ``.gif`` (Pillow, written frame by frame) or ``.mp4`` (H.264 through the
-        ffmpeg binary of ``imageio-ffmpeg``).  Written under a temporary name and
-        renamed when complete.
+        ffmpeg binary of ``imageio-ffmpeg``).  Written under a temporary name in
+        the same directory and renamed when complete.
     b : int
         Batch member.
-    fps : float
-        Frames per second of the output.
+    fps : int
+        Frames per second of the output.  GIF stores frame delays in 1/100 s, so
+        its playback rate is ``100 / round(100 / fps)``.
     speed : float
         Simulated seconds per second of playback: a frame every ``speed / fps``
-        simulated seconds (see the module docstring for the exact count,
-        :func:`frame_count`).
+        simulated seconds (see the module docstring and :func:`frame_count`).
     lidar_rays : bool
-        Draw the leader's LIDAR beams, recomputed noise-free from the logged poses
-        with :func:`formnav.sensing.fleet_scan` (slower).
+        Draw the leader's LIDAR beams (at most 120 of them) and returns,
+        recomputed noise-free from the logged poses with
+        :func:`formnav.sensing.fleet_scan` (slower).
     progress : bool
         A progress bar on stderr.
     dpi : float
@@ -362,21 +443,19 @@ def animate(
     step = _frame_step(fps, speed)
     times = frame_times(log, fps, speed)
     samples = _sample_indices(log, times, step)
-    fig = _figure(_extent(log, b), dpi)
-    scene = _Scene(log, b, fig, lidar_rays)
-    scene.update(int(samples[0]), float(times[0]))
-    fig.canvas.draw()
-    fig.set_layout_engine("none")  # freeze the layout: same axes in every frame, faster
-    rc: dict[str, Any] = {}
+    scene = _Scene(log, b, _figure(_extent(log, b), dpi), lidar_rays)
+    scene.freeze()
+    rc: contextlib.AbstractContextManager[Any] = contextlib.nullcontext()
     if suffix == ".mp4":
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # type: ignore[import-untyped]
 
-        rc["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+        # the ffmpeg binary shipped with imageio-ffmpeg, for this call only
+        rc = mpl.rc_context({"animation.ffmpeg_path": imageio_ffmpeg.get_ffmpeg_exe()})
     tmp = out_path.with_name(f".{out_path.stem}.tmp{out_path.suffix}")
     try:
         with (
-            mpl.rc_context(rc),
-            writer.saving(fig, str(tmp), dpi),
+            rc,
+            writer.saving(scene.fig, str(tmp), dpi),
             tqdm(
                 total=len(times), disable=not progress, desc=out_path.name, unit="frame",
                 leave=False,
@@ -384,6 +463,7 @@ def animate(
         ):  # fmt: skip
             for p, t in zip(samples, times, strict=True):
                 scene.update(int(p), float(t))
+                scene.render()
                 writer.grab_frame()
                 bar.update()
         os.replace(tmp, out_path)
