@@ -51,6 +51,8 @@ _FRAME_TOL = 1e-6
 #: Figure width [in]; the height follows the extent of the run, within limits.
 _WIDTH_IN = 10.0
 _HEIGHT_IN = (4.0, 8.0)
+#: Palette index of "unchanged since the previous frame" in GIF frames after the first.
+_TRANSPARENT = 255
 #: At most this many LIDAR rays are drawn (every k-th beam); every return is drawn.
 _MAX_RAYS = 120
 
@@ -122,8 +124,10 @@ class _StreamingPillowWriter(PillowWriter):
     The stock writer keeps every frame in a list and encodes them all in
     ``finish``, so its memory grows with the number of frames.  This one writes
     the GIF header with the first frame and then one image block per frame
-    (adaptive palette each, via Pillow's ``GifImagePlugin.getheader`` /
-    ``getdata``), keeping nothing but the open file.  Every grabbed frame
+    (via Pillow's ``GifImagePlugin.getheader`` / ``getdata``), keeping only the
+    open file and the previous frame's pixels.  Each later frame is the box of
+    pixels that changed, with its own adaptive palette and the unchanged pixels
+    transparent (GIF disposal 1), which keeps files small.  Every grabbed frame
     becomes one GIF frame (identical frames are not merged).  The frame is the
     canvas as the scene left it (blitted), not a new ``savefig``.
     """
@@ -133,20 +137,39 @@ class _StreamingPillowWriter(PillowWriter):
         self._fh = Path(outfile).open("wb")  # noqa: SIM115 -- closed in finish()
         self._count = 0
         self._ms = round(1000.0 / self.fps)
+        self._previous: npt.NDArray[np.uint8] | None = None
 
     def grab_frame(self, **savefig_kwargs: Any) -> None:
         from PIL import GifImagePlugin, Image
 
-        size = self.frame_size
-        rgba = Image.frombuffer("RGBA", size, _canvas_rgba(self.fig, size), "raw", "RGBA", 0, 1)
-        frame = rgba.convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE)
-        if self._count == 0:
+        rgb = np.ascontiguousarray(_canvas_rgba(self.fig, self.frame_size)[..., :3])
+        previous, self._previous = self._previous, rgb
+        if previous is None:  # first frame: the whole canvas, 256 colours
+            frame = Image.fromarray(rgb, "RGB").quantize(256, method=Image.Quantize.MEDIANCUT)
             header, _ = GifImagePlugin.getheader(frame, info={"loop": 0, "duration": self._ms})
             for chunk in header:
                 self._fh.write(chunk)
-        for chunk in GifImagePlugin.getdata(
-            frame, (0, 0), duration=self._ms, include_color_table=True
-        ):
+            chunks = GifImagePlugin.getdata(
+                frame, (0, 0), duration=self._ms, include_color_table=True
+            )
+        else:  # later frames: the box of changed pixels; unchanged ones transparent
+            changed = (rgb != previous).any(axis=-1)
+            rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
+            if rows.size == 0:
+                rows, cols = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)
+            r0, r1, c0, c1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+            box = Image.fromarray(np.ascontiguousarray(rgb[r0:r1, c0:c1]), "RGB")
+            quant = box.quantize(_TRANSPARENT, method=Image.Quantize.FASTOCTREE)
+            index = np.array(quant, dtype=np.uint8)
+            index[~changed[r0:r1, c0:c1]] = _TRANSPARENT
+            frame = Image.fromarray(index, "P")
+            palette = quant.getpalette() or []
+            frame.putpalette(palette[: 3 * _TRANSPARENT] + [0] * (768 - len(palette)))
+            chunks = GifImagePlugin.getdata(
+                frame, (c0, r0), duration=self._ms, include_color_table=True,
+                transparency=_TRANSPARENT, disposal=1,
+            )  # fmt: skip
+        for chunk in chunks:
             self._fh.write(chunk)
         self._count += 1
 
