@@ -4,11 +4,12 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean help
+.PHONY: demo test test-all lint bench clean help
 
 help:
-	@echo "make demo   set up .venv and run the main scenario into out/"
+	@echo "make demo   set up .venv and run the paper scenario into out/paper/ (figures, animation, metrics)"
 	@echo "make test   set up .venv, lint (ruff), type-check (mypy) and run the test suite"
+	@echo "make test-all  the test suite including the slow whole-scenario smoke tests"
 	@echo "make bench  run the benchmarks"
 
 $(PY):
@@ -20,7 +21,7 @@ $(STAMP): $(PY) pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/formnav run target-line -o out/target-line
+	$(VENV)/bin/formnav run paper -o out/paper --animate
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
@@ -28,7 +29,10 @@ lint: $(STAMP)
 	$(VENV)/bin/mypy src
 
 test: lint
-	MPLBACKEND=Agg $(PY) -m pytest -q
+	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 -m 'not slow'
+
+test-all: lint
+	MPLBACKEND=Agg $(PY) -m pytest -q -n 2
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_step.py

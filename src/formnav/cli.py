@@ -16,6 +16,7 @@ from typing import Any, TextIO
 from formnav import __version__
 from formnav.io import ANIMATION_NAME, LOG_NAME, OutputError, prepare_run_dir, write_run_dir
 from formnav.log import LogError, RunLog
+from formnav.report import summary_table
 from formnav.run import simulate
 from formnav.scenario import (
     ScenarioError,
@@ -127,16 +128,7 @@ def _fmt(value: Any, unit: str = "", digits: int = 3) -> str:
 
 
 def _summary(metrics: dict[str, Any], out_dir: Path, stream: TextIO) -> None:
-    print(f"{metrics['scenario']}: {metrics['duration_s']:.2f} s simulated", file=stream)
-    header = f"  {'vehicle':<8} {'final d':>10} {'final |eθ|':>11} {'converged':>10} {'stopped':>9}"
-    print(header, file=stream)
-    for vid, m in metrics["vehicles"].items():
-        print(
-            f"  {vid:<8} {_fmt(m['final_d_m'], ' m'):>10} "
-            f"{_fmt(m['final_etheta_deg'], '°', 2):>11} "
-            f"{_fmt(m['time_to_converge_s'], ' s', 1):>10} {_fmt(m['stop_time_s'], ' s', 1):>9}",
-            file=stream,
-        )
+    print(summary_table(metrics), file=stream)
     print(f"outputs in {out_dir}/", file=stream)
 
 

@@ -129,8 +129,9 @@ def leader_free_width(
 
 def world_scan(x: float, y: float, theta: float, world: World, lidar: LidarSetup) -> FloatArray:
     """Noise-free ranges ``(R,)`` of one sensor against the static world only."""
-    return scan(
+    ranges: FloatArray = scan(
         np.array([x]), np.array([y]), np.array([theta]), lidar.beams, lidar.spec.max_range,
         world.ellipses, world.segments, np.full(world.segments.shape[0], -1, dtype=np.int64),
         np.array([-1]),
-    )[0]  # fmt: skip
+    )  # fmt: skip
+    return np.asarray(ranges[0], dtype=np.float64)
