@@ -148,63 +148,62 @@ def plot_trajectory(log: RunLog, b: int = 0) -> PlotHandle:
     return handle
 
 
+def _stacked(
+    log: RunLog,
+    b: int,
+    panels: list[tuple[str, str, float]],
+    title: str,
+    vehicles: list[int],
+) -> PlotHandle:
+    """Two or more time-series panels sharing the time axis, one curve per vehicle.
+
+    ``panels`` holds ``(field, y label, scale)``: the curve is ``scale·log[field]``.
+    Lines are named ``"<id>:<field>"``, axes by field; every panel gets the
+    shared event marks.
+    """
+    fig = Figure(figsize=(8, 2.75 * len(panels)), layout="constrained")
+    axes = fig.subplots(len(panels), 1, sharex=True)
+    handle = PlotHandle(fig, {name: ax for (name, _, _), ax in zip(panels, axes, strict=True)})
+    ids = log.vehicle_ids(b)
+    for (name, label, scale), ax in zip(panels, axes, strict=True):
+        for i in vehicles:
+            (line,) = ax.plot(
+                log.t, scale * log[name][:, b, i], color=vehicle_colour(i), label=ids[i]
+            )
+            handle.lines[f"{ids[i]}:{name}"] = line
+        ax.set_ylabel(label)
+        _switch_marks(ax, log, b)
+        ax.grid(alpha=0.3)
+        if len(vehicles) <= 8:
+            ax.legend(loc="upper right", fontsize=8)
+    axes[0].set_title(f"{title} (dashed: reconfigurations, shaded: avoidance)")
+    axes[-1].set_xlabel("t [s]")
+    return handle
+
+
 def plot_errors(log: RunLog, b: int = 0) -> PlotHandle:
     """Distance ``d`` and heading error ``eθ`` w.r.t. the target over time (paper Fig. 7).
 
     With followers, the followers' errors w.r.t. their virtual targets (the
     leader's distance to its far goal would flatten them); a lone vehicle's own.
     """
-    fig = Figure(figsize=(8, 5.5), layout="constrained")
-    (ax_d, ax_e) = fig.subplots(2, 1, sharex=True)
-    handle = PlotHandle(fig, {"d": ax_d, "etheta": ax_e})
-    ids = log.vehicle_ids(b)
-    for i, vid in enumerate(ids):
-        if len(ids) > 1 and i == 0:
-            continue
-        col = vehicle_colour(i)
-        (ld,) = ax_d.plot(log.t, log["d"][:, b, i], color=col, label=vid)
-        (le,) = ax_e.plot(log.t, np.degrees(log["etheta"][:, b, i]), color=col, label=vid)
-        handle.lines[f"{vid}:d"] = ld
-        handle.lines[f"{vid}:etheta"] = le
-    ax_d.set_ylabel("d [m]")
-    ax_d.set_title(
-        "errors w.r.t. the (virtual) target (dashed: reconfigurations, shaded: avoidance)"
-    )
-    ax_e.set_ylabel("eθ [deg]")
-    ax_e.set_xlabel("t [s]")
-    for ax in (ax_d, ax_e):
-        _switch_marks(ax, log, b)
-        ax.grid(alpha=0.3)
-        if len(log.vehicle_ids(b)) <= 8:
-            ax.legend(loc="upper right", fontsize=8)
-    return handle
+    n = log.shape[2]
+    who = "followers w.r.t. their virtual targets" if n > 1 else "vehicle w.r.t. its target"
+    panels = [("d", "d [m]", 1.0), ("etheta", "eθ [deg]", float(np.degrees(1.0)))]
+    return _stacked(log, b, panels, f"errors of the {who}", list(range(1 if n > 1 else 0, n)))
 
 
 def plot_commands(log: RunLog, b: int = 0) -> PlotHandle:
     """Applied speed ``v`` and steering ``γ`` over time with their limits (paper Fig. 10)."""
     cfg = log.configs[b].vehicle
-    fig = Figure(figsize=(8, 5.5), layout="constrained")
-    (ax_v, ax_g) = fig.subplots(2, 1, sharex=True)
-    handle = PlotHandle(fig, {"v": ax_v, "gamma": ax_g})
-    for i, vid in enumerate(log.vehicle_ids(b)):
-        col = vehicle_colour(i)
-        (lv,) = ax_v.plot(log.t, log["v"][:, b, i], color=col, label=vid)
-        (lg,) = ax_g.plot(log.t, np.degrees(log["gamma"][:, b, i]), color=col, label=vid)
-        handle.lines[f"{vid}:v"] = lv
-        handle.lines[f"{vid}:gamma"] = lg
+    panels = [("v", "v [m/s]", 1.0), ("gamma", "γ [deg]", float(np.degrees(1.0)))]
+    handle = _stacked(
+        log, b, panels, "applied commands (dotted: limits)", list(range(log.shape[2]))
+    )
     for lim in (cfg.v_min, cfg.v_max):
-        ax_v.axhline(lim, color="0.5", ls=":", lw=1)
+        handle.axes["v"].axhline(lim, color="0.5", ls=":", lw=1)
     for lim in (-cfg.gamma_max, cfg.gamma_max):
-        ax_g.axhline(np.degrees(lim), color="0.5", ls=":", lw=1)
-    ax_v.set_ylabel("v [m/s]")
-    ax_v.set_title("applied commands (dotted: limits)")
-    ax_g.set_ylabel("γ [deg]")
-    ax_g.set_xlabel("t [s]")
-    for ax in (ax_v, ax_g):
-        _switch_marks(ax, log, b)
-        ax.grid(alpha=0.3)
-        if len(log.vehicle_ids(b)) <= 8:
-            ax.legend(loc="upper right", fontsize=8)
+        handle.axes["gamma"].axhline(np.degrees(lim), color="0.5", ls=":", lw=1)
     return handle
 
 
@@ -282,27 +281,10 @@ def plot_distances(log: RunLog, b: int = 0) -> PlotHandle:
 
 def plot_formation_coordinates(log: RunLog, b: int = 0) -> PlotHandle:
     """Formation coordinates ``h_i`` and ``l_i`` of the followers over time (paper Fig. 11)."""
-    fig = Figure(figsize=(8, 5.5), layout="constrained")
-    ax_h, ax_l = fig.subplots(2, 1, sharex=True)
-    handle = PlotHandle(fig, {"h": ax_h, "l": ax_l})
-    for i, vid in enumerate(log.vehicle_ids(b)):
-        if i == 0:
-            continue
-        col = vehicle_colour(i)
-        (lh,) = ax_h.plot(log.t, log["h"][:, b, i], color=col, label=vid)
-        (ll,) = ax_l.plot(log.t, log["l"][:, b, i], color=col, label=vid)
-        handle.lines[f"{vid}:h"] = lh
-        handle.lines[f"{vid}:l"] = ll
-    ax_h.set_ylabel("h [m] (ahead +)")
-    ax_h.set_title("formation coordinates in the leader frame")
-    ax_l.set_ylabel("l [m] (left +)")
-    ax_l.set_xlabel("t [s]")
-    for ax in (ax_h, ax_l):
-        _switch_marks(ax, log, b)
-        ax.grid(alpha=0.3)
-        if len(log.vehicle_ids(b)) <= 8:
-            ax.legend(loc="upper right", fontsize=8)
-    return handle
+    panels = [("h", "h [m] (ahead +)", 1.0), ("l", "l [m] (left +)", 1.0)]
+    return _stacked(
+        log, b, panels, "formation coordinates in the leader frame", list(range(1, log.shape[2]))
+    )
 
 
 def plot_lidar_scan(log: RunLog, b: int = 0, t: float | None = None) -> PlotHandle:
