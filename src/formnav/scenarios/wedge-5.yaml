@@ -1,7 +1,7 @@
 name: wedge-5
 description: A leader and four followers in a staggered v pass three separated obstacles, each time switching to a single line and back to the v.
 seed: 0
-time: {dt: 0.01, duration: 230}
+time: {dt: 0.01, duration: 215}
 vehicle: {wheelbase: 2.6, v_min: 0.1, v_max: 1.5, gamma_max_deg: 30, a_max: 1.0}
 stop_rule: {enabled: true, d_stop: 0.5, d_pass: 1.0}
 fleet:
@@ -28,11 +28,13 @@ formation:
     column: {kind: line, dh: 3.5}
   sfr: {k_r: 0.2}
 penalty: {enabled: true, r_ext: 2.7, combine: min, scope: all}
-# 50 m apart: the column is back to the v before the next obstacle is within D_max
+# 50 m apart: the line is back to the v before the next obstacle is within D_max.  Each
+# is off the start-goal line but within its enclosing ellipse enlarged by Mv + R_f = 5 m,
+# so it hinders and the leader passes on the side of the line.
 obstacles:
-  - {kind: ellipse, center: [30.0, 0.6], a: 2.5, b: 1.5, omega_deg: 20}
-  - {kind: rectangle, center: [80.0, -0.5], length: 3.0, width: 2.0, omega_deg: -20}
-  - {kind: polygon, vertices: [[128.5, -1.0], [131.0, -1.6], [132.2, 0.6], [130.4, 2.0], [128.4, 1.2]]}
+  - {kind: ellipse, center: [30.0, 4.8], a: 2.5, b: 1.5, omega_deg: 20}
+  - {kind: rectangle, center: [80.0, -4.8], length: 3.0, width: 2.0, omega_deg: -20}
+  - {kind: polygon, vertices: [[128.5, 3.8], [131.0, 3.2], [132.2, 5.4], [130.4, 6.8], [128.4, 6.0]]}
 lidar: {fov_deg: 270, resolution_deg: 0.5, max_range: 10.0, scan_every: 10}
 perception: {mode: oracle}
 avoidance:
