@@ -232,8 +232,10 @@ CYCLE = np.array(circle(10.0, 0.0, 4.5))  # enlarged, goal (30, 0), α = 0
         ((5.0, -5.0), False),  # x' < 0 and the segment crosses the cycle
         ((10.0, 6.0), False),  # x' = 0 (not > 0), segment clear: still orbiting
         ((3.0, 8.0), False),  # x' < 0, segment clear
-        ((12.0, -2.0), False),  # x' > 0 but inside the cycle: the segment crosses
-        ((10.5, -4.4), False),  # x' > 0, inside near the bottom
+        # x' > 0, a hair inside the cycle, the way to the goal leaves it: free.  Regression:
+        # counting any segment from inside as blocked kept leaders orbiting for good.
+        ((12.0, -2.0), True),
+        ((10.5, -4.4), False),  # x' > 0, inside near the bottom, the way goes deeper
         ((16.0, -3.0), True),  # x' > 0 and clear
         ((math.nextafter(10.0, 11.0), 6.0), True),  # smallest x' > 0, segment clear
     ],

@@ -7,7 +7,8 @@ goal, and back once it has passed the obstacle (SPEC §6.3 items 1-6):
 1. detected: the obstacle boundary is within ``D_max`` of the leader;
 2. hindering: the segment [leader, goal] crosses the obstacle's *enlarged*
    ellipse (semi-axes + ``Mv`` + ``R_f``), tested exactly in normalised
-   coordinates as a segment–unit-circle intersection;
+   coordinates as a segment–unit-circle intersection (from inside the
+   ellipse: only a way that goes deeper, :func:`way_blocked`);
 3. activation: the closest hindering obstacle is chosen;
 4. direction: ``m = +1`` (clockwise) if the leader is left of the
    obstacle→goal axis (``y' ≥ 0``), else ``−1``; frozen until deactivation;
@@ -65,6 +66,36 @@ def segment_hits_ellipse(
     return np.asarray(cu * cu + cw * cw <= 1.0)
 
 
+def way_blocked(
+    x0: ArrayOrFloat, y0: ArrayOrFloat, x1: ArrayOrFloat, y1: ArrayOrFloat, ellipse: FloatArray
+) -> BoolArray:
+    """Whether the way from ``(x0, y0)`` to ``(x1, y1)`` is hindered by an ellipse.
+
+    From outside the ellipse: the segment meets it (:func:`segment_hits_ellipse`,
+    tangency counts).  From inside it — a vehicle riding its limit cycle can sit
+    just inside the ellipse — only if the segment goes deeper (closer to the
+    centre in normalised coordinates) than the start; a way that leaves the
+    ellipse is free.  Without this rule a leader a hair inside its cycle would
+    never see its way free and never stop avoiding.
+
+    Examples
+    --------
+    >>> e = np.array([0.0, 0.0, 2.0, 1.0, 0.0])
+    >>> bool(way_blocked(1.9, 0.0, 10.0, 0.0, e)), bool(way_blocked(1.9, 0.0, -10.0, 0.0, e))
+    (False, True)
+    """
+    u0, w0 = to_normalised(x0, y0, ellipse)
+    u1, w1 = to_normalised(x1, y1, ellipse)
+    du, dw = u1 - u0, w1 - w0
+    len2 = du * du + dw * dw
+    t = np.where(len2 > 0.0, -(u0 * du + w0 * dw) / np.where(len2 > 0.0, len2, 1.0), 0.0)
+    t = np.minimum(np.maximum(t, 0.0), 1.0)
+    cu, cw = u0 + t * du, w0 + t * dw
+    deepest = cu * cu + cw * cw
+    start = u0 * u0 + w0 * w0
+    return np.asarray(np.where(start > 1.0, deepest <= 1.0, deepest < start))
+
+
 def enlarge(ellipse: FloatArray, margin: ArrayOrFloat) -> FloatArray:
     """Ellipse ``(..., 5)`` with both semi-axes increased by ``margin`` (SPEC §6.2)."""
     out = np.array(ellipse, dtype=np.float64, copy=True)
@@ -115,7 +146,7 @@ def select_obstacle(
     if enclosing.shape[0] == 0:
         return -1
     detected = boundary_distance <= detect_range
-    hinder = segment_hits_ellipse(x, y, goal_x, goal_y, enlarge(enclosing, enlargement))
+    hinder = way_blocked(x, y, goal_x, goal_y, enlarge(enclosing, enlargement))
     candidates = np.flatnonzero(detected & hinder)
     if candidates.size == 0:
         return -1
@@ -127,7 +158,7 @@ def should_deactivate(
 ) -> bool:
     """Back to target reaching: ``x' > 0`` and [leader, goal] clear of the cycle (item 6)."""
     xp, _ = obstacle_frame(x, y, cycle[0], cycle[1], alpha)
-    return bool(xp > 0.0) and not bool(segment_hits_ellipse(x, y, goal_x, goal_y, cycle))
+    return bool(xp > 0.0) and not bool(way_blocked(x, y, goal_x, goal_y, cycle))
 
 
 def ellipse_signed_distance(x: ArrayOrFloat, y: ArrayOrFloat, ellipses: FloatArray) -> FloatArray:
