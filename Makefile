@@ -4,12 +4,12 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-all lint bench clean help
+.PHONY: demo test test-fast lint bench clean help
 
 help:
 	@echo "make demo   set up .venv and run the paper scenario into out/paper/ (figures, animation, metrics)"
 	@echo "make test   set up .venv, lint (ruff), type-check (mypy) and run the test suite"
-	@echo "make test-all  the test suite including the slow whole-scenario smoke tests"
+	@echo "make test-fast  the same without the slow whole-scenario smoke tests"
 	@echo "make bench  run the benchmarks"
 
 $(PY):
@@ -29,10 +29,10 @@ lint: $(STAMP)
 	$(VENV)/bin/mypy src
 
 test: lint
-	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 -m 'not slow'
-
-test-all: lint
 	MPLBACKEND=Agg $(PY) -m pytest -q -n 2
+
+test-fast: lint
+	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 -m 'not slow'
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_step.py
