@@ -334,6 +334,13 @@ def _params(**kw: object) -> AvoidParams:
         "detect_range": D_MAX,
         "during": np.array([SHAPE_FN, SHAPE_FN]),
         "after": np.array([SHAPE_F, SHAPE_F]),
+        "corridor": False,
+        "corridor_lookahead": 10.0,
+        "corridor_probe": 10.0,
+        "corridor_margin": 0.5,
+        "corridor_during": np.array([-1, -1]),
+        "corridor_after": np.array([-1, -1]),
+        "vehicle_width": 0.8,
     }
     base.update(kw)
     return AvoidParams(**base)  # type: ignore[arg-type]

@@ -494,7 +494,8 @@ def test_compute_metrics_fleet_run_radii_and_reconfigurations(switch_metrics):
     settling = switch_metrics["settling_time_s"]
     assert set(settling) == {"F1", "F2"}
     for times in settling.values():
-        assert len(times) == 2  # one entry per scheduled switch
+        # one entry per switch that happened (scheduled, obstacle or corridor): 1 here
+        assert len(times) == switch_metrics["reconfigurations"]
         assert all(t is None or 0.0 <= t <= 5.0 for t in times)
 
 

@@ -390,16 +390,16 @@ def test_load_follower_count_not_matching_list_names_count():
 
 
 @pytest.mark.parametrize(
-    ("overrides", "repeated"),
+    ("overrides", "repeated", "path"),
     [
-        (["fleet.followers.vehicles=[{id: F1}, {id: F1}]"], "F1"),
-        (["fleet.leader.id=F2"], "F2"),
+        (["fleet.followers.vehicles=[{id: F1}, {id: F1}]"], "F1", "fleet.followers.vehicles[1].id"),
+        (["fleet.leader.id=F2"], "F2", "fleet.followers.vehicles[1].id"),
     ],
     ids=["two-followers", "leader-and-follower"],
 )
-def test_load_duplicate_vehicle_ids_names_fleet_and_repeated_id(overrides, repeated):
+def test_load_duplicate_vehicle_ids_names_the_repeated_entry(overrides, repeated, path):
     msg = _message(_error(_raw("formation-switch"), overrides))
-    assert msg == f"fleet: vehicle ids must be unique; repeated: {repeated}"
+    assert msg == f"{path}: vehicle id '{repeated}' is used twice; ids must be unique"
 
 
 @pytest.mark.parametrize("r_ext", [2.0, 2.2], ids=["below", "equal"])

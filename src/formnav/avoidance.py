@@ -107,13 +107,13 @@ class AvoidParams:
     detect_range: float
     during: IntArray
     after: IntArray
-    corridor: bool = False
-    corridor_lookahead: float = 10.0
-    corridor_probe: float = 10.0
-    corridor_margin: float = 0.5
-    corridor_during: IntArray | None = None
-    corridor_after: IntArray | None = None
-    vehicle_width: float = 0.8
+    corridor: bool
+    corridor_lookahead: float
+    corridor_probe: float
+    corridor_margin: float
+    corridor_during: IntArray
+    corridor_after: IntArray
+    vehicle_width: float
 
 
 def select(
@@ -246,7 +246,7 @@ def corridor_update(
     """
     b_size = x.shape[0]
     requests = np.full(b_size, -1, dtype=np.int64)
-    if not params.corridor or params.corridor_during is None or params.corridor_after is None:
+    if not params.corridor:
         return replace(avoid, free_width=width), requests
     inside, exit_pose = avoid.corridor.copy(), avoid.corridor_exit.copy()
     for b in range(b_size):

@@ -121,12 +121,6 @@ class RunDirError(ValueError):
     """A path given as a run directory is not one (or has no saved log)."""
 
 
-def _fmt(value: Any, unit: str = "", digits: int = 3) -> str:
-    if value is None:
-        return "—"
-    return f"{value:.{digits}f}{unit}"
-
-
 def _summary(metrics: dict[str, Any], out_dir: Path, stream: TextIO) -> None:
     print(summary_table(metrics), file=stream)
     print(f"outputs in {out_dir}/", file=stream)

@@ -343,7 +343,7 @@ class FollowerSpec(_Model):
 
     id: str = Field(min_length=1, max_length=32, description="label used in outputs")
     r_int: float | None = Field(None, gt=0.0, description="R_int [m]; none = followers.r_int")
-    offset: tuple[float, float] | None = Field(
+    offset: tuple[Coord, Coord] | None = Field(
         None, description="initial position minus node, world frame [m]; none = followers.offset"
     )
 
@@ -360,7 +360,7 @@ class FollowersConfig(_Model):
     r_int: float | list[float] = Field(
         2.0, description="R_int [m], one value for all or one per follower"
     )
-    offset: tuple[float, float] = Field(
+    offset: tuple[Coord, Coord] = Field(
         (1.0, 0.5), description="initial position minus node, world frame [m] (paper: (1, 0.5))"
     )
 
@@ -419,9 +419,9 @@ class ShapeConfig(_Model):
     kind: Literal["triangle", "wedge", "v", "line", "abreast", "diamond", "explicit"] = Field(
         description="built-in shape for any follower count, or an explicit node list"
     )
-    dh: float = Field(4.0, gt=0.0, description="longitudinal spacing [m]")
-    dl: float = Field(2.0, gt=0.0, description="lateral spacing [m]")
-    nodes: list[tuple[float, float]] | None = Field(
+    dh: float = Field(4.0, gt=0.0, le=1000.0, description="longitudinal spacing [m]")
+    dl: float = Field(2.0, gt=0.0, le=1000.0, description="lateral spacing [m]")
+    nodes: list[tuple[Coord, Coord]] | None = Field(
         None, description="explicit nodes [[h, l], …] [m], one per follower (kind: explicit)"
     )
 
@@ -701,33 +701,54 @@ class ScenarioConfig(_Model):
                     f"formation.shapes.{name}.nodes",
                     f"{len(shape.nodes)} nodes for {n} followers; give one [h, l] per follower",
                 )
+        shapes = list(self.formation.shapes)
+
+        def check_shape(path: str, wanted: str | None, given: bool) -> None:
+            if wanted is None or wanted in self.formation.shapes:
+                return
+            origin = "" if given else " (the default)"
+            close = difflib.get_close_matches(wanted, shapes, n=1, cutoff=0.5)
+            hint = f"did you mean '{close[0]}'? " if close else ""
+            raise field_error(
+                path,
+                f"no formation shape named '{wanted}'{origin}; {hint}set it to one of the "
+                f"shapes {', '.join(shapes)}, or disable this switch with enabled: false",
+            )
+
         cor = self.avoidance.corridor
         if cor.enabled and n:
-            for key, wanted in (("during", cor.during), ("after", cor.after)):
-                if wanted is not None and wanted not in self.formation.shapes:
-                    raise field_error(
-                        f"avoidance.corridor.{key}",
-                        f"unknown shape '{wanted}'"
-                        + _did_you_mean(wanted, list(self.formation.shapes)),
-                    )
+            for key in ("during", "after"):
+                check_shape(
+                    f"avoidance.corridor.{key}", getattr(cor, key), key in cor.model_fields_set
+                )
         rec = self.avoidance.reconfigure
         if self.obstacles and self.avoidance.enabled and rec.enabled and n:
-            named: tuple[tuple[str, str | None], ...] = (
-                ("during", rec.during),
-                ("after", rec.after),
+            for key in ("during", "after"):
+                check_shape(
+                    f"avoidance.reconfigure.{key}", getattr(rec, key), key in rec.model_fields_set
+                )
+        tgt = self.fleet.leader.target
+        r_min = self.vehicle.wheelbase / math.tan(self.vehicle.gamma_max)
+        if isinstance(tgt, PathTarget) and tgt.turn_radius < r_min:
+            raise field_error(
+                "fleet.leader.target.turn_radius",
+                f"{tgt.turn_radius} m is tighter than the vehicle can turn "
+                f"(wheelbase / tan(gamma_max) = {r_min:.2f} m); give at least that",
             )
-            for key, wanted in named:
-                if wanted is not None and wanted not in self.formation.shapes:
-                    raise field_error(
-                        f"avoidance.reconfigure.{key}",
-                        f"unknown shape '{wanted}'"
-                        + _did_you_mean(wanted, list(self.formation.shapes)),
-                    )
+        if isinstance(tgt, CircleTarget) and tgt.radius < r_min:
+            raise field_error(
+                "fleet.leader.target.radius",
+                f"{tgt.radius} m is tighter than the vehicle can turn "
+                f"(wheelbase / tan(gamma_max) = {r_min:.2f} m); give at least that",
+            )
         ids = self.vehicle_ids
-        dup = sorted({i for i in ids if ids.count(i) > 1})
-        if dup:
-            raise field_error("fleet", f"vehicle ids must be unique; repeated: {', '.join(dup)}")
-        radii = [self.fleet.leader.r_int] + [r for _, r, _ in self.fleet.followers.resolved()]
+        seen: set[str] = set()
+        for k, vid in enumerate(ids):
+            if vid in seen:
+                path = "fleet.leader.id" if k == 0 else f"fleet.followers.vehicles.{k - 1}.id"
+                raise field_error(path, f"vehicle id '{vid}' is used twice; ids must be unique")
+            seen.add(vid)
+        radii = self.r_int
         if n and self.penalty.enabled and max(radii) >= self.penalty.r_ext:
             raise field_error(
                 "penalty.r_ext",
@@ -739,6 +760,16 @@ class ScenarioConfig(_Model):
     def vehicle_ids(self) -> list[str]:
         """Labels of all vehicles, leader first."""
         return [self.fleet.leader.id] + [f for f, _, _ in self.fleet.followers.resolved()]
+
+    def effective_v_max(self, i: int) -> float:
+        """Speed limit of vehicle ``i`` (the leader's includes its ``v_cap``) [m/s]."""
+        cap = self.fleet.leader.v_cap if i == 0 else None
+        return self.vehicle.v_max if cap is None else min(self.vehicle.v_max, cap)
+
+    @property
+    def r_int(self) -> list[float]:
+        """Penalty radius ``R_int`` of every vehicle, leader first [m]."""
+        return [self.fleet.leader.r_int] + [r for _, r, _ in self.fleet.followers.resolved()]
 
     @property
     def n_vehicles(self) -> int:

@@ -145,13 +145,11 @@ def run_info(log: RunLog, b: int = 0, argv: Sequence[str] | None = None) -> dict
     """Provenance of a run: versions, scenario, seed, dt and every vehicle's parameters."""
     cfg = log.configs[b]
     veh = cfg.vehicle
-    r_int = [cfg.fleet.leader.r_int] + [r for _, r, _ in cfg.fleet.followers.resolved()]
+    r_int = cfg.r_int
     starts = initial_poses(cfg)
     vehicles = []
     for i, (vid, role) in enumerate(zip(log.vehicle_ids(b), log.roles(b), strict=True)):
-        v_max = veh.v_max
-        if i == 0 and cfg.fleet.leader.v_cap is not None:
-            v_max = min(v_max, cfg.fleet.leader.v_cap)
+        v_max = cfg.effective_v_max(i)
         entry: dict[str, Any] = {
             "id": vid,
             "role": role,
@@ -175,7 +173,7 @@ def run_info(log: RunLog, b: int = 0, argv: Sequence[str] | None = None) -> dict
         "description": cfg.description,
         "seed": cfg.seed,
         "dt_s": cfg.time.dt,
-        "duration_s": cfg.time.duration,
+        "duration_s": cfg.time.steps * cfg.time.dt,
         "steps": cfg.time.steps,
         "log_every": cfg.time.log_every,
         "command": list(argv) if argv is not None else None,

@@ -80,7 +80,7 @@ def vehicle_metrics(log: RunLog, b: int, i: int) -> dict[str, Any]:
         "gamma_saturated_fraction": float(np.mean(np.abs(gamma_raw) >= gmax)),
         "max_gamma_step_deg": float(np.degrees(steps.max())),
         "v_saturated_fraction": float(
-            np.mean((v_raw <= cfg.vehicle.v_min) | (v_raw >= cfg.vehicle.v_max))
+            np.mean((v_raw <= cfg.vehicle.v_min) | (v_raw >= cfg.effective_v_max(i)))
         ),
         "max_v_mps": float(v.max()),
         "distance_travelled_m": float(seg.sum()),
@@ -130,9 +130,6 @@ def settling_times(
     """
     shape = log["shape"][:, b, 0]
     switch_idx = np.flatnonzero(np.diff(shape) != 0) + 1
-    if log.configs[b].formation.switches:
-        times = [sw.at_s for sw in log.configs[b].formation.switches]
-        switch_idx = np.searchsorted(log.t, np.asarray(times) - 1e-9)
     bounds = [*switch_idx.tolist(), len(log.t)]
     ids = log.vehicle_ids(b)
     out: dict[str, list[float | None]] = {}
@@ -184,7 +181,7 @@ def compute_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
         "r_int_m": dict(
             zip(
                 ids,
-                [cfg.fleet.leader.r_int] + [r for _, r, _ in cfg.fleet.followers.resolved()],
+                cfg.r_int,
                 strict=True,
             )
         ),
@@ -237,7 +234,10 @@ def obstacle_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
         per_vehicle[vid] = entry
     vehicle_hits = 0
     n = len(ids)
-    reach = cfg.vehicle.length + cfg.vehicle.width  # footprints farther apart cannot touch
+    veh = cfg.vehicle
+    # every footprint lies within this radius of its reference point: farther apart, no contact
+    radius = float(np.hypot(max(veh.length - veh.rear_overhang, veh.rear_overhang), veh.width / 2))
+    reach = 2.0 * radius
     for i in range(n):
         for j in range(i + 1, n):
             near = np.hypot(x[:, i] - x[:, j], y[:, i] - y[:, j]) < reach

@@ -46,6 +46,10 @@ _FIXES = {
     "tuple_type": "give a list",
     "too_short": "give more items",
     "too_long": "give fewer items",
+    "list_type": "give a list [...]",
+    "model_attributes_type": "give a mapping of keys to values",
+    "string_pattern_mismatch": "use only letters, digits, '.', '_' and '-'",
+    "literal_error": "use one of the listed values",
 }
 
 
@@ -76,7 +80,18 @@ def _format_loc(loc: Iterable[Any]) -> str:
 def _format_errors(exc: ValidationError) -> list[str]:
     problems = []
     for err in exc.errors():
-        loc = [p for p in err["loc"] if p not in _UNION_TAGS]
+        # pydantic puts the chosen member's tag after a discriminated-union field
+        # (``target`` or ``obstacles[i]``); a user key with the same name is kept
+        raw = list(err["loc"])
+        loc = [
+            p
+            for k, p in enumerate(raw)
+            if not (
+                p in _UNION_TAGS
+                and k > 0
+                and (raw[k - 1] == "target" or (isinstance(raw[k - 1], int) and "obstacles" in raw))
+            )
+        ]
         ctx = err.get("ctx") or {}
         if err["type"] == "formnav_field":
             parts = [int(p) if p.isdigit() else p for p in str(ctx["path"]).split(".")]
@@ -176,18 +191,34 @@ def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[s
                 [f"override '{item}': expected KEY.PATH=VALUE, e.g. time.duration=10"],
                 source="override",
             )
-        node = out
+        node: Any = out
         parts = key.strip().split(".")
         for part in parts[:-1]:
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise ScenarioError(
+                        [f"override '{item}': '{part}' is not an index of that list "
+                         f"(0 to {len(node) - 1})"], source="override",
+                    )  # fmt: skip
+                node = node[int(part)]
+                continue
             child = node.get(part)
             if child is None:
                 child = node[part] = {}
-            if not isinstance(child, dict):
+            if not isinstance(child, dict | list):
                 raise ScenarioError(
                     [f"override '{item}': '{part}' is not a section"], source="override"
                 )
             node = child
         last = parts[-1]
+        if isinstance(node, list):
+            if not last.isdigit() or int(last) >= len(node):
+                raise ScenarioError(
+                    [f"override '{item}': '{last}' is not an index of that list"],
+                    source="override",
+                )
+            node[int(last)] = _parse_value(value)
+            continue
         # An override replaces the key in either unit: theta=… drops theta_deg and vice versa.
         node.pop(last[: -len("_deg")] if last.endswith("_deg") else f"{last}_deg", None)
         node[last] = _parse_value(value)
@@ -263,12 +294,13 @@ def load_scenario(
         )
     data = apply_overrides(data, overrides)
     problems = _check_nan(data)
-    if problems:
-        raise ScenarioError(problems, label)
     try:
         cfg = ScenarioConfig.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_errors(exc), label) from None
+        flagged = {p.split(":", 1)[0] for p in problems}
+        problems += [p for p in _format_errors(exc) if p.split(":", 1)[0] not in flagged]
+    if problems:
+        raise ScenarioError(problems, label)
     from formnav.state import start_problems  # geometry needs the fleet layout
 
     problems = start_problems(cfg)

@@ -53,7 +53,10 @@ fleet:
 ```
 
 Target kinds: `static` (`x, y, theta`), `line` (`x, y, theta, speed`: the pose at
-t = 0 and the speed) and `circle` (`center, radius, speed, direction, phase`).
+t = 0 and the speed), `circle` (`center, radius, speed, direction, phase`), `sine`
+(`x, y, theta, speed, amplitude, wavelength`) and `path` (`waypoints, speed,
+turn_radius`). Obstacle kinds: `circle`, `ellipse`, `rectangle`, `polygon`. List items
+can be overridden by index: `--set obstacles.0.a=2`.
 """
 
 

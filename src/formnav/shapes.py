@@ -13,8 +13,6 @@ from scipy.optimize import linear_sum_assignment
 
 from formnav._typing import FloatArray
 
-SHAPES = ("triangle", "wedge", "v", "line", "abreast", "diamond", "explicit")
-
 
 def triangle(n: int, dh: float, dl: float) -> FloatArray:
     """Filled triangle behind the leader (its apex): row r holds r + 1 nodes.

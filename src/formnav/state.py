@@ -253,6 +253,10 @@ def batch_shape(configs: Sequence[ScenarioConfig]) -> tuple[int, int]:
             "formation.sfr.h_dot_in_speed",
             "formation.beta_rate",
             "formation.assignment",
+            "time.log_every",
+            "vehicle.length",
+            "vehicle.width",
+            "vehicle.rear_overhang",
             "lidar",
             "perception",
             "avoidance",
@@ -328,7 +332,7 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
     tracks = track_from_configs([[c.fleet.leader.target] for c in configs])
     nodes, times, to, _ = _formation_arrays(configs)
     r_int = np.asarray(
-        [[c.fleet.leader.r_int] + [r for _, r, _ in c.fleet.followers.resolved()] for c in configs],
+        [c.r_int for c in configs],
         dtype=np.float64,
     ).reshape(b_size, n)
     first = configs[0]

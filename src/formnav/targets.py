@@ -1,4 +1,4 @@
-"""Reference motions of a target: static, straight line, circle.
+"""Reference motions of a target: static, straight line, circle, sine, path.
 
 These are the set-points the leader (or a single vehicle) tracks.  A target is
 described by a :class:`TargetTrack` of ``(..., N)`` arrays so that one call
@@ -24,7 +24,8 @@ KIND_CODES = {"static": STATIC, "line": LINE, "circle": CIRCLE, "sine": SINE, "p
 class TargetTrack(NamedTuple):
     """Parameters of target motions, each a ``(..., N)`` array.
 
-    ``kind`` holds ``STATIC``, ``LINE``, ``CIRCLE`` or ``SINE``.  ``x0, y0,
+    ``kind`` holds ``STATIC``, ``LINE``, ``CIRCLE``, ``SINE`` or ``PATH`` (whose
+    geometry lives in :func:`paths_from_configs`).  ``x0, y0,
     theta0`` is the pose at t = 0 for static, line and sine targets; circles use
     ``cx, cy, radius, phase`` and ``turn`` (+1 counter-clockwise, −1 clockwise);
     sine targets use ``radius`` as the amplitude and ``phase`` as the wavelength.

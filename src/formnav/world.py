@@ -162,13 +162,6 @@ def footprint_polygons(
     return np.asarray(shapely.polygons(footprint_corners(x, y, theta, vehicle)))
 
 
-def clearance_to_obstacles(footprints: np.ndarray, world: World) -> FloatArray:
-    """Distance from each footprint to the nearest obstacle, 0 when touching or overlapping."""
-    if not world.geometries:
-        return np.full(np.shape(footprints), np.inf)
-    return np.asarray(shapely.distance(footprints, world.union), dtype=np.float64)
-
-
 def point_clearance_to_ellipses(x: FloatArray, y: FloatArray, ellipses: FloatArray) -> FloatArray:
     """Signed distance from points ``(...)`` to the nearest ellipse boundary, < 0 inside.
 

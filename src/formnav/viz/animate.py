@@ -193,7 +193,9 @@ def _extent(log: RunLog, b: int) -> tuple[float, float, float, float]:
     from formnav.world import build_world
 
     cfg = log.configs[b]
-    reach = cfg.vehicle.length + cfg.vehicle.width  # a footprint around its reference point
+    veh = cfg.vehicle
+    # every footprint lies within this radius of its reference point
+    reach = float(np.hypot(max(veh.length - veh.rear_overhang, veh.rear_overhang), veh.width / 2))
     xs = [log["x"][:, b, :], log["target_x"][:, b, :], log.final.x[b]]
     ys = [log["y"][:, b, :], log["target_y"][:, b, :], log.final.y[b]]
     x = np.concatenate([np.ravel(a) for a in xs])

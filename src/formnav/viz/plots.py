@@ -245,7 +245,7 @@ def plot_distances(log: RunLog, b: int = 0) -> PlotHandle:
     ax = fig.subplots()
     handle = PlotHandle(fig, {"d": ax})
     x, y = log["x"][:, b, :], log["y"][:, b, :]
-    radii = [cfg.fleet.leader.r_int] + [r for _, r, _ in cfg.fleet.followers.resolved()]
+    radii = cfg.r_int
     if len(ids) <= MAX_PAIR_CURVES:
         k = 0
         for i in range(len(ids)):
