@@ -40,8 +40,8 @@ def batch_of(n: int, seed: int = 0) -> tuple:
     return initial_state(configs), build_setup(configs)
 
 
-def time_steps(n: int, steps: int) -> float:
-    state, setup = batch_of(n)
+def median_step_time(state, setup, steps: int) -> float:
+    """Median wall time of one ``step()`` over ``REPEATS`` runs of ``steps`` steps."""
     for _ in range(5):  # warm-up
         state, _ = step(state, setup)
     samples = []
@@ -54,23 +54,17 @@ def time_steps(n: int, steps: int) -> float:
     return statistics.median(samples)
 
 
+def time_steps(n: int, steps: int) -> float:
+    return median_step_time(*batch_of(n), steps)
+
+
 def formation_step(n: int, steps: int) -> float:
     """Median cost of one full formation step (law, nodes, penalty) for N vehicles."""
     cfg = load_scenario(
         "formation-large",
         [f"fleet.followers.count={n - 1}", f"fleet.followers.r_int={2.0}", "formation.switches=[]"],
     )
-    setup, state = build_setup([cfg]), initial_state([cfg])
-    for _ in range(5):
-        state, _ = step(state, setup)
-    samples = []
-    for _ in range(REPEATS):
-        t0 = time.perf_counter()
-        s = state
-        for _ in range(steps):
-            s, _ = step(s, setup)
-        samples.append((time.perf_counter() - t0) / steps)
-    return statistics.median(samples)
+    return median_step_time(initial_state([cfg]), build_setup([cfg]), steps)
 
 
 def main() -> None:

@@ -42,6 +42,20 @@ def to_normalised(
     return np.asarray((c * dx + s * dy) / a), np.asarray((-s * dx + c * dy) / b)
 
 
+def _segment_depths(
+    x0: ArrayOrFloat, y0: ArrayOrFloat, x1: ArrayOrFloat, y1: ArrayOrFloat, ellipse: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Squared normalised radius of the segment's start and of its point nearest the centre."""
+    u0, w0 = to_normalised(x0, y0, ellipse)
+    u1, w1 = to_normalised(x1, y1, ellipse)
+    du, dw = u1 - u0, w1 - w0
+    len2 = du * du + dw * dw
+    t = np.where(len2 > 0.0, -(u0 * du + w0 * dw) / np.where(len2 > 0.0, len2, 1.0), 0.0)
+    t = np.minimum(np.maximum(t, 0.0), 1.0)
+    cu, cw = u0 + t * du, w0 + t * dw
+    return np.asarray(u0 * u0 + w0 * w0), np.asarray(cu * cu + cw * cw)
+
+
 def segment_hits_ellipse(
     x0: ArrayOrFloat, y0: ArrayOrFloat, x1: ArrayOrFloat, y1: ArrayOrFloat, ellipse: FloatArray
 ) -> BoolArray:
@@ -56,14 +70,8 @@ def segment_hits_ellipse(
     >>> bool(segment_hits_ellipse(0, 0, 10, 0, e)), bool(segment_hits_ellipse(0, 1.5, 10, 1.5, e))
     (True, False)
     """
-    u0, w0 = to_normalised(x0, y0, ellipse)
-    u1, w1 = to_normalised(x1, y1, ellipse)
-    du, dw = u1 - u0, w1 - w0
-    len2 = du * du + dw * dw
-    t = np.where(len2 > 0.0, -(u0 * du + w0 * dw) / np.where(len2 > 0.0, len2, 1.0), 0.0)
-    t = np.minimum(np.maximum(t, 0.0), 1.0)
-    cu, cw = u0 + t * du, w0 + t * dw
-    return np.asarray(cu * cu + cw * cw <= 1.0)
+    _, deepest = _segment_depths(x0, y0, x1, y1, ellipse)
+    return np.asarray(deepest <= 1.0)
 
 
 def way_blocked(
@@ -84,15 +92,7 @@ def way_blocked(
     >>> bool(way_blocked(1.9, 0.0, 10.0, 0.0, e)), bool(way_blocked(1.9, 0.0, -10.0, 0.0, e))
     (False, True)
     """
-    u0, w0 = to_normalised(x0, y0, ellipse)
-    u1, w1 = to_normalised(x1, y1, ellipse)
-    du, dw = u1 - u0, w1 - w0
-    len2 = du * du + dw * dw
-    t = np.where(len2 > 0.0, -(u0 * du + w0 * dw) / np.where(len2 > 0.0, len2, 1.0), 0.0)
-    t = np.minimum(np.maximum(t, 0.0), 1.0)
-    cu, cw = u0 + t * du, w0 + t * dw
-    deepest = cu * cu + cw * cw
-    start = u0 * u0 + w0 * w0
+    start, deepest = _segment_depths(x0, y0, x1, y1, ellipse)
     return np.asarray(np.where(start > 1.0, deepest <= 1.0, deepest < start))
 
 

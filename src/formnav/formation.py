@@ -120,7 +120,7 @@ def node_curvature(
     den = (1.0 - l * c_l) ** 2 + (h * c_l) ** 2
     moving = np.abs(v_l) >= V_LEADER_STOPPED
     v_safe = np.where(moving, v_l, 1.0)
-    beta_rate_over_v = moving * h * c_l_rate / (den * v_safe)
+    beta_rate_over_v = moving * node_beta_rate(h, l, c_l, c_l_rate) / v_safe
     return np.asarray((c_l + beta_rate_over_v) / np.sqrt(den))
 
 
