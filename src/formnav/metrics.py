@@ -128,8 +128,7 @@ def settling_times(
     "For good" means until the next switch (or the end of the run); ``None``
     where the follower never settles within that window.
     """
-    shape = log["shape"][:, b, 0]
-    switch_idx = np.flatnonzero(np.diff(shape) != 0) + 1
+    switch_idx = event_indices(log, b)["reconfigurations"]
     bounds = [*switch_idx.tolist(), len(log.t)]
     ids = log.vehicle_ids(b)
     out: dict[str, list[float | None]] = {}
@@ -193,6 +192,26 @@ def compute_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
     }
 
 
+def event_indices(log: RunLog, b: int = 0) -> dict[str, np.ndarray]:
+    """Sample indices of the reconfigurations and of the leader's avoidance on/off.
+
+    ``reconfigurations``: samples where the shape in force changes; ``avoid_on``
+    and ``avoid_off``: where the leader's mode turns to / from avoidance (a run
+    that starts avoiding has ``avoid_on`` at 0).  The one place metrics and
+    figures take their events from.
+    """
+    shape = log["shape"][:, b, 0]
+    mode = log["mode"][:, b, 0].astype(np.int64)
+    on = np.flatnonzero(np.diff(mode) > 0) + 1
+    if mode.size and mode[0] == 1:
+        on = np.concatenate(([0], on))
+    return {
+        "reconfigurations": np.flatnonzero(np.diff(shape) != 0) + 1,
+        "avoid_on": on,
+        "avoid_off": np.flatnonzero(np.diff(mode) < 0) + 1,
+    }
+
+
 def _contact_episodes(contact: np.ndarray) -> int:
     """Number of separate intervals in which a boolean ``(T,)`` series is true."""
     if contact.size == 0:
@@ -246,10 +265,8 @@ def obstacle_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
                 contact[near] = shapely.intersects(feet[near, i], feet[near, j])
             vehicle_hits += _contact_episodes(contact)
     mode = log["mode"][:, b, 0]
-    on = np.flatnonzero(np.diff(mode.astype(np.int64)) > 0) + 1
-    off = np.flatnonzero(np.diff(mode.astype(np.int64)) < 0) + 1
-    if mode.size and mode[0] == 1:
-        on = np.concatenate(([0], on))
+    events = event_indices(log, b)
+    on, off = events["avoid_on"], events["avoid_off"]
     dt_log = log.dt * cfg.time.log_every
     return {
         "collisions": obstacle_hits + vehicle_hits,

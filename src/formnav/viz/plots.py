@@ -19,6 +19,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from formnav.log import RunLog
+from formnav.metrics import event_indices
 
 __all__ = [
     "PlotHandle",
@@ -207,27 +208,11 @@ def plot_commands(log: RunLog, b: int = 0) -> PlotHandle:
     return handle
 
 
-def event_times(log: RunLog, b: int = 0) -> dict[str, list[float]]:
-    """Reconfiguration times and avoidance on/off times of member ``b``, from the log."""
-    shape = log["shape"][:, b, 0]
-    mode = log["mode"][:, b, 0]
-    k_sw = np.flatnonzero(np.diff(shape) != 0) + 1
-    k_on = np.flatnonzero(np.diff(mode) > 0) + 1
-    k_off = np.flatnonzero(np.diff(mode) < 0) + 1
-    return {
-        "reconfigurations": [float(log.t[k]) for k in k_sw],
-        "avoid_on": [float(log.t[k]) for k in k_on] + ([0.0] if mode[0] == 1 else []),
-        "avoid_off": [float(log.t[k]) for k in k_off],
-    }
-
-
 def _switch_marks(ax: Axes, log: RunLog, b: int) -> None:
     """Shared time-axis marks: shaded avoidance intervals, dashed reconfigurations."""
-    ev = event_times(log, b)
-    ons = sorted(ev["avoid_on"])
-    offs = sorted(ev["avoid_off"])
-    for k, t_on in enumerate(ons):
-        t_off = offs[k] if k < len(offs) else float(log.t[-1])
+    ev = {name: log.t[idx] for name, idx in event_indices(log, b).items()}
+    for k, t_on in enumerate(ev["avoid_on"]):
+        t_off = ev["avoid_off"][k] if k < len(ev["avoid_off"]) else log.t[-1]
         ax.axvspan(t_on, t_off, color="#e377c2", alpha=0.12, lw=0)
     for t_sw in ev["reconfigurations"]:
         ax.axvline(t_sw, color="0.4", ls="--", lw=0.8)
