@@ -1,0 +1,858 @@
+r"""Compiled LIDAR: the ray casting of :mod:`formnav.lidar` in machine code -- §6.7 in [SPEC].
+
+Every function here is a numba kernel (``@numba.njit(cache=True)``) on plain float64 /
+int64 arrays and floats, so that a compiled time loop can call it with no Python
+object in between; nothing compiles at import, each kernel compiles on its first call
+and is cached on disk. Results go into preallocated outputs.
+
+The numpy module :mod:`formnav.lidar` stays the reference: :func:`scan_into` runs the
+same per-(sensor, primitive, beam) arithmetic, operation for operation, as
+:func:`formnav.lidar.scan` (``_ray_ellipse``, ``_ray_segment``), so the ranges are
+equal bit for bit whenever ``cos``/``sin``/``hypot`` agree with numpy's (they do on the
+platforms tested; the tests allow ``1e-12``). The tie rules (tangency, vertices,
+collinear edges, sensor inside an obstacle) are therefore those of
+:mod:`formnav.lidar`.
+
+Culling and cost
+----------------
+The same bounding circles as :mod:`formnav.lidar` (inflated by the same margins) cull
+each (sensor, primitive) pair:
+
+1. by range: the pair is dropped when ``d - r > max_range`` (a squared-distance
+   pre-test skips the far pairs without a square root);
+2. by angular sector: only the beams within ``asin(r / d)`` of the centre's bearing are
+   tested (all beams when the sensor is inside the circle); a sector crossing the
+   seam of the sorted beam angles is split in two index ranges.
+
+The beams are described once by a *beam grid* (:func:`beam_grid`): their ascending
+order, their offsets from the smallest angle modulo 2π and, when the offsets are
+uniform (as :func:`formnav.lidar.beam_angles` makes them), the step. A sector's
+index range is then found in ``O(1)`` (a guess from the step corrected by a short
+walk, exactly ``searchsorted``); other beam sets fall back to binary search.
+``cos``/``sin`` of a beam are computed only when a primitive first tests it. The cost
+per scan is ``O(P (Me + Ms) + K + P R)`` with ``K`` the ray tests left (returned by
+:func:`scan_into`), plus ``O(R)`` for the grid in :func:`scan_into` (``O(R log R)`` if
+the beams are not ascending); :func:`scan_grid_into` takes a precomputed grid.
+
+Randomness
+----------
+:func:`add_noise_into` takes the scenario's :class:`numpy.random.Generator` itself
+(numba shares the bit generator's state with the Python object) and draws, like
+:func:`formnav.lidar.add_noise`, all normal draws first and then all uniform draws in
+C order; numba's ``standard_normal``/``random`` reproduce numpy's streams, so the
+noisy ranges and the generator's final state are identical (checked by the tests).
+
+Axis letters: ``P`` sensors, ``R`` beams, ``Me`` ellipses, ``Ms`` segments, ``N``
+vehicles.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from formnav._typing import FloatArray, IntArray
+from formnav.lidar import _ANGLE_MARGIN, _BOUND_ABS, _BOUND_REL, _PAR_TOL, _S_TOL, _TWO_PI
+
+__all__ = [
+    "add_noise_into",
+    "beam_grid",
+    "beam_grid_into",
+    "fleet_scan_into",
+    "fleet_segments_into",
+    "free_width_into",
+    "hit_points_into",
+    "leader_free_width",
+    "scan_grid_into",
+    "scan_into",
+]
+
+#: A grid whose offsets stray less than this fraction of the step from ``j * step``
+#: is *uniform*: sector index ranges come from a guess and a walk of a few beams.
+_UNIFORM_SLACK = 0.5
+#: Relative slack of the squared-distance range pre-test (the exact test follows).
+_RANGE_SLACK = 1e-9
+
+
+@numba.njit(cache=True)
+def _argsort_into(order: IntArray, values: FloatArray) -> None:
+    """Indices sorting ``values`` ascending (heap sort: no numpy sort to compile)."""
+    n = values.shape[0]
+    for j in range(n):
+        order[j] = j
+    # build a max-heap, then move the maximum to the end
+    for start in range((n - 2) // 2, -1, -1):
+        _sift_down(order, values, start, n)
+    for end in range(n - 1, 0, -1):
+        order[0], order[end] = order[end], order[0]
+        _sift_down(order, values, 0, end)
+
+
+@numba.njit(cache=True)
+def _sift_down(order: IntArray, values: FloatArray, root: int, size: int) -> None:
+    """Restore the max-heap of ``values[order[:size]]`` below ``root``."""
+    while True:
+        child = 2 * root + 1
+        if child >= size:
+            return
+        if child + 1 < size and values[order[child + 1]] > values[order[child]]:
+            child += 1
+        if values[order[child]] <= values[order[root]]:
+            return
+        order[root], order[child] = order[child], order[root]
+        root = child
+
+
+@numba.njit(cache=True)
+def beam_grid_into(order: IntArray, offsets: FloatArray, beams: FloatArray) -> float:
+    """Beam grid of ``beams`` into ``order`` and ``offsets``; returns the step -- §6.7 in [SPEC].
+
+    Parameters
+    ----------
+    order : (R,) int64 array
+        Output: indices sorting ``beams`` ascending (identity when already ascending).
+    offsets : (R,) float64 array
+        Output: ``(beams[order] - min(beams)) mod 2π``, ascending when the beams span
+        less than 2π.
+    beams : (R,) float64 array
+        Beam angles relative to the heading [rad], any order.
+
+    Returns
+    -------
+    float
+        The uniform step of the offsets (each within half a step of ``j * step``),
+        ``0.0`` when they are not uniform (binary search), ``-1.0`` when they are not
+        ascending (beams spanning 2π or more: every beam of a kept pair is tested).
+    """
+    n = beams.shape[0]
+    ascending = True
+    for j in range(1, n):
+        if beams[j] < beams[j - 1]:
+            ascending = False
+            break
+    if ascending:
+        for j in range(n):
+            order[j] = j
+    else:
+        _argsort_into(order, beams)
+    if n == 0:
+        return 0.0
+    beam_min = beams[order[0]]
+    for j in range(n):
+        offsets[j] = (beams[order[j]] - beam_min) % _TWO_PI
+    for j in range(1, n):
+        if offsets[j] < offsets[j - 1]:
+            return -1.0
+    if n < 2 or offsets[n - 1] <= 0.0:
+        return 0.0
+    step: float = offsets[n - 1] / (n - 1)
+    for j in range(n):
+        if abs(offsets[j] - j * step) > _UNIFORM_SLACK * step:
+            return 0.0
+    return step
+
+
+def beam_grid(beams: FloatArray) -> tuple[IntArray, FloatArray, float]:
+    """Beam grid ``(order, offsets, step)`` for :func:`scan_grid_into` -- §6.7 in [SPEC].
+
+    Python helper around :func:`beam_grid_into`, to compute the grid once per scenario.
+
+    Parameters
+    ----------
+    beams : (R,) float array
+        Beam angles relative to the heading [rad] (see :func:`formnav.lidar.beam_angles`).
+
+    Returns
+    -------
+    order : (R,) int64 array
+        Ascending order of the beams.
+    offsets : (R,) float64 array
+        Sorted offsets from the smallest angle, modulo 2π.
+    step : float
+        Uniform step, ``0.0`` if not uniform, ``-1.0`` if the offsets are not ascending.
+
+    Examples
+    --------
+    >>> from formnav.lidar import beam_angles
+    >>> order, offsets, step = beam_grid(beam_angles(np.pi, np.pi / 2))
+    >>> order.tolist(), round(step, 12)
+    ([0, 1, 2], 1.570796326795)
+    """
+    rel = np.ascontiguousarray(beams, dtype=np.float64).ravel()
+    order = np.empty(rel.shape[0], dtype=np.int64)
+    offsets = np.empty(rel.shape[0], dtype=np.float64)
+    step = float(beam_grid_into(order, offsets, rel))
+    return order, offsets, step
+
+
+@numba.njit(cache=True)
+def _lower(offsets: FloatArray, value: float, step: float) -> int:
+    """First index ``j`` with ``offsets[j] >= value`` (``searchsorted`` side left)."""
+    n = offsets.shape[0]
+    if step <= 0.0:
+        lo, hi = 0, n
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if offsets[mid] < value:
+                lo = mid + 1
+            else:
+                hi = mid
+        return lo
+    guess = value / step
+    j = 0 if not guess > 0.0 else (n if guess >= n else int(guess))
+    while j > 0 and offsets[j - 1] >= value:
+        j -= 1
+    while j < n and offsets[j] < value:
+        j += 1
+    return j
+
+
+@numba.njit(cache=True)
+def _upper(offsets: FloatArray, value: float, step: float) -> int:
+    """First index ``j`` with ``offsets[j] > value`` (``searchsorted`` side right)."""
+    n = offsets.shape[0]
+    if step <= 0.0:
+        lo, hi = 0, n
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if offsets[mid] <= value:
+                lo = mid + 1
+            else:
+                hi = mid
+        return lo
+    guess = value / step
+    j = 0 if not guess > 0.0 else (n if guess >= n else int(guess))
+    while j > 0 and offsets[j - 1] > value:
+        j -= 1
+    while j < n and offsets[j] <= value:
+        j += 1
+    return j
+
+
+@numba.njit(cache=True)
+def _sector(
+    ox: float,
+    oy: float,
+    heading: float,
+    cx: float,
+    cy: float,
+    radius: float,
+    max_range: float,
+    beam_min: float,
+    offsets: FloatArray,
+    step: float,
+) -> tuple[int, int, int]:
+    """Sorted-beam index ranges ``[lo1, hi1)`` and ``[0, hi2)`` a primitive may hit.
+
+    Returns ``(-1, 0, 0)`` when the pair is range-culled; the bound and the sector are
+    those of ``formnav.lidar._candidates``.
+    """
+    n = offsets.shape[0]
+    dx = cx - ox
+    dy = cy - oy
+    bound = radius * (1.0 + _BOUND_REL) + _BOUND_ABS
+    reach = max_range + bound
+    if not dx * dx + dy * dy <= reach * reach * (1.0 + _RANGE_SLACK):
+        return -1, 0, 0
+    dist = math.hypot(dx, dy)
+    if not dist - bound <= max_range:
+        return -1, 0, 0
+    if dist <= bound or step < 0.0:
+        return 0, n, 0
+    half = math.asin(bound / dist) + _ANGLE_MARGIN
+    if half >= math.pi:
+        return 0, n, 0
+    start = (math.atan2(dy, dx) - heading - half - beam_min) % _TWO_PI
+    end = start + 2.0 * half
+    lo1 = _lower(offsets, start, step)
+    hi1 = _upper(offsets, end, step)
+    hi2 = _upper(offsets, end - _TWO_PI, step)
+    return lo1, max(hi1, lo1), hi2
+
+
+@numba.njit(cache=True)
+def _unit(
+    j: int,
+    p: int,
+    heading: float,
+    beams: FloatArray,
+    cw: FloatArray,
+    sw: FloatArray,
+    stamp: IntArray,
+) -> tuple[float, float]:
+    """Direction of beam ``j`` of sensor ``p`` (computed once per sensor and beam)."""
+    if stamp[j] != p:
+        angle = heading + beams[j]
+        cw[j] = math.cos(angle)
+        sw[j] = math.sin(angle)
+        stamp[j] = p
+    return cw[j], sw[j]
+
+
+@numba.njit(cache=True)
+def _ellipse_beams(
+    row: FloatArray,
+    p: int,
+    ox: float,
+    oy: float,
+    heading: float,
+    ell: FloatArray,
+    lo1: int,
+    hi1: int,
+    hi2: int,
+    order: IntArray,
+    beams: FloatArray,
+    cw: FloatArray,
+    sw: FloatArray,
+    stamp: IntArray,
+) -> int:
+    """Ray-ellipse tests of the sorted beams ``lo1..hi1-1`` and ``0..hi2-1``.
+
+    The arithmetic of ``formnav.lidar._ray_ellipse``, operation for operation.
+    """
+    cos_om = math.cos(ell[4])
+    sin_om = math.sin(ell[4])
+    inv_a = 1.0 / ell[2]
+    inv_b = 1.0 / ell[3]
+    dx = ox - ell[0]
+    dy = oy - ell[1]
+    px = (cos_om * dx + sin_om * dy) * inv_a
+    py = (cos_om * dy - sin_om * dx) * inv_b
+    qc = px * px + py * py - 1.0
+    for jj in range(hi1 - lo1 + hi2):
+        j = order[lo1 + jj if lo1 + jj < hi1 else jj - (hi1 - lo1)]
+        ux, uy = _unit(j, p, heading, beams, cw, sw, stamp)
+        vx = (cos_om * ux + sin_om * uy) * inv_a
+        vy = (cos_om * uy - sin_om * ux) * inv_b
+        qa = vx * vx + vy * vy
+        qb = px * vx + py * vy
+        disc = qb * qb - qa * qc
+        if not disc >= 0.0:
+            continue
+        root = math.sqrt(disc)
+        q = -(qb + math.copysign(root, qb))
+        t1 = q / qa
+        t2 = qc / q if q != 0.0 else t1
+        t_near = min(t1, t2)
+        t_far = max(t1, t2)
+        if t_near >= 0.0:
+            t = t_near
+        elif t_far >= 0.0:
+            t = t_far
+        else:
+            continue
+        if t < row[j]:
+            row[j] = t
+    return hi1 - lo1 + hi2
+
+
+@numba.njit(cache=True)
+def _segment_beams(
+    row: FloatArray,
+    p: int,
+    ox: float,
+    oy: float,
+    heading: float,
+    seg: FloatArray,
+    lo1: int,
+    hi1: int,
+    hi2: int,
+    order: IntArray,
+    beams: FloatArray,
+    cw: FloatArray,
+    sw: FloatArray,
+    stamp: IntArray,
+) -> int:
+    """Ray-segment tests of the sorted beams ``lo1..hi1-1`` and ``0..hi2-1``.
+
+    The arithmetic of ``formnav.lidar._ray_segment``, operation for operation.
+    """
+    ex = seg[2] - seg[0]
+    ey = seg[3] - seg[1]
+    length = math.hypot(ex, ey)
+    wx = seg[0] - ox
+    wy = seg[1] - oy
+    w_cross_e = wx * ey - wy * ex
+    par_tol = _PAR_TOL * length
+    reach = max(abs(wx), abs(wy))
+    col_tol = _PAR_TOL * (1.0 + reach + length)
+    for jj in range(hi1 - lo1 + hi2):
+        j = order[lo1 + jj if lo1 + jj < hi1 else jj - (hi1 - lo1)]
+        ux, uy = _unit(j, p, heading, beams, cw, sw, stamp)
+        denom = ux * ey - uy * ex
+        w_cross_u = wx * uy - wy * ux
+        if abs(denom) <= par_tol:
+            if not abs(w_cross_u) <= col_tol:
+                continue
+            # collinear: the nearest point of the segment ahead of the sensor
+            ta = wx * ux + wy * uy
+            tb = ta + ex * ux + ey * uy
+            t_lo = min(ta, tb)
+            t_hi = max(ta, tb)
+            if t_lo >= 0.0:
+                t = t_lo
+            elif t_hi >= 0.0:
+                t = 0.0
+            else:
+                continue
+        else:
+            t = w_cross_e / denom
+            s = w_cross_u / denom
+            if not (t >= 0.0 and s >= -_S_TOL and s <= 1.0 + _S_TOL):
+                continue
+        if t < row[j]:
+            row[j] = t
+    return hi1 - lo1 + hi2
+
+
+@numba.njit(cache=True)
+def scan_grid_into(
+    out: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    theta: FloatArray,
+    beams: FloatArray,
+    order: IntArray,
+    offsets: FloatArray,
+    step: float,
+    max_range: float,
+    ellipses: FloatArray,
+    segments: FloatArray,
+    segment_owner: IntArray,
+    sensor_owner: IntArray,
+) -> int:
+    r"""LIDAR ranges with a precomputed beam grid -- §6.7 in [SPEC].
+
+    .. math:: \rho_{pj} = \min\bigl(D_{max},\ \min_m \{t \ge 0 :
+              (x_p, y_p) + t(\cos(\theta_p + \beta_j), \sin(\theta_p + \beta_j))
+              \in \partial O_m\}\bigr)
+
+    Same results as :func:`formnav.lidar.scan`; see :func:`scan_into` for the arguments.
+
+    Parameters
+    ----------
+    out : (P, R) float64 array
+        Output ranges [m].
+    x, y, theta : (P,) float64 arrays
+        Sensor poses [m, m, rad].
+    beams : (R,) float64 array
+        Beam angles relative to the heading [rad].
+    order, offsets, step
+        The beam grid of ``beams`` (:func:`beam_grid`).
+    max_range : float
+        ``Dmax`` [m].
+    ellipses : (Me, 5) float64 array
+        ``[cx, cy, a, b, omega]``.
+    segments : (Ms, 4) float64 array
+        ``[x1, y1, x2, y2]``.
+    segment_owner : (Ms,) int64 array
+        ``-1`` static, else the vehicle the edge belongs to.
+    sensor_owner : (P,) int64 array
+        Vehicle carrying each sensor (its own edges are ignored); ``< 0`` sees all.
+
+    Returns
+    -------
+    int
+        Number of ray tests run (the ``K`` of the cost).
+    """
+    n_sensor = out.shape[0]
+    n_beam = out.shape[1]
+    out[:, :] = max_range
+    if n_sensor == 0 or n_beam == 0:
+        return 0
+    beam_min = beams[order[0]]
+    cw = np.empty(n_beam, dtype=np.float64)
+    sw = np.empty(n_beam, dtype=np.float64)
+    stamp = np.full(n_beam, -1, dtype=np.int64)
+    tests = 0
+    for p in range(n_sensor):
+        ox = x[p]
+        oy = y[p]
+        heading = theta[p]
+        owner = sensor_owner[p]
+        row = out[p]
+        for m in range(ellipses.shape[0]):
+            ell = ellipses[m]
+            radius = max(ell[2], ell[3])
+            lo1, hi1, hi2 = _sector(
+                ox, oy, heading, ell[0], ell[1], radius, max_range, beam_min, offsets, step
+            )
+            if lo1 < 0:
+                continue
+            tests += _ellipse_beams(
+                row, p, ox, oy, heading, ell, lo1, hi1, hi2, order, beams, cw, sw, stamp
+            )
+        for k in range(segments.shape[0]):
+            if owner >= 0 and segment_owner[k] == owner:
+                continue
+            seg = segments[k]
+            mid_x = 0.5 * (seg[0] + seg[2])
+            mid_y = 0.5 * (seg[1] + seg[3])
+            half_len = 0.5 * math.hypot(seg[2] - seg[0], seg[3] - seg[1])
+            lo1, hi1, hi2 = _sector(
+                ox, oy, heading, mid_x, mid_y, half_len, max_range, beam_min, offsets, step
+            )
+            if lo1 < 0:
+                continue
+            tests += _segment_beams(
+                row, p, ox, oy, heading, seg, lo1, hi1, hi2, order, beams, cw, sw, stamp
+            )
+    return tests
+
+
+@numba.njit(cache=True)
+def scan_into(
+    out: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    theta: FloatArray,
+    beams: FloatArray,
+    max_range: float,
+    ellipses: FloatArray,
+    segments: FloatArray,
+    segment_owner: IntArray,
+    sensor_owner: IntArray,
+) -> int:
+    r"""Ranges of a 2-D LIDAR against ellipses and segments -- §6.7 in [SPEC].
+
+    .. math:: \rho_{pj} = \min\bigl(D_{max},\ \min_m \{t \ge 0 :
+              (x_p, y_p) + t(\cos(\theta_p + \beta_j), \sin(\theta_p + \beta_j))
+              \in \partial O_m\}\bigr)
+
+    Compiled :func:`formnav.lidar.scan` (``cull=True``, same results): range and sector
+    culling, the beam grid built here in ``O(R)`` (use :func:`scan_grid_into` to build
+    it once).
+
+    Parameters
+    ----------
+    out : (P, R) float64 array
+        Output: range to the first boundary crossing at ``t >= 0`` along each beam, in
+        ``[0, max_range]``; ``max_range`` where nothing is hit within range.
+    x, y, theta : (P,) float64 arrays
+        Sensor poses (rear-axle point [m], heading [rad]).
+    beams : (R,) float64 array
+        Beam angles relative to the heading [rad], any order.
+    max_range : float
+        ``Dmax`` [m].
+    ellipses : (Me, 5) float64 array
+        ``[cx, cy, a, b, omega]`` per ellipse (``a, b > 0``).
+    segments : (Ms, 4) float64 array
+        ``[x1, y1, x2, y2]`` per edge.
+    segment_owner : (Ms,) int64 array
+        ``-1`` for static edges, else the index of the vehicle the edge belongs to.
+    sensor_owner : (P,) int64 array
+        Vehicle carrying each sensor; its own edges are ignored (``< 0``: sees all).
+
+    Returns
+    -------
+    int
+        Number of ray tests run.
+    """
+    order = np.empty(beams.shape[0], dtype=np.int64)
+    offsets = np.empty(beams.shape[0], dtype=np.float64)
+    step = beam_grid_into(order, offsets, beams)
+    return scan_grid_into(
+        out,
+        x,
+        y,
+        theta,
+        beams,
+        order,
+        offsets,
+        step,
+        max_range,
+        ellipses,
+        segments,
+        segment_owner,
+        sensor_owner,
+    )
+
+
+@numba.njit(cache=True)
+def fleet_segments_into(
+    seg_out: FloatArray,
+    owner_out: IntArray,
+    x: FloatArray,
+    y: FloatArray,
+    theta: FloatArray,
+    length: float,
+    width: float,
+    rear_overhang: float,
+    static_segments: FloatArray,
+) -> None:
+    """Static edges followed by every vehicle's 4 footprint edges -- §6.7 in [SPEC].
+
+    The segment list of :func:`formnav.sensing.fleet_scan`: the corners of
+    :func:`formnav.world.footprint_corners` (front-left, rear-left, rear-right,
+    front-right of the rectangle ``length`` × ``width`` with ``rear_overhang`` behind
+    the rear axle), edge ``k`` from corner ``k`` to corner ``k + 1`` (mod 4).
+
+    Parameters
+    ----------
+    seg_out : (Ms + 4N, 4) float64 array
+        Output edges ``[x1, y1, x2, y2]``.
+    owner_out : (Ms + 4N,) int64 array
+        Output owners: ``-1`` for static edges, the vehicle index for footprint edges.
+    x, y, theta : (N,) float64 arrays
+        Rear-axle poses [m, m, rad].
+    length, width, rear_overhang : float
+        Footprint of the vehicles [m].
+    static_segments : (Ms, 4) float64 array
+        The world's static edges.
+    """
+    n_static = static_segments.shape[0]
+    for k in range(n_static):
+        for col in range(4):
+            seg_out[k, col] = static_segments[k, col]
+        owner_out[k] = -1
+    front = length - rear_overhang
+    back = -rear_overhang
+    half = 0.5 * width
+    lx = (front, back, back, front)
+    ly = (half, half, -half, -half)
+    for i in range(x.shape[0]):
+        c = math.cos(theta[i])
+        s = math.sin(theta[i])
+        for e in range(4):
+            f = (e + 1) % 4
+            k = n_static + 4 * i + e
+            seg_out[k, 0] = x[i] + c * lx[e] - s * ly[e]
+            seg_out[k, 1] = y[i] + s * lx[e] + c * ly[e]
+            seg_out[k, 2] = x[i] + c * lx[f] - s * ly[f]
+            seg_out[k, 3] = y[i] + s * lx[f] + c * ly[f]
+            owner_out[k] = i
+
+
+@numba.njit(cache=True)
+def fleet_scan_into(
+    out: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    theta: FloatArray,
+    beams: FloatArray,
+    max_range: float,
+    ellipses: FloatArray,
+    static_segments: FloatArray,
+    length: float,
+    width: float,
+    rear_overhang: float,
+    work_segments: FloatArray,
+    work_owner: IntArray,
+) -> int:
+    """Noise-free ranges of every vehicle of one fleet -- §6.7 in [SPEC].
+
+    Compiled :func:`formnav.sensing.fleet_scan`: each vehicle scans the static world and
+    the other vehicles' footprints, never its own.
+
+    Parameters
+    ----------
+    out : (N, R) float64 array
+        Output ranges [m].
+    x, y, theta : (N,) float64 arrays
+        Rear-axle poses of the fleet [m, m, rad].
+    beams : (R,) float64 array
+        Beam angles relative to the heading [rad].
+    max_range : float
+        ``Dmax`` [m].
+    ellipses : (Me, 5) float64 array
+        The world's ellipses.
+    static_segments : (Ms, 4) float64 array
+        The world's static edges.
+    length, width, rear_overhang : float
+        Vehicle footprint [m] (``VehicleConfig``).
+    work_segments : (Ms + 4N, 4) float64 array
+        Work space: receives the segment list (:func:`fleet_segments_into`).
+    work_owner : (Ms + 4N,) int64 array
+        Work space: receives the segment owners.
+
+    Returns
+    -------
+    int
+        Number of ray tests run.
+    """
+    fleet_segments_into(
+        work_segments, work_owner, x, y, theta, length, width, rear_overhang, static_segments
+    )
+    sensor_owner = np.arange(x.shape[0])
+    return scan_into(
+        out, x, y, theta, beams, max_range, ellipses, work_segments, work_owner, sensor_owner
+    )
+
+
+@numba.njit(cache=True)
+def add_noise_into(
+    ranges: FloatArray, rng: np.random.Generator, sigma: float, dropout: float, max_range: float
+) -> None:
+    r"""Gaussian range noise and random dropouts, in place -- §6.7 in [SPEC] (sensor model).
+
+    .. math:: \tilde\rho = \begin{cases} D_{max} & \text{dropped (prob. } p\text{)
+              or } \rho = D_{max}\\ \operatorname{clip}(\rho + \sigma\varepsilon, 0, D_{max})
+              & \text{otherwise,}\quad \varepsilon \sim \mathcal N(0, 1)\end{cases}
+
+    Compiled :func:`formnav.lidar.add_noise` with the same draws: one normal per beam
+    for all beams (C order), then one uniform per beam, so the values and the
+    generator's state afterwards equal the numpy function's.
+
+    Parameters
+    ----------
+    ranges : (...) float64 C-contiguous array
+        Noise-free ranges in ``[0, max_range]`` [m]; overwritten by the noisy ranges.
+    rng : numpy.random.Generator
+        Source of randomness (its state advances as in numpy).
+    sigma : float
+        Standard deviation of the range noise [m], ``>= 0``.
+    dropout : float
+        Probability in ``[0, 1]`` that a beam returns nothing.
+    max_range : float
+        ``Dmax`` [m].
+    """
+    flat = ranges.reshape(ranges.size)
+    for i in range(flat.shape[0]):
+        clean = flat[i]
+        noisy = clean + sigma * rng.standard_normal()
+        if clean >= max_range:
+            noisy = max_range
+        elif noisy < 0.0:
+            noisy = 0.0
+        elif noisy > max_range:
+            noisy = max_range
+        flat[i] = noisy
+    for i in range(flat.shape[0]):
+        if rng.random() < dropout:
+            flat[i] = max_range
+
+
+@numba.njit(cache=True)
+def hit_points_into(
+    out: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    theta: FloatArray,
+    beams: FloatArray,
+    ranges: FloatArray,
+    max_range: float,
+) -> None:
+    r"""World coordinates of the LIDAR returns -- §6.7 in [SPEC] (segmentation input).
+
+    .. math:: q_{pj} = (x_p, y_p) + \rho_{pj}(\cos(\theta_p + \beta_j), \sin(\theta_p + \beta_j))
+
+    Compiled :func:`formnav.lidar.hit_points`.
+
+    Parameters
+    ----------
+    out : (P, R, 2) float64 array
+        Output ``[x, y]`` of each return; NaN where there is no return.
+    x, y, theta : (P,) float64 arrays
+        Sensor poses [m, m, rad].
+    beams : (R,) float64 array
+        Relative beam angles [rad].
+    ranges : (P, R) float64 array
+        Ranges [m]; ``ranges >= max_range`` is no return.
+    max_range : float
+        ``Dmax`` [m].
+    """
+    for p in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            rho = ranges[p, j]
+            if rho < max_range:
+                world = theta[p] + beams[j]
+                out[p, j, 0] = x[p] + rho * math.cos(world)
+                out[p, j, 1] = y[p] + rho * math.sin(world)
+            else:
+                out[p, j, 0] = np.nan
+                out[p, j, 1] = np.nan
+
+
+@numba.njit(cache=True)
+def leader_free_width(
+    x: float,
+    y: float,
+    theta: float,
+    ranges: FloatArray,
+    beams: FloatArray,
+    max_range: float,
+    lookahead: float,
+    probe_width: float,
+) -> float:
+    """Free width ahead of one sensor from its scan -- §6.7 in [SPEC] (corridor trigger).
+
+    Compiled :func:`formnav.sensing.leader_free_width` (with
+    :func:`formnav.behaviour.free_width_ahead`): among the returns with
+    ``0 <= x' <= lookahead`` and ``|y'| <= probe_width`` in the vehicle frame, the
+    nearest on the left plus the nearest on the right; ``inf`` when a side is open.
+
+    Parameters
+    ----------
+    x, y, theta : float
+        Sensor pose [m, m, rad].
+    ranges : (R,) float64 array
+        Its scan [m].
+    beams : (R,) float64 array
+        Relative beam angles [rad].
+    max_range : float
+        ``Dmax`` [m]; ``ranges >= max_range`` is no return.
+    lookahead, probe_width : float
+        Extent of the probed band ahead and to each side [m].
+
+    Returns
+    -------
+    float
+        Free width [m].
+    """
+    c = math.cos(theta)
+    s = math.sin(theta)
+    left = np.inf
+    right = np.inf
+    for j in range(ranges.shape[0]):
+        rho = ranges[j]
+        if not rho < max_range:
+            continue
+        world = theta + beams[j]
+        dx = (x + rho * math.cos(world)) - x
+        dy = (y + rho * math.sin(world)) - y
+        x_local = c * dx + s * dy
+        y_local = -s * dx + c * dy
+        if not (x_local >= 0.0 and x_local <= lookahead and abs(y_local) <= probe_width):
+            continue
+        if y_local > 0.0 and y_local < left:
+            left = y_local
+        elif y_local < 0.0 and -y_local < right:
+            right = -y_local
+    return left + right
+
+
+@numba.njit(cache=True)
+def free_width_into(
+    out: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    theta: FloatArray,
+    ranges: FloatArray,
+    beams: FloatArray,
+    max_range: float,
+    lookahead: float,
+    probe_width: float,
+) -> None:
+    """Free width ahead of each of ``P`` sensors -- §6.7 in [SPEC] (corridor trigger).
+
+    :func:`leader_free_width` per sensor.
+
+    Parameters
+    ----------
+    out : (P,) float64 array
+        Output free widths [m].
+    x, y, theta : (P,) float64 arrays
+        Sensor poses [m, m, rad].
+    ranges : (P, R) float64 array
+        Their scans [m].
+    beams : (R,) float64 array
+        Relative beam angles [rad].
+    max_range, lookahead, probe_width : float
+        As in :func:`leader_free_width` [m].
+    """
+    for p in range(out.shape[0]):
+        out[p] = leader_free_width(
+            x[p], y[p], theta[p], ranges[p], beams, max_range, lookahead, probe_width
+        )
