@@ -204,16 +204,26 @@ def compare_scans(peer: str, peer_scan: dict[str, Any]) -> dict[str, Any]:
 
 
 def time_formnav(n_cars: int, beams: int, steps: int, repeats: int) -> dict[str, Any]:
-    """``matched.time_formnav`` with the numba engine; falls back (labelled) while
-    ``simulate(engine=..., keep=...)`` does not exist yet."""
+    """``matched.time_formnav``, numba engine first; labelled fallbacks.
+
+    The numba engine may refuse a scenario (formnav's ``EngineError``, e.g. for ``lidar``
+    perception) or fail; then the numpy engine is timed and the reason kept in ``notes``.
+    Before ``simulate`` had the ``engine`` / ``keep`` arguments (``TypeError``), plain
+    ``simulate(cfg)`` is timed.
+    """
     import formnav
 
-    for engine in ("numba",):
+    notes = []
+    for engine in ("numba", "numpy"):
         try:
             res = matched.time_formnav(n_cars, beams, steps, repeats, engine=engine)
-            return {**res, "engine": engine, "keep": "none"}
+            return {**res, "engine": engine, "keep": "none", "notes": notes}
         except TypeError as exc:  # simulate() has no engine/keep arguments (yet)
-            fallback_reason = f"simulate(engine={engine!r}, keep='none') unavailable: {exc}"
+            notes.append(f"simulate(engine={engine!r}, keep='none') unavailable: {exc}")
+            break
+        except Exception as exc:  # refused (EngineError) or broken: note it, try the next
+            msg = " ".join(str(exc).split())[:300]
+            notes.append(f"engine {engine!r} failed: {type(exc).__name__}: {msg}")
     cfg = matched.matched_scenario(n_cars, beams, steps)
     formnav.simulate(cfg)  # warm-up
     rates = []
@@ -222,8 +232,8 @@ def time_formnav(n_cars: int, beams: int, steps: int, repeats: int) -> dict[str,
         formnav.simulate(cfg)
         rates.append(steps / (time.perf_counter() - t0))
     return {"median": statistics.median(rates), "min": min(rates), "max": max(rates),
-            "engine": "default numpy, full log (fallback)", "keep": "default",
-            "fallback_reason": fallback_reason}  # fmt: skip
+            "engine": "default (fallback), full log", "keep": "default",
+            "notes": notes}  # fmt: skip
 
 
 # ---------------------------------------------------------------- peer side
@@ -346,13 +356,12 @@ def print_table(results: dict[str, Any]) -> None:
     sims = [s for s in ("formnav", "irsim", "navground") if s in timing]
     by = {s: {(r["n_cars"], r["beams"]): r for r in timing[s]} for s in sims}
     fn = by.get("formnav", {})
-    engine = timing["formnav"][0]["engine"] if timing.get("formnav") else "—"
     print(f"\nMedian steps/s of the whole world ({results['repeats']} repeats after a warm-up; "
-          f"formnav engine: {engine})")  # fmt: skip
+          "formnav closed loop, peers open loop)")  # fmt: skip
     head = f"{'cars':>4} {'beams':>5} {'steps':>5} " + " ".join(f"{s:>12}" for s in sims)
     peers = [s for s in sims if s != "formnav"]
     head += "".join(f" {'formnav/' + s:>18}" for s in peers if fn)
-    print(head)
+    print(head + ("  formnav engine" if fn else ""))
     for n, b, s in results["rows"]:
         line = f"{n:>4} {b:>5} {s:>5} "
         line += " ".join(f"{fmt_rate(by[x].get((n, b), {}).get('median')):>12}" for x in sims)
@@ -360,7 +369,12 @@ def print_table(results: dict[str, Any]) -> None:
             if fn:
                 f, q = fn.get((n, b), {}).get("median"), by[peer].get((n, b), {}).get("median")
                 line += f" {(f / q if f and q else float('nan')):>17.3g}×"
+        if fn:
+            line += f"  {fn.get((n, b), {}).get('engine', '—')}"
         print(line)
+    notes = sorted({n for r in timing.get("formnav", []) for n in r.get("notes", [])})
+    for note in notes:
+        print(f"formnav note: {note}")
     print(f"load average at start {results['machine']['load_avg_at_start']}, "
           f"at end {results['machine'].get('load_avg_at_end')}")  # fmt: skip
 
