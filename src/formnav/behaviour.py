@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from formnav._kern import asf, kernel, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
 
 #: Newton iterations of :func:`ellipse_signed_distance` (quadratic convergence).
@@ -104,6 +105,7 @@ def enlarge(ellipse: FloatArray, margin: ArrayOrFloat) -> FloatArray:
     return out
 
 
+@kernel
 def obstacle_frame(
     px: ArrayOrFloat, py: ArrayOrFloat, cx: ArrayOrFloat, cy: ArrayOrFloat, alpha: ArrayOrFloat
 ) -> tuple[FloatArray, FloatArray]:
@@ -113,9 +115,10 @@ def obstacle_frame(
     """
     c, s = np.cos(alpha), np.sin(alpha)
     dx, dy = px - cx, py - cy
-    return np.asarray(c * dx + s * dy), np.asarray(-s * dx + c * dy)
+    return asf(c * dx + s * dy), asf(-s * dx + c * dy)
 
 
+@kernel
 def avoidance_direction(y_prime: ArrayOrFloat) -> FloatArray:
     """``m = +1`` (clockwise) when ``y' ≥ 0``, else ``−1`` (SPEC §6.3 item 4; tie → +1).
 
@@ -124,7 +127,7 @@ def avoidance_direction(y_prime: ArrayOrFloat) -> FloatArray:
     >>> avoidance_direction(np.array([0.5, 0.0, -0.1])).tolist()
     [1.0, 1.0, -1.0]
     """
-    return np.asarray(np.where(np.asarray(y_prime) >= 0.0, 1.0, -1.0))
+    return asf(where(asf(y_prime) >= 0.0, 1.0, -1.0))
 
 
 def select_obstacle(

@@ -3,7 +3,7 @@ r"""Lyapunov dynamic target-reaching law -- Eqs. (2)-(5) and (12)-(14) in [P1].
 The law is reconstructed in SPEC §4; this module is its fast, vectorised form.
 Every function is pure and broadcasts over leading axes (one vehicle, a fleet
 ``(N,)`` or a batch of fleets ``(B, N)``).  Branches are written with masks and
-``np.where`` only, so that the same code runs on scalars inside a compiled loop.
+``where`` only (:mod:`formnav._kern`), so that the same code runs on scalars inside a compiled loop.
 
 Symbol table (code → paper):
 
@@ -26,6 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from formnav._kern import asf, kernel, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
 from formnav.geometry import wrap_to_pi
 from formnav.params import (
@@ -64,6 +65,7 @@ class LawOutput(NamedTuple):
     x_term: FloatArray
 
 
+@kernel
 def tracking_errors(
     x: ArrayOrFloat,
     y: ArrayOrFloat,
@@ -104,13 +106,13 @@ def tracking_errors(
     >>> float(e.ex), float(e.ey), float(e.d), float(e.sin_ert)
     (3.0, 4.0, 5.0, -0.8)
     """
-    dx = np.asarray(x_t, dtype=np.float64) - x
-    dy = np.asarray(y_t, dtype=np.float64) - y
+    dx = asf(x_t) - x
+    dy = asf(y_t) - y
     c, s = np.cos(theta), np.sin(theta)
     ct, st = np.cos(theta_t), np.sin(theta_t)
     ex = c * dx + s * dy
     ey = -s * dx + c * dy
-    etheta = wrap_to_pi(np.asarray(theta_t) - theta)
+    etheta = wrap_to_pi(asf(theta_t) - theta)
     d = np.hypot(dx, dy)
     ell = st * dx - ct * dy  # d sin(eRT)
     delta = ct * dx + st * dy  # d cos(eRT)
@@ -121,6 +123,7 @@ def tracking_errors(
     return TrackingErrors(ex, ey, etheta, d, ell, delta, sin_ert, cos_ert)
 
 
+@kernel
 def lyapunov(errors: TrackingErrors, params: ControlParams) -> FloatArray:
     r"""Lyapunov function of the law (SPEC §4.3).
 
@@ -138,9 +141,10 @@ def lyapunov(errors: TrackingErrors, params: ControlParams) -> FloatArray:
     """
     ell = errors.d * errors.sin_ert
     v = 0.5 * params.kd * errors.d**2 + 0.5 * params.kl * ell**2
-    return np.asarray(v + params.ko * (1.0 - np.cos(errors.etheta)))
+    return asf(v + params.ko * (1.0 - np.cos(errors.etheta)))
 
 
+@kernel
 def clamped_cos(etheta: ArrayOrFloat, c_min: ArrayOrFloat) -> FloatArray:
     r"""``ĉ = sign(cos eθ)·max(|cos eθ|, c_min)``, with ``sign(0) := +1`` (SPEC §4.6).
 
@@ -151,9 +155,10 @@ def clamped_cos(etheta: ArrayOrFloat, c_min: ArrayOrFloat) -> FloatArray:
     """
     cos_e = np.cos(etheta)
     sign = 2.0 * (cos_e >= 0.0) - 1.0
-    return np.asarray(sign * np.maximum(np.abs(cos_e), c_min))
+    return asf(sign * np.maximum(np.abs(cos_e), c_min))
 
 
+@kernel
 def feedback_curvature(
     errors: TrackingErrors, c_t: ArrayOrFloat, params: ControlParams
 ) -> FloatArray:
@@ -187,15 +192,16 @@ def feedback_curvature(
     s2 = s * s
     # inv_s = s/(s^2 + eps^2); 0 where s = 0 and eps = 0 (both singular numerators vanish there).
     denom = s2 + params.eps_s * params.eps_s
-    inv_s = s / np.where(denom > 0.0, denom, 1.0)
+    inv_s = s / where(denom > 0.0, denom, 1.0)
     n_sing = params.kl * c_t * ell * errors.delta + params.ko * params.krt * errors.sin_ert**2
     cc = (params.kd * errors.ey - params.kl * ell * c_hat) / (params.ko * c_hat)
     # inv_s = 0 exactly where sin eθ = 0: the singular term vanishes there, even if N overflows.
-    n_term = np.where(inv_s == 0.0, 0.0, n_sing * inv_s)
+    n_term = where(inv_s == 0.0, 0.0, n_sing * inv_s)
     cc = cc + params.ktheta * s / c_hat + n_term / (params.ko * c_hat)
-    return np.asarray(cc)
+    return asf(cc)
 
 
+@kernel
 def target_reaching_law(
     errors: TrackingErrors,
     v_t: ArrayOrFloat,
@@ -257,15 +263,16 @@ def target_reaching_law(
     v_raw = v_t * np.cos(errors.etheta) + params.kx * x_term
     v = np.minimum(np.maximum(v_raw, limits.v_min), limits.v_max)
     return LawOutput(
-        np.asarray(v),
-        np.asarray(gamma),
-        np.asarray(v_raw),
-        np.asarray(gamma_raw),
-        np.asarray(c_app),
-        np.asarray(x_term),
+        asf(v),
+        asf(gamma),
+        asf(v_raw),
+        asf(gamma_raw),
+        asf(c_app),
+        asf(x_term),
     )
 
 
+@kernel
 def stop_triggered(errors: TrackingErrors, d_stop: ArrayOrFloat, d_pass: ArrayOrFloat) -> BoolArray:
     """Stop-rule trigger for static targets (SPEC §4.5 item 4).
 
@@ -277,5 +284,5 @@ def stop_triggered(errors: TrackingErrors, d_stop: ArrayOrFloat, d_pass: ArrayOr
     -------
     (...) bool array
     """
-    passed = (errors.d < d_pass) & (errors.delta < 0.0)
-    return np.asarray((errors.d < d_stop) | passed)
+    passed = np.logical_and(errors.d < d_pass, errors.delta < 0.0)
+    return np.logical_or(errors.d < d_stop, passed)  # type: ignore[no-any-return]

@@ -25,7 +25,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from formnav._kern import asf, kernel, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
+from formnav.geometry import wrap_to_pi
 
 #: Leader speed below which node curvature drops the ``β̇/vL`` term [m/s] (SPEC §5).
 V_LEADER_STOPPED = 1e-3
@@ -42,6 +44,7 @@ class NodeState(NamedTuple):
     feasible: BoolArray
 
 
+@kernel
 def node_position(
     x_l: ArrayOrFloat, y_l: ArrayOrFloat, theta_l: ArrayOrFloat, h: ArrayOrFloat, l: ArrayOrFloat
 ) -> tuple[FloatArray, FloatArray]:
@@ -56,9 +59,10 @@ def node_position(
     [-2.0, -4.0]
     """
     c, s = np.cos(theta_l), np.sin(theta_l)
-    return np.asarray(x_l + h * c - l * s), np.asarray(y_l + h * s + l * c)
+    return asf(x_l + h * c - l * s), asf(y_l + h * s + l * c)
 
 
+@kernel
 def node_beta(h: ArrayOrFloat, l: ArrayOrFloat, c_l: ArrayOrFloat) -> FloatArray:
     r"""Heading offset of a node -- Eq. (16), curvature form: ``β = atan2(h cL, 1 − l cL)``.
 
@@ -69,9 +73,10 @@ def node_beta(h: ArrayOrFloat, l: ArrayOrFloat, c_l: ArrayOrFloat) -> FloatArray
     >>> abs(float(node_beta(-4.0, 2.0, 0.0)))
     0.0
     """
-    return np.asarray(np.arctan2(h * c_l, 1.0 - l * c_l))
+    return asf(np.arctan2(h * c_l, 1.0 - l * c_l))
 
 
+@kernel
 def node_speed(
     v_l: ArrayOrFloat, h: ArrayOrFloat, l: ArrayOrFloat, c_l: ArrayOrFloat
 ) -> FloatArray:
@@ -82,9 +87,10 @@ def node_speed(
     >>> float(node_speed(1.0, -4.0, -2.0, 0.0))
     1.0
     """
-    return np.asarray(v_l * np.hypot(1.0 - l * c_l, h * c_l))
+    return asf(v_l * np.hypot(1.0 - l * c_l, h * c_l))
 
 
+@kernel
 def node_beta_rate(
     h: ArrayOrFloat, l: ArrayOrFloat, c_l: ArrayOrFloat, c_l_rate: ArrayOrFloat
 ) -> FloatArray:
@@ -93,9 +99,10 @@ def node_beta_rate(
     .. math:: \dot\beta_i = \frac{h_i\,\dot c_L}{(1 - l_i c_L)^2 + (h_i c_L)^2}
     """
     den = (1.0 - l * c_l) ** 2 + (h * c_l) ** 2
-    return np.asarray(h * c_l_rate / den)
+    return asf(h * c_l_rate / den)
 
 
+@kernel
 def node_curvature(
     v_l: ArrayOrFloat,
     h: ArrayOrFloat,
@@ -119,11 +126,12 @@ def node_curvature(
     """
     den = (1.0 - l * c_l) ** 2 + (h * c_l) ** 2
     moving = np.abs(v_l) >= V_LEADER_STOPPED
-    v_safe = np.where(moving, v_l, 1.0)
+    v_safe = where(moving, v_l, 1.0)
     beta_rate_over_v = moving * node_beta_rate(h, l, c_l, c_l_rate) / v_safe
-    return np.asarray((c_l + beta_rate_over_v) / np.sqrt(den))
+    return asf((c_l + beta_rate_over_v) / np.sqrt(den))
 
 
+@kernel
 def virtual_targets(
     x_l: ArrayOrFloat,
     y_l: ArrayOrFloat,
@@ -143,18 +151,19 @@ def virtual_targets(
     beyond the leader's centre of curvature).
     """
     x, y = node_position(x_l, y_l, theta_l, h, l)
-    theta = np.asarray(theta_l + node_beta(h, l, c_l))
-    theta = np.pi - np.mod(np.pi - theta, 2.0 * np.pi)
+    theta = asf(theta_l + node_beta(h, l, c_l))
+    theta = wrap_to_pi(theta)
     return NodeState(
         x=x,
         y=y,
-        theta=np.asarray(theta),
+        theta=theta,
         v=node_speed(v_l, h, l, c_l),
         c=node_curvature(v_l, h, l, c_l, c_l_rate),
-        feasible=np.asarray(1.0 - l * c_l > 0.0),
+        feasible=np.greater(1.0 - l * c_l, 0.0),
     )
 
 
+@kernel
 def sfr_longitudinal(
     h_new: ArrayOrFloat, e_h: ArrayOrFloat, k_r: ArrayOrFloat, elapsed: ArrayOrFloat
 ) -> tuple[FloatArray, FloatArray]:
@@ -184,8 +193,8 @@ def sfr_longitudinal(
     >>> [float(v) for v in sfr_longitudinal(-3.0, 1.0, 0.2, 0.0)]
     [-3.0, 0.0]
     """
-    backwards = np.asarray(e_h) < 0.0
+    backwards = asf(e_h) < 0.0
     decay = np.exp(-k_r * np.maximum(elapsed, 0.0))
-    h = np.where(backwards, h_new - e_h * decay, h_new)
-    h_dot = np.where(backwards, k_r * e_h * decay, 0.0)
-    return np.asarray(h, dtype=np.float64), np.asarray(h_dot, dtype=np.float64)
+    h = where(backwards, h_new - e_h * decay, h_new)
+    h_dot = where(backwards, k_r * e_h * decay, 0.0)
+    return asf(h), asf(h_dot)

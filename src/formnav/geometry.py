@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from formnav._kern import asf, kernel
 from formnav._typing import ArrayOrFloat, FloatArray
 
 X, Y, THETA = 0, 1, 2
 
 
+@kernel
 def wrap_to_pi(angle: ArrayOrFloat) -> FloatArray:
     """Wrap angles into ``(-π, π]``.
 
@@ -32,5 +34,4 @@ def wrap_to_pi(angle: ArrayOrFloat) -> FloatArray:
     >>> float(wrap_to_pi(-np.pi))
     3.141592653589793
     """
-    wrapped = np.pi - np.mod(np.pi - np.asarray(angle, dtype=np.float64), 2.0 * np.pi)
-    return np.asarray(wrapped, dtype=np.float64)
+    return asf(np.pi - np.mod(np.pi - asf(angle), 2.0 * np.pi))

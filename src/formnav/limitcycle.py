@@ -25,6 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from formnav._kern import asf, kernel, where
 from formnav._typing import ArrayOrFloat, FloatArray
 
 
@@ -36,6 +37,7 @@ class EllipseCoefficients(NamedTuple):
     c_coef: FloatArray
 
 
+@kernel
 def ellipse_coefficients(
     a: ArrayOrFloat, b: ArrayOrFloat, omega: ArrayOrFloat
 ) -> EllipseCoefficients:
@@ -53,17 +55,19 @@ def ellipse_coefficients(
     """
     s, c = np.sin(omega), np.cos(omega)
     return EllipseCoefficients(
-        np.asarray((s / b) ** 2 + (c / a) ** 2),
-        np.asarray((c / b) ** 2 + (s / a) ** 2),
-        np.asarray((1.0 / a**2 - 1.0 / b**2) * np.sin(2.0 * omega)),
+        asf((s / b) ** 2 + (c / a) ** 2),
+        asf((c / b) ** 2 + (s / a) ** 2),
+        asf((1.0 / a**2 - 1.0 / b**2) * np.sin(2.0 * omega)),
     )
 
 
+@kernel
 def ellipse_value(xs: ArrayOrFloat, ys: ArrayOrFloat, coef: EllipseCoefficients) -> FloatArray:
     """``E = A xs² + B ys² + C xs ys`` (1 on the cycle, < 1 inside)."""
-    return np.asarray(coef.a_coef * xs * xs + coef.b_coef * ys * ys + coef.c_coef * xs * ys)
+    return asf(coef.a_coef * xs * xs + coef.b_coef * ys * ys + coef.c_coef * xs * ys)
 
 
+@kernel
 def limit_cycle_field(
     xs: ArrayOrFloat,
     ys: ArrayOrFloat,
@@ -93,14 +97,16 @@ def limit_cycle_field(
     radial = mu * (1.0 - e)
     xd = m * k_tan * (coef.b_coef * ys + 0.5 * coef.c_coef * xs) + radial * xs
     yd = -m * k_tan * (coef.a_coef * xs + 0.5 * coef.c_coef * ys) + radial * ys
-    return np.asarray(xd), np.asarray(yd)
+    return asf(xd), asf(yd)
 
 
+@kernel
 def field_heading(xd: ArrayOrFloat, yd: ArrayOrFloat) -> FloatArray:
     """Desired heading ``θd = atan2(ẏs, ẋs)`` -- Eq. (11) in [P1] (atan2, not atan)."""
-    return np.asarray(np.arctan2(yd, xd))
+    return asf(np.arctan2(yd, xd))
 
 
+@kernel
 def field_curvature(
     xs: ArrayOrFloat,
     ys: ArrayOrFloat,
@@ -129,9 +135,10 @@ def field_curvature(
     jfy = j21 * fx + j22 * fy
     norm3 = np.hypot(fx, fy) ** 3
     safe = norm3 > 1e-300
-    return np.asarray(np.where(safe, (fx * jfy - fy * jfx) / np.where(safe, norm3, 1.0), 0.0))
+    return asf(where(safe, (fx * jfy - fy * jfx) / where(safe, norm3, 1.0), 0.0))
 
 
+@kernel
 def field_scales(
     a: ArrayOrFloat, b: ArrayOrFloat, mu0: float, literal: bool
 ) -> tuple[FloatArray, FloatArray]:
@@ -144,10 +151,7 @@ def field_scales(
     >>> [float(v) for v in field_scales(6.0, 4.5, 1.0, literal=True)]
     [1.0, 1.0]
     """
+    one = asf(a) * 0.0 + 1.0
     if literal:
-        return np.ones_like(np.asarray(a, dtype=np.float64)), np.ones_like(
-            np.asarray(a, dtype=np.float64)
-        )
-    return np.asarray(np.asarray(a) * b, dtype=np.float64), np.full_like(
-        np.asarray(a, dtype=np.float64), mu0
-    )
+        return one, one
+    return asf(asf(a) * b), one * mu0

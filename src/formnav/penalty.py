@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from formnav._kern import asf, kernel
 from formnav._typing import ArrayOrFloat, FloatArray
 
 #: Fleets up to this size use the dense O(N²) distance matrix.
@@ -23,6 +24,7 @@ COMBINE_MIN, COMBINE_PRODUCT = 0, 1
 SCOPE_ALL, SCOPE_FRONT = 0, 1
 
 
+@kernel
 def penalty_factor(d: ArrayOrFloat, r_int: ArrayOrFloat, r_ext: ArrayOrFloat) -> FloatArray:
     r"""Velocity penalty of vehicle i w.r.t. vehicle j -- Eq. (22) in [P1].
 
@@ -39,8 +41,8 @@ def penalty_factor(d: ArrayOrFloat, r_int: ArrayOrFloat, r_ext: ArrayOrFloat) ->
     >>> [float(penalty_factor(d, 2.0, 2.7)) for d in (1.0, 2.35, 3.0)]
     [0.0, 0.5, 1.0]
     """
-    ratio = (np.asarray(d, dtype=np.float64) - r_int) / (r_ext - r_int)
-    return np.asarray(np.minimum(np.maximum(ratio, 0.0), 1.0))
+    ratio = (asf(d) - r_int) / (r_ext - r_int)
+    return asf(np.minimum(np.maximum(ratio, 0.0), 1.0))
 
 
 def _pair_factors(

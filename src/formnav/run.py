@@ -11,14 +11,44 @@ from tqdm.auto import tqdm
 from formnav.config import ScenarioConfig
 from formnav.log import Recorder, RunLog
 from formnav.scenario import load_scenario
-from formnav.state import build_setup, initial_state
+from formnav.state import Setup, build_setup, initial_state
 from formnav.step import step
 
-__all__ = ["simulate", "simulate_batch"]
+__all__ = ["ENGINES", "KEEP", "EngineError", "simulate", "simulate_batch"]
 
 
 def _as_config(source: ScenarioConfig | str | Path) -> ScenarioConfig:
     return source if isinstance(source, ScenarioConfig) else load_scenario(source)
+
+
+#: Engines of :func:`simulate_batch`.
+ENGINES = ("auto", "numba", "numpy")
+#: What a run keeps: the run log at ``time.log_every``, or nothing but the final state.
+KEEP = ("log", "none")
+
+
+class EngineError(ValueError):
+    """The requested engine cannot run these scenarios (the message says why and what to do)."""
+
+
+def choose_engine(engine: str, setup: Setup) -> str:
+    """``numba`` or ``numpy`` for ``engine`` (``auto``: compiled unless a feature needs numpy)."""
+    if engine not in ENGINES:
+        raise EngineError(f"engine: unknown engine {engine!r}; use one of {', '.join(ENGINES)}")
+    if engine == "numpy":
+        return "numpy"
+    from formnav.fast.run import unsupported
+
+    missing = unsupported(setup)
+    if not missing:
+        return "numba"
+    if engine == "auto":
+        return "numpy"
+    raise EngineError(
+        "engine: the numba engine cannot run this scenario:\n  "
+        + "\n  ".join(missing)
+        + "\nuse engine='numpy' (CLI: --engine numpy) or 'auto'"
+    )
 
 
 def simulate_batch(
@@ -26,6 +56,8 @@ def simulate_batch(
     *,
     progress: bool = False,
     callback: Callable[[int, int], Any] | None = None,
+    engine: str = "auto",
+    keep: str = "log",
 ) -> RunLog:
     """Run B structurally equal scenarios side by side as one batch.
 
@@ -36,27 +68,50 @@ def simulate_batch(
     progress : bool
         Show a progress bar on stderr.
     callback : callable, optional
-        Called as ``callback(k, steps)`` after each step.
+        Called as ``callback(k, steps)`` after each step (numpy engine) or after
+        each chunk of steps (numba engine, ``k`` = last step done).
+    engine : {"auto", "numba", "numpy"}
+        ``numpy``: the readable loop of :func:`formnav.step.step`; ``numba``: the
+        compiled loop of :mod:`formnav.fast` (members in parallel); ``auto``
+        (default): compiled unless the scenario uses a feature only the numpy
+        engine runs (:func:`formnav.fast.run.unsupported`).
+    keep : {"log", "none"}
+        ``log`` (default): record every ``time.log_every``-th step; ``none``: record
+        nothing — the returned log has no samples, only the final state.
 
     Returns
     -------
     RunLog
         ``(T, B, N)`` arrays.
     """
+    if keep not in KEEP:
+        raise EngineError(f"keep: unknown value {keep!r}; use one of {', '.join(KEEP)}")
     configs = tuple(_as_config(s) for s in scenarios)
     setup = build_setup(configs)
     state = initial_state(configs)
     steps = configs[0].time.steps
     every = configs[0].time.log_every
-    recorder = Recorder((steps + every - 1) // every, state.shape)
     label = configs[0].name if len(configs) == 1 else f"batch of {len(configs)}"
+    chosen = choose_engine(engine, setup)
     with tqdm(
         total=steps, disable=not progress, desc=label, unit="step", unit_scale=True, leave=False
     ) as bar:
+        if chosen == "numba":
+            from formnav.fast.run import simulate_compiled
+
+            def tick(k: int) -> None:
+                bar.n = k
+                bar.refresh()
+                if callback is not None:
+                    callback(k - 1, steps)
+
+            return simulate_compiled(configs, setup, state, keep=keep, tick=tick)
+        samples = (steps + every - 1) // every if keep == "log" else 0
+        recorder = Recorder(samples, state.shape)
         for k in range(steps):
             t = state.t
             state, rec = step(state, setup)
-            if k % every == 0:
+            if keep == "log" and k % every == 0:
                 recorder.add(t, rec)
             if progress and (k % 200 == 0 or k == steps - 1):
                 bar.n = k + 1
@@ -66,7 +121,13 @@ def simulate_batch(
     return recorder.finish(state, configs)
 
 
-def simulate(scenario: ScenarioConfig | str | Path, *, progress: bool = False) -> RunLog:
+def simulate(
+    scenario: ScenarioConfig | str | Path,
+    *,
+    progress: bool = False,
+    engine: str = "auto",
+    keep: str = "log",
+) -> RunLog:
     """Run one scenario (a batch of one).
 
     Parameters
@@ -74,6 +135,8 @@ def simulate(scenario: ScenarioConfig | str | Path, *, progress: bool = False) -
     scenario : ScenarioConfig, path or packaged name
     progress : bool
         Show a progress bar on stderr.
+    engine, keep : str
+        See :func:`simulate_batch`.
 
     Returns
     -------
@@ -86,4 +149,4 @@ def simulate(scenario: ScenarioConfig | str | Path, *, progress: bool = False) -
     >>> log.shape
     (6000, 1, 1)
     """
-    return simulate_batch([scenario], progress=progress)
+    return simulate_batch([scenario], progress=progress, engine=engine, keep=keep)

@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from formnav._kern import kernel, where
 from formnav._typing import FloatArray, IntArray
 from formnav.config import CircleTarget, LineTarget, PathTarget, SineTarget, StaticTarget
 from formnav.geometry import wrap_to_pi
@@ -119,29 +120,7 @@ def target_state(
     >>> float(target_state(tr, 1.5).x[0, 0])
     3.0
     """
-    is_line = track.kind == LINE
-    is_circle = track.kind == CIRCLE
-    is_sine = track.kind == SINE
-    travelled = track.speed * t
-    # straight line (and the axis of a sine target)
-    cos0, sin0 = np.cos(track.theta0), np.sin(track.theta0)
-    along = (is_line | is_sine) * travelled
-    # sine: lateral offset w = A sin(k s), slope w' and second derivative w''
-    k_wave = 2.0 * np.pi / np.where(is_sine, track.phase, 1.0)
-    amp = is_sine * track.radius
-    w = amp * np.sin(k_wave * along)
-    w1 = amp * k_wave * np.cos(k_wave * along)
-    w2 = -amp * k_wave**2 * np.sin(k_wave * along)
-    x_line = track.x0 + along * cos0 - w * sin0
-    y_line = track.y0 + along * sin0 + w * cos0
-    phi = track.phase + track.turn * travelled / track.radius
-    x = np.where(is_circle, track.cx + track.radius * np.cos(phi), x_line)
-    y = np.where(is_circle, track.cy + track.radius * np.sin(phi), y_line)
-    theta_line = wrap_to_pi(track.theta0 + np.arctan(w1))
-    theta = np.where(is_circle, wrap_to_pi(phi + track.turn * (np.pi / 2)), theta_line)
-    stretch = np.sqrt(1.0 + w1 * w1)
-    v = np.where(track.kind == STATIC, 0.0, track.speed * stretch)
-    c = np.where(is_circle, track.turn / track.radius, w2 / stretch**3)
+    x, y, theta, v, c = motion_state(track, t)
     if paths is not None and np.any(track.kind == PATH):
         x, y, theta, v, c = (np.array(a, dtype=np.float64) for a in (x, y, theta, v, c))
         for b, i in zip(*np.nonzero(track.kind == PATH), strict=True):
@@ -152,4 +131,33 @@ def target_state(
             moving = s_now < path.total_length
             v[b, i] = track.speed[b, i] if moving else 0.0
             c[b, i] = c[b, i] if moving else 0.0
+    return TargetState(x, y, theta, v, c)
+
+
+@kernel
+def motion_state(track: TargetTrack, t: float) -> TargetState:
+    """:func:`target_state` of the analytic kinds (static, line, circle, sine; not path)."""
+    is_line = track.kind == LINE
+    is_circle = track.kind == CIRCLE
+    is_sine = track.kind == SINE
+    travelled = track.speed * t
+    # straight line (and the axis of a sine target)
+    cos0, sin0 = np.cos(track.theta0), np.sin(track.theta0)
+    along = np.logical_or(is_line, is_sine) * travelled
+    # sine: lateral offset w = A sin(k s), slope w' and second derivative w''
+    k_wave = 2.0 * np.pi / where(is_sine, track.phase, 1.0)
+    amp = is_sine * track.radius
+    w = amp * np.sin(k_wave * along)
+    w1 = amp * k_wave * np.cos(k_wave * along)
+    w2 = -amp * k_wave**2 * np.sin(k_wave * along)
+    x_line = track.x0 + along * cos0 - w * sin0
+    y_line = track.y0 + along * sin0 + w * cos0
+    phi = track.phase + track.turn * travelled / track.radius
+    x = where(is_circle, track.cx + track.radius * np.cos(phi), x_line)
+    y = where(is_circle, track.cy + track.radius * np.sin(phi), y_line)
+    theta_line = wrap_to_pi(track.theta0 + np.arctan(w1))
+    theta = where(is_circle, wrap_to_pi(phi + track.turn * (np.pi / 2)), theta_line)
+    stretch = np.sqrt(1.0 + w1 * w1)
+    v = where(track.kind == STATIC, 0.0, track.speed * stretch)
+    c = where(is_circle, track.turn / track.radius, w2 / stretch**3)
     return TargetState(x, y, theta, v, c)

@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from formnav._kern import asf, kernel, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
 from formnav.geometry import wrap_to_pi
 from formnav.params import VehicleLimits
 
 
+@kernel
 def car_rates(
     theta: ArrayOrFloat, v: ArrayOrFloat, gamma: ArrayOrFloat, wheelbase: ArrayOrFloat
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -47,14 +49,15 @@ def car_rates(
     >>> [float(r) for r in car_rates(0.0, 1.0, 0.0, 2.6)]
     [1.0, 0.0, 0.0]
     """
-    theta = np.asarray(theta, dtype=np.float64)
+    theta = asf(theta)
     return (
-        np.asarray(v * np.cos(theta)),  # xdot = v cos(theta)
-        np.asarray(v * np.sin(theta)),  # ydot = v sin(theta)
-        np.asarray(v * np.tan(gamma) / wheelbase),  # thdot = v tan(gamma) / lb
+        asf(v * np.cos(theta)),  # xdot = v cos(theta)
+        asf(v * np.sin(theta)),  # ydot = v sin(theta)
+        asf(v * np.tan(gamma) / wheelbase),  # thdot = v tan(gamma) / lb
     )
 
 
+@kernel
 def integrate_arc(
     x: ArrayOrFloat,
     y: ArrayOrFloat,
@@ -96,7 +99,7 @@ def integrate_arc(
     >>> float(x), float(y), float(th)
     (0.5, 0.0, 0.0)
     """
-    theta = np.asarray(theta, dtype=np.float64)
+    theta = asf(theta)
     w = v * np.tan(gamma) / wheelbase
     half = 0.5 * w * dt
     # Chord of the arc, v·dt·sin(half)/half, along the mid-step heading: the same exact
@@ -105,9 +108,10 @@ def integrate_arc(
     mid = theta + half
     x_new = x + chord * np.cos(mid)
     y_new = y + chord * np.sin(mid)
-    return np.asarray(x_new), np.asarray(y_new), wrap_to_pi(theta + w * dt)
+    return asf(x_new), asf(y_new), wrap_to_pi(theta + w * dt)
 
 
+@kernel
 def saturate(
     v_raw: ArrayOrFloat, gamma_raw: ArrayOrFloat, limits: VehicleLimits
 ) -> tuple[FloatArray, FloatArray]:
@@ -133,9 +137,10 @@ def saturate(
     """
     v = np.minimum(np.maximum(v_raw, limits.v_min), limits.v_max)
     gamma = np.minimum(np.maximum(gamma_raw, -limits.gamma_max), limits.gamma_max)
-    return np.asarray(v, dtype=np.float64), np.asarray(gamma, dtype=np.float64)
+    return asf(v), asf(gamma)
 
 
+@kernel
 def postprocess_speed(
     v_law: ArrayOrFloat,
     v_prev: ArrayOrFloat,
@@ -184,5 +189,4 @@ def postprocess_speed(
     dv = limits.a_max * dt
     v = v_law * psi
     v = np.minimum(np.maximum(v, v_prev - dv), v_prev + dv)
-    v = np.where(stop_mask, np.maximum(v_prev - dv, 0.0), v)
-    return np.asarray(v, dtype=np.float64)
+    return asf(where(stop_mask, np.maximum(v_prev - dv, 0.0), v))

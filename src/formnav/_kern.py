@@ -1,0 +1,57 @@
+"""Kernels that run both vectorised (numpy) and compiled on scalars (numba).
+
+A *kernel* is one paper equation written once, with numpy operations that
+broadcast over leading axes.  The two numpy calls that would allocate a 0-d
+array on scalars inside compiled code are spelled through this module instead:
+
+* :func:`asf` — ``np.asarray(x, dtype=float64)``; identity on a compiled scalar;
+* :func:`where` — ``np.where(c, a, b)``; a branch on compiled scalars.
+
+:func:`kernel` only marks a function (no registry, nothing imported here).
+:func:`formnav.fast.jit.register_kernels` later registers the marked functions
+with numba, so that compiled code calls the very same source on scalars; plain
+Python callers are not affected and numba is never imported by the numpy path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numpy as np
+import numpy.typing as npt
+
+from formnav._typing import FloatArray
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+#: Attribute set on every kernel function.
+KERNEL_MARK = "__formnav_kernel__"
+
+
+def kernel(fn: F) -> F:
+    """Mark ``fn`` as a kernel: compiled code may call it on scalars."""
+    setattr(fn, KERNEL_MARK, True)
+    return fn
+
+
+def asf(x: npt.ArrayLike) -> FloatArray:
+    """``np.asarray(x, dtype=float64)``; compiled on a scalar: ``float(x)``.
+
+    Examples
+    --------
+    >>> asf(3).dtype
+    dtype('float64')
+    """
+    return np.asarray(x, dtype=np.float64)
+
+
+def where(cond: Any, a: Any, b: Any) -> Any:
+    """``np.where(cond, a, b)``; compiled on scalars: ``a if cond else b`` as a float.
+
+    Examples
+    --------
+    >>> where(np.array([True, False]), 1.0, 2.0).tolist()
+    [1.0, 2.0]
+    """
+    return np.where(cond, a, b)

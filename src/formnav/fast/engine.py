@@ -1,0 +1,327 @@
+"""The compiled time loop: :func:`formnav.step.step` for B runs × N vehicles in machine code.
+
+Every batch member runs its whole time loop in one compiled call, members in
+parallel over the cores (``numba.prange``).  The stages are those of
+:mod:`formnav.step`, in the same order (SPEC §9), each calling the same kernels
+(compiled on scalars); :mod:`formnav.step` stays the readable reference and the
+tests hold the two engines to the same results.
+
+The set-up and the state are packed into plain arrays by :mod:`formnav.fast.pack`;
+this module only sees arrays and numbers.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from formnav.behaviour import avoidance_direction, obstacle_frame
+from formnav.control import lyapunov, stop_triggered, target_reaching_law, tracking_errors
+from formnav.fast import kernels as fk
+from formnav.fast.jit import JIT_OPTIONS, register_kernels
+from formnav.formation import sfr_longitudinal, virtual_targets
+from formnav.limitcycle import (
+    ellipse_coefficients,
+    field_curvature,
+    field_heading,
+    field_scales,
+    limit_cycle_field,
+)
+from formnav.params import ControlParams, VehicleLimits
+from formnav.targets import TargetTrack, motion_state
+from formnav.vehicle import integrate_arc, postprocess_speed
+
+register_kernels()
+
+# Columns of the per-vehicle parameter array ``vp`` (B, N, NVP).
+WB, VMIN, VMAX, GMAX, AMAX, KD, KL, KO, KX, KRT, KTH, EPS, CMIN, XI, DSTOP, DPASS, RINT = range(17)
+NVP = 17
+# Columns of the per-member array ``mp`` (B, NMP).
+KR, VMAXV, DURING, AFTER, NOBS = range(5)
+NMP = 5
+# Entries of the global array ``gp`` (NGP,).
+(DT, CURV, STOP_ON, PEN_ON, COMBINE, SCOPE, REXT, HDOT, BRATE, AV_ON, MARGIN, FMARGIN,
+ LITERAL, MU0, SPEED_F, CURV_FF, DETECT, OPTIMAL) = range(18)  # fmt: skip
+NGP = 18
+# Columns of the per-member target array ``tg`` (B, 10): a TargetTrack row.
+# Float record fields, in this order, in ``rf`` (NRF, T, B, N).
+FLOAT_FIELDS = ("x", "y", "theta", "v", "gamma", "v_raw", "gamma_raw", "target_x", "target_y",
+                "target_theta", "target_v", "target_c", "ex", "ey", "etheta", "d", "lyapunov",
+                "psi", "nearest", "h", "l")  # fmt: skip
+INT_FIELDS = ("mode", "shape")
+BOOL_FIELDS = ("stopped", "feasible")
+NRF = len(FLOAT_FIELDS)
+
+
+@numba.njit(**JIT_OPTIONS)
+def _params(vp: np.ndarray, b: int, i: int, curv: int) -> tuple[ControlParams, VehicleLimits]:
+    p = vp[b, i]
+    ctrl = ControlParams(
+        p[KD], p[KL], p[KO], p[KX], p[KRT], p[KTH], p[EPS], p[CMIN], p[XI], curv
+    )
+    return ctrl, VehicleLimits(p[WB], p[VMIN], p[VMAX], p[GMAX], p[AMAX])
+
+
+@numba.njit(**JIT_OPTIONS)
+def _switch(b: int, to: int, t: float, shape_nodes: np.ndarray, mp: np.ndarray, fs: tuple) -> None:
+    """One reconfiguration of member ``b`` to shape ``to`` at ``t`` (SFR, Eqs. (20)-(21))."""
+    h_new, l_cur, e_h, t_sw, shape, _, count = fs
+    n = h_new.shape[1]
+    for i in range(n):
+        h_now, _ = sfr_longitudinal(h_new[b, i], e_h[b, i], mp[b, KR], t - t_sw[b])
+        h_new[b, i] = shape_nodes[b, to, i, 0]
+        l_cur[b, i] = shape_nodes[b, to, i, 1]
+        e_h[b, i] = h_new[b, i] - h_now
+    t_sw[b] = t
+    shape[b] = to
+    count[b] += 1
+
+
+@numba.njit(**JIT_OPTIONS)
+def _select(
+    b: int,
+    gx: float,
+    gy: float,
+    x: np.ndarray,
+    y: np.ndarray,
+    obs: np.ndarray,
+    n_obs: int,
+    l_cur: np.ndarray,
+    shape: int,
+    mp: np.ndarray,
+    gp: np.ndarray,
+    av: tuple,
+    dist: np.ndarray,
+) -> int:
+    """:func:`formnav.avoidance.select` for member ``b``; returns its switch request or −1."""
+    active, m, cycle, obstacle, alpha, pending, ident = av
+    request = -1
+    xl, yl = x[b, 0], y[b, 0]
+    during, after = int(mp[b, DURING]), int(mp[b, AFTER])
+    if active[b]:
+        # oracle ids are the obstacle indices and the ellipses never change
+        if ident[b] >= 0 and ident[b] < n_obs:
+            growth = cycle[b, 2] - obstacle[b, 2]
+            for j in range(5):
+                obstacle[b, j] = obs[ident[b], j]
+                cycle[b, j] = obs[ident[b], j]
+            cycle[b, 2] += growth
+            cycle[b, 3] += growth
+        xp, _ = obstacle_frame(xl, yl, cycle[b, 0], cycle[b, 1], alpha[b])
+        if xp > 0.0 and not fk.way_blocked(xl, yl, gx, gy, cycle[b], 0.0):
+            active[b] = False
+            pending[b] = after >= 0
+    else:
+        r_f = gp[FMARGIN]
+        if np.isnan(r_f):
+            r_f = 0.0
+            if l_cur.shape[1] > 1:
+                for i in range(l_cur.shape[1]):
+                    r_f = max(r_f, abs(l_cur[b, i]))
+        enlargement = gp[MARGIN] + r_f
+        fk.boundary_distances(xl, yl, obs, n_obs, gp[DETECT], dist)
+        k = fk.select_obstacle(xl, yl, gx, gy, obs, n_obs, dist, gp[DETECT], enlargement)
+        if k >= 0:
+            again = k == ident[b]
+            active[b] = True
+            for j in range(5):
+                obstacle[b, j] = obs[k, j]
+                cycle[b, j] = obs[k, j]
+            cycle[b, 2] += enlargement
+            cycle[b, 3] += enlargement
+            if not again:
+                alpha[b] = np.arctan2(gy - obs[k, 1], gx - obs[k, 0])
+                _, yp = obstacle_frame(xl, yl, obs[k, 0], obs[k, 1], alpha[b])
+                m[b] = avoidance_direction(yp)
+            ident[b] = k
+            pending[b] = False
+            if during >= 0 and shape != during:
+                request = during
+    if pending[b] and not active[b]:
+        n = x.shape[1]
+        x_min = np.inf
+        for i in range(1, n):
+            xp, _ = obstacle_frame(x[b, i], y[b, i], cycle[b, 0], cycle[b, 1], alpha[b])
+            x_min = min(x_min, xp)
+        if n == 1 or x_min > max(cycle[b, 2], cycle[b, 3]):
+            pending[b] = False
+            if shape != after:
+                request = after
+    return request
+
+
+@numba.njit(**JIT_OPTIONS)
+def _member_steps(
+    b: int,
+    k0: int,
+    k1: int,
+    every: int,
+    st: tuple,
+    fs: tuple,
+    av: tuple,
+    vp: np.ndarray,
+    mp: np.ndarray,
+    gp: np.ndarray,
+    tg: np.ndarray,
+    shape_nodes: np.ndarray,
+    switch_times: np.ndarray,
+    switch_to: np.ndarray,
+    obstacles: np.ndarray,
+    rec: tuple,
+    work: tuple,
+) -> None:
+    """Steps ``k0 … k1 − 1`` of batch member ``b`` (the stages of :func:`formnav.step.step`)."""
+    x, y, th, v, gam, stopped = st
+    h_new, l_cur, e_h, t_sw, shape, next_sw, count = fs
+    active, m, cycle, obstacle, alpha, pending, ident = av
+    rf, ri, rb, rcyc, rm = rec
+    psi_all, near_all, keys, order, dist_all = work
+    n = x.shape[1]
+    dt = gp[DT]
+    curv = int(gp[CURV])
+    n_obs = int(mp[b, NOBS])
+    obs = obstacles[b]
+    dist = dist_all[b]
+    track = TargetTrack(
+        int(tg[b, 0]), tg[b, 1], tg[b, 2], tg[b, 3], tg[b, 4], tg[b, 5], tg[b, 6], tg[b, 7],
+        tg[b, 8], tg[b, 9],
+    )  # fmt: skip
+    psi = psi_all[b]
+    nearest = near_all[b]
+    w_max = switch_times.shape[1]
+    for k in range(k0, k1):
+        t = k * dt
+        # 1 sense (oracle): the true enclosing ellipses, ids = indices
+        # 2 behaviour: scheduled switches, then the leader's action selection
+        ref = motion_state(track, t)
+        while next_sw[b] < w_max and switch_times[b, next_sw[b]] <= t + 1e-9:
+            _switch(b, switch_to[b, next_sw[b]], t, shape_nodes, mp, fs)
+            next_sw[b] += 1
+        if gp[AV_ON] != 0.0:
+            req = _select(
+                b, ref.x, ref.y, x, y, obs, n_obs, l_cur, shape[b], mp, gp,
+                (active, m, cycle, obstacle, alpha, pending, ident), dist,
+            )  # fmt: skip
+            if req >= 0:
+                _switch(b, req, t, shape_nodes, mp, fs)
+        # 3 leader set-point
+        on = active[b]
+        tx, ty, tth, tv, tc = ref.x, ref.y, ref.theta, ref.v, ref.c
+        if on:
+            cx, cy, ca, cb, com = cycle[b, 0], cycle[b, 1], cycle[b, 2], cycle[b, 3], cycle[b, 4]
+            coef = ellipse_coefficients(ca, cb, com)
+            k_tan, mu = field_scales(ca, cb, gp[MU0], gp[LITERAL] != 0.0)
+            xs, ys = x[b, 0] - cx, y[b, 0] - cy
+            fx, fy = limit_cycle_field(xs, ys, coef, m[b], k_tan, mu)
+            tx, ty = x[b, 0], y[b, 0]
+            tth = field_heading(fx, fy)
+            tv = gp[SPEED_F] * mp[b, VMAXV]
+            tc = field_curvature(xs, ys, coef, m[b], k_tan, mu) if gp[CURV_FF] != 0.0 else 0.0
+        # 4 leader law
+        ctrl, lim = _params(vp, b, 0, curv)
+        err = tracking_errors(x[b, 0], y[b, 0], th[b, 0], tx, ty, tth, ctrl.xi)
+        law = target_reaching_law(err, tv, tc, ctrl, lim)
+        # 5 penalty from the positions at t; leader's final command
+        if gp[PEN_ON] != 0.0:
+            fk.inter_vehicle_penalty(
+                x[b], y[b], th[b], vp[b, :, RINT], gp[REXT], int(gp[COMBINE]), int(gp[SCOPE]),
+                psi, nearest, keys[b], order[b],
+            )  # fmt: skip
+        else:
+            psi[:] = 1.0
+            nearest[:] = np.inf
+        stop = False
+        if gp[STOP_ON] != 0.0 and ref.v == 0.0 and not on:
+            stop = stopped[b, 0] or stop_triggered(err, vp[b, 0, DSTOP], vp[b, 0, DPASS])
+        v_l = postprocess_speed(law.v, v[b, 0], psi[0], stop, lim, dt)
+        c_l = np.tan(law.gamma) / lim.wheelbase
+        c_l_rate = 0.0
+        if k > 0 and gp[BRATE] != 0.0:
+            c_l_rate = (c_l - np.tan(gam[b, 0]) / lim.wheelbase) / dt
+        lead_gamma = law.gamma
+        rec_now = every > 0 and k % every == 0
+        s = k // every if every > 0 else 0
+        if rec_now:
+            _record(rf, s, b, 0, (x[b, 0], y[b, 0], th[b, 0], v_l, law.gamma, law.v_raw,
+                    law.gamma_raw, tx, ty, tth, tv, tc, err.ex, err.ey, err.etheta, err.d,
+                    lyapunov(err, ctrl), psi[0], nearest[0], 0.0, l_cur[b, 0]))  # fmt: skip
+            ri[0, s, b, 0] = 1 if on else 0
+            rb[0, s, b, 0] = stop
+            rb[1, s, b, 0] = True
+            for j in range(5):
+                rcyc[s, b, j] = cycle[b, j]
+            rm[s, b] = m[b]
+            for i in range(n):
+                ri[1, s, b, i] = shape[b]
+        # 6-7 followers: SFR coordinates, virtual targets, laws, limits
+        xl, yl, thl = x[b, 0], y[b, 0], th[b, 0]
+        for i in range(1, n):
+            h, h_dot = sfr_longitudinal(h_new[b, i], e_h[b, i], mp[b, KR], t - t_sw[b])
+            li = l_cur[b, i]
+            node = virtual_targets(xl, yl, thl, v_l, c_l, c_l_rate, h, li)
+            node_v = node.v
+            if gp[HDOT] != 0.0:
+                node_v = np.hypot(v_l * (1.0 - li * c_l) + h_dot, v_l * h * c_l)
+            ctrl, lim = _params(vp, b, i, curv)
+            err = tracking_errors(x[b, i], y[b, i], th[b, i], node.x, node.y, node.theta, ctrl.xi)
+            law = target_reaching_law(err, node_v, node.c, ctrl, lim)
+            stop_i = False
+            if gp[STOP_ON] != 0.0 and node_v == 0.0:
+                stop_i = stopped[b, i] or stop_triggered(err, vp[b, i, DSTOP], vp[b, i, DPASS])
+            v_i = postprocess_speed(law.v, v[b, i], psi[i], stop_i, lim, dt)
+            if rec_now:
+                _record(rf, s, b, i, (x[b, i], y[b, i], th[b, i], v_i, law.gamma, law.v_raw,
+                        law.gamma_raw, node.x, node.y, node.theta, node_v, node.c, err.ex,
+                        err.ey, err.etheta, err.d, lyapunov(err, ctrl), psi[i], nearest[i], h,
+                        li))  # fmt: skip
+                ri[0, s, b, i] = 0
+                rb[0, s, b, i] = stop_i
+                rb[1, s, b, i] = node.feasible
+            # 8 integrate (followers first: their virtual targets used the leader at t)
+            x[b, i], y[b, i], th[b, i] = integrate_arc(
+                x[b, i], y[b, i], th[b, i], v_i, law.gamma, lim.wheelbase, dt
+            )
+            v[b, i], gam[b, i], stopped[b, i] = v_i, law.gamma, stop_i
+        lim0 = _params(vp, b, 0, curv)[1]
+        x[b, 0], y[b, 0], th[b, 0] = integrate_arc(xl, yl, thl, v_l, lead_gamma, lim0.wheelbase, dt)
+        v[b, 0], gam[b, 0], stopped[b, 0] = v_l, lead_gamma, stop
+
+
+@numba.njit(**JIT_OPTIONS)
+def _record(rf: np.ndarray, s: int, b: int, i: int, vals: tuple) -> None:
+    """One vehicle's float fields of a :class:`~formnav.step.StepRecord` (``FLOAT_FIELDS``)."""
+    (rf[0, s, b, i], rf[1, s, b, i], rf[2, s, b, i], rf[3, s, b, i], rf[4, s, b, i],
+     rf[5, s, b, i], rf[6, s, b, i], rf[7, s, b, i], rf[8, s, b, i], rf[9, s, b, i],
+     rf[10, s, b, i], rf[11, s, b, i], rf[12, s, b, i], rf[13, s, b, i], rf[14, s, b, i],
+     rf[15, s, b, i], rf[16, s, b, i], rf[17, s, b, i], rf[18, s, b, i], rf[19, s, b, i],
+     rf[20, s, b, i]) = vals  # fmt: skip
+
+
+@numba.njit(parallel=True, **JIT_OPTIONS)
+def run_chunk(
+    k0: int,
+    k1: int,
+    every: int,
+    st: tuple,
+    fs: tuple,
+    av: tuple,
+    vp: np.ndarray,
+    mp: np.ndarray,
+    gp: np.ndarray,
+    tg: np.ndarray,
+    shape_nodes: np.ndarray,
+    switch_times: np.ndarray,
+    switch_to: np.ndarray,
+    obstacles: np.ndarray,
+    rec: tuple,
+    work: tuple,
+) -> None:
+    """Steps ``k0 … k1 − 1`` of every batch member, members in parallel (``prange``).
+
+    ``every = 0`` records nothing; otherwise step ``k`` is recorded at sample
+    ``k // every`` when ``k % every == 0``.
+    """
+    b_size = st[0].shape[0]
+    for b in numba.prange(b_size):
+        _member_steps(b, k0, k1, every, st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times,
+                      switch_to, obstacles, rec, work)  # fmt: skip
