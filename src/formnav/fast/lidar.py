@@ -69,9 +69,9 @@ __all__ = [
     "scan_into",
 ]
 
-#: A grid whose offsets stray less than this fraction of the step from ``j * step``
-#: is *uniform*: sector index ranges come from a guess and a walk of a few beams.
-_UNIFORM_SLACK = 0.5
+#: A grid whose offsets are within this angle [rad] of ``j * step`` is *uniform*: a
+#: sector's beam index range is then computed in O(1), widened by this angle.
+_GRID_TOL = 1e-9
 #: Relative slack of the squared-distance range pre-test (the exact test follows).
 _RANGE_SLACK = 1e-9
 
@@ -149,7 +149,7 @@ def beam_grid_into(order: IntArray, offsets: FloatArray, beams: FloatArray) -> f
         return 0.0
     step: float = offsets[n - 1] / (n - 1)
     for j in range(n):
-        if abs(offsets[j] - j * step) > _UNIFORM_SLACK * step:
+        if not abs(offsets[j] - j * step) <= _GRID_TOL:
             return 0.0
     return step
 
@@ -188,223 +188,120 @@ def beam_grid(beams: FloatArray) -> tuple[IntArray, FloatArray, float]:
 
 
 @numba.njit(cache=True)
-def _lower(offsets: FloatArray, value: float, step: float) -> int:
-    """First index ``j`` with ``offsets[j] >= value`` (``searchsorted`` side left)."""
-    n = offsets.shape[0]
-    if step <= 0.0:
-        lo, hi = 0, n
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if offsets[mid] < value:
-                lo = mid + 1
-            else:
-                hi = mid
-        return lo
-    guess = value / step
-    j = 0 if not guess > 0.0 else (n if guess >= n else int(guess))
-    while j > 0 and offsets[j - 1] >= value:
-        j -= 1
-    while j < n and offsets[j] < value:
-        j += 1
-    return j
-
-
-@numba.njit(cache=True)
-def _upper(offsets: FloatArray, value: float, step: float) -> int:
-    """First index ``j`` with ``offsets[j] > value`` (``searchsorted`` side right)."""
-    n = offsets.shape[0]
-    if step <= 0.0:
-        lo, hi = 0, n
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if offsets[mid] <= value:
-                lo = mid + 1
-            else:
-                hi = mid
-        return lo
-    guess = value / step
-    j = 0 if not guess > 0.0 else (n if guess >= n else int(guess))
-    while j > 0 and offsets[j - 1] > value:
-        j -= 1
-    while j < n and offsets[j] <= value:
-        j += 1
-    return j
-
-
-@numba.njit(cache=True)
-def _sector(
-    ox: float,
-    oy: float,
-    heading: float,
-    cx: float,
-    cy: float,
-    radius: float,
-    max_range: float,
-    beam_min: float,
-    offsets: FloatArray,
-    step: float,
-) -> tuple[int, int, int]:
-    """Sorted-beam index ranges ``[lo1, hi1)`` and ``[0, hi2)`` a primitive may hit.
-
-    Returns ``(-1, 0, 0)`` when the pair is range-culled; the bound and the sector are
-    those of ``formnav.lidar._candidates``.
-    """
-    n = offsets.shape[0]
-    dx = cx - ox
-    dy = cy - oy
-    bound = radius * (1.0 + _BOUND_REL) + _BOUND_ABS
-    reach = max_range + bound
-    if not dx * dx + dy * dy <= reach * reach * (1.0 + _RANGE_SLACK):
-        return -1, 0, 0
-    dist = math.hypot(dx, dy)
-    if not dist - bound <= max_range:
-        return -1, 0, 0
-    if dist <= bound or step < 0.0:
-        return 0, n, 0
-    half = math.asin(bound / dist) + _ANGLE_MARGIN
-    if half >= math.pi:
-        return 0, n, 0
-    start = (math.atan2(dy, dx) - heading - half - beam_min) % _TWO_PI
-    end = start + 2.0 * half
-    lo1 = _lower(offsets, start, step)
-    hi1 = _upper(offsets, end, step)
-    hi2 = _upper(offsets, end - _TWO_PI, step)
-    return lo1, max(hi1, lo1), hi2
-
-
-@numba.njit(cache=True)
-def _unit(
-    j: int,
-    p: int,
-    heading: float,
-    beams: FloatArray,
-    cw: FloatArray,
-    sw: FloatArray,
-    stamp: IntArray,
-) -> tuple[float, float]:
-    """Direction of beam ``j`` of sensor ``p`` (computed once per sensor and beam)."""
-    if stamp[j] != p:
-        angle = heading + beams[j]
-        cw[j] = math.cos(angle)
-        sw[j] = math.sin(angle)
-        stamp[j] = p
-    return cw[j], sw[j]
-
-
-@numba.njit(cache=True)
-def _ellipse_beams(
-    row: FloatArray,
-    p: int,
-    ox: float,
-    oy: float,
-    heading: float,
-    ell: FloatArray,
-    lo1: int,
-    hi1: int,
-    hi2: int,
-    order: IntArray,
-    beams: FloatArray,
-    cw: FloatArray,
-    sw: FloatArray,
-    stamp: IntArray,
-) -> int:
-    """Ray-ellipse tests of the sorted beams ``lo1..hi1-1`` and ``0..hi2-1``.
-
-    The arithmetic of ``formnav.lidar._ray_ellipse``, operation for operation.
-    """
-    cos_om = math.cos(ell[4])
-    sin_om = math.sin(ell[4])
-    inv_a = 1.0 / ell[2]
-    inv_b = 1.0 / ell[3]
-    dx = ox - ell[0]
-    dy = oy - ell[1]
-    px = (cos_om * dx + sin_om * dy) * inv_a
-    py = (cos_om * dy - sin_om * dx) * inv_b
-    qc = px * px + py * py - 1.0
-    for jj in range(hi1 - lo1 + hi2):
-        j = order[lo1 + jj if lo1 + jj < hi1 else jj - (hi1 - lo1)]
-        ux, uy = _unit(j, p, heading, beams, cw, sw, stamp)
-        vx = (cos_om * ux + sin_om * uy) * inv_a
-        vy = (cos_om * uy - sin_om * ux) * inv_b
-        qa = vx * vx + vy * vy
-        qb = px * vx + py * vy
-        disc = qb * qb - qa * qc
-        if not disc >= 0.0:
-            continue
-        root = math.sqrt(disc)
-        q = -(qb + math.copysign(root, qb))
-        t1 = q / qa
-        t2 = qc / q if q != 0.0 else t1
-        t_near = min(t1, t2)
-        t_far = max(t1, t2)
-        if t_near >= 0.0:
-            t = t_near
-        elif t_far >= 0.0:
-            t = t_far
+def _search(offsets: FloatArray, value: float, right: bool) -> int:
+    """``searchsorted(offsets, value, side)``: binary search, for non-uniform grids."""
+    lo = 0
+    hi = offsets.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if offsets[mid] < value or (right and offsets[mid] == value):
+            lo = mid + 1
         else:
-            continue
-        if t < row[j]:
-            row[j] = t
-    return hi1 - lo1 + hi2
+            hi = mid
+    return lo
 
 
 @numba.njit(cache=True)
-def _segment_beams(
-    row: FloatArray,
-    p: int,
-    ox: float,
-    oy: float,
-    heading: float,
-    seg: FloatArray,
-    lo1: int,
-    hi1: int,
-    hi2: int,
-    order: IntArray,
-    beams: FloatArray,
-    cw: FloatArray,
-    sw: FloatArray,
-    stamp: IntArray,
-) -> int:
-    """Ray-segment tests of the sorted beams ``lo1..hi1-1`` and ``0..hi2-1``.
+def _grid_index(value: float, step: float, n: int, upper: bool) -> int:
+    """Beam index bound on a uniform grid (offsets within ``_GRID_TOL`` of ``j * step``).
 
-    The arithmetic of ``formnav.lidar._ray_segment``, operation for operation.
+    ``upper=False``: the first ``j`` whose offset may be ``>= value``; ``upper=True``:
+    one past the last ``j`` whose offset may be ``<= value`` (a superset, never less).
     """
-    ex = seg[2] - seg[0]
-    ey = seg[3] - seg[1]
-    length = math.hypot(ex, ey)
-    wx = seg[0] - ox
-    wy = seg[1] - oy
-    w_cross_e = wx * ey - wy * ex
-    par_tol = _PAR_TOL * length
-    reach = max(abs(wx), abs(wy))
-    col_tol = _PAR_TOL * (1.0 + reach + length)
-    for jj in range(hi1 - lo1 + hi2):
-        j = order[lo1 + jj if lo1 + jj < hi1 else jj - (hi1 - lo1)]
-        ux, uy = _unit(j, p, heading, beams, cw, sw, stamp)
-        denom = ux * ey - uy * ex
-        w_cross_u = wx * uy - wy * ux
-        if abs(denom) <= par_tol:
-            if not abs(w_cross_u) <= col_tol:
-                continue
-            # collinear: the nearest point of the segment ahead of the sensor
-            ta = wx * ux + wy * uy
-            tb = ta + ex * ux + ey * uy
-            t_lo = min(ta, tb)
-            t_hi = max(ta, tb)
-            if t_lo >= 0.0:
-                t = t_lo
-            elif t_hi >= 0.0:
-                t = 0.0
-            else:
-                continue
-        else:
-            t = w_cross_e / denom
-            s = w_cross_u / denom
-            if not (t >= 0.0 and s >= -_S_TOL and s <= 1.0 + _S_TOL):
-                continue
-        if t < row[j]:
-            row[j] = t
-    return hi1 - lo1 + hi2
+    if upper:
+        g = math.floor((value + _GRID_TOL) / step) + 1.0
+    else:
+        g = math.ceil((value - _GRID_TOL) / step)
+    if not g > 0.0:
+        return 0
+    if g >= n:
+        return n
+    return int(g)
+
+
+@numba.njit(cache=True)
+def _half_angle(ratio: float) -> float:
+    """An upper bound of ``asin(ratio)`` (``tan(asin r)`` for ``r <= 1/2``, no ``asin``)."""
+    if ratio <= 0.5:
+        return ratio / math.sqrt(1.0 - ratio * ratio)
+    return math.asin(ratio)
+
+
+@numba.njit(cache=True)
+def _ray_ellipse_t(
+    px: float,
+    py: float,
+    qc: float,
+    cos_om: float,
+    sin_om: float,
+    inv_a: float,
+    inv_b: float,
+    ux: float,
+    uy: float,
+) -> float:
+    """First crossing ``t >= 0`` with an ellipse, else inf (``formnav.lidar._ray_ellipse``).
+
+    ``(px, py)`` is the sensor in the ellipse frame scaled to the unit circle and
+    ``qc = px² + py² - 1``; the arithmetic is the reference's, operation for operation.
+    """
+    vx = (cos_om * ux + sin_om * uy) * inv_a
+    vy = (cos_om * uy - sin_om * ux) * inv_b
+    qa = vx * vx + vy * vy
+    qb = px * vx + py * vy
+    disc = qb * qb - qa * qc
+    if not disc >= 0.0:
+        return math.inf
+    root = math.sqrt(disc)
+    q = -(qb + math.copysign(root, qb))
+    t1 = q / qa
+    t2 = qc / q if q != 0.0 else t1
+    t_near = min(t1, t2)
+    t_far = max(t1, t2)
+    if t_near >= 0.0:
+        return t_near
+    if t_far >= 0.0:
+        return t_far
+    return math.inf
+
+
+@numba.njit(cache=True)
+def _ray_segment_t(
+    wx: float,
+    wy: float,
+    ex: float,
+    ey: float,
+    w_cross_e: float,
+    par_tol: float,
+    col_tol: float,
+    ux: float,
+    uy: float,
+) -> float:
+    """First contact ``t >= 0`` with a segment, else inf (``formnav.lidar._ray_segment``).
+
+    ``w`` is the first end point relative to the sensor, ``e`` the edge vector; the
+    tolerances are the reference's ``_PAR_TOL * length`` and
+    ``_PAR_TOL * (1 + reach + length)``; the arithmetic is the reference's.
+    """
+    denom = ux * ey - uy * ex
+    w_cross_u = wx * uy - wy * ux
+    if abs(denom) <= par_tol:
+        if not abs(w_cross_u) <= col_tol:
+            return math.inf
+        # collinear: the nearest point of the segment ahead of the sensor
+        ta = wx * ux + wy * uy
+        tb = ta + ex * ux + ey * uy
+        t_lo = min(ta, tb)
+        t_hi = max(ta, tb)
+        if t_lo >= 0.0:
+            return t_lo
+        if t_hi >= 0.0:
+            return 0.0
+        return math.inf
+    t = w_cross_e / denom
+    s = w_cross_u / denom
+    if t >= 0.0 and s >= -_S_TOL and s <= 1.0 + _S_TOL:
+        return t
+    return math.inf
 
 
 @numba.njit(cache=True)
@@ -463,6 +360,38 @@ def scan_grid_into(
     if n_sensor == 0 or n_beam == 0:
         return 0
     beam_min = beams[order[0]]
+    n_ell = ellipses.shape[0]
+    n_prim = n_ell + segments.shape[0]
+    # per primitive: bounding circle [cx, cy, inflated radius, squared reach of the range
+    # pre-test], then the constants of its ray test: ellipses [cos Ω, sin Ω, 1/a, 1/b],
+    # segments [ex, ey, length, -] (the reference's values)
+    prim = np.empty((n_prim, 8), dtype=np.float64)
+    for m in range(n_prim):
+        if m < n_ell:
+            cx = ellipses[m, 0]
+            cy = ellipses[m, 1]
+            radius = max(ellipses[m, 2], ellipses[m, 3])
+            prim[m, 4] = math.cos(ellipses[m, 4])
+            prim[m, 5] = math.sin(ellipses[m, 4])
+            prim[m, 6] = 1.0 / ellipses[m, 2]
+            prim[m, 7] = 1.0 / ellipses[m, 3]
+        else:
+            k = m - n_ell
+            cx = 0.5 * (segments[k, 0] + segments[k, 2])
+            cy = 0.5 * (segments[k, 1] + segments[k, 3])
+            ex = segments[k, 2] - segments[k, 0]
+            ey = segments[k, 3] - segments[k, 1]
+            radius = 0.5 * math.hypot(ex, ey)
+            prim[m, 4] = ex
+            prim[m, 5] = ey
+            prim[m, 6] = math.hypot(ex, ey)
+            prim[m, 7] = 0.0
+        bound = radius * (1.0 + _BOUND_REL) + _BOUND_ABS
+        prim[m, 0] = cx
+        prim[m, 1] = cy
+        prim[m, 2] = bound
+        prim[m, 3] = (max_range + bound) ** 2 * (1.0 + _RANGE_SLACK)
+    # beam directions, computed when a primitive first tests the beam for a sensor
     cw = np.empty(n_beam, dtype=np.float64)
     sw = np.empty(n_beam, dtype=np.float64)
     stamp = np.full(n_beam, -1, dtype=np.int64)
@@ -472,33 +401,75 @@ def scan_grid_into(
         oy = y[p]
         heading = theta[p]
         owner = sensor_owner[p]
-        row = out[p]
-        for m in range(ellipses.shape[0]):
-            ell = ellipses[m]
-            radius = max(ell[2], ell[3])
-            lo1, hi1, hi2 = _sector(
-                ox, oy, heading, ell[0], ell[1], radius, max_range, beam_min, offsets, step
-            )
-            if lo1 < 0:
+        for m in range(n_prim):
+            # range culling
+            dx = prim[m, 0] - ox
+            dy = prim[m, 1] - oy
+            if not dx * dx + dy * dy <= prim[m, 3]:
                 continue
-            tests += _ellipse_beams(
-                row, p, ox, oy, heading, ell, lo1, hi1, hi2, order, beams, cw, sw, stamp
-            )
-        for k in range(segments.shape[0]):
-            if owner >= 0 and segment_owner[k] == owner:
+            k = m - n_ell
+            if k >= 0 and owner >= 0 and segment_owner[k] == owner:
                 continue
-            seg = segments[k]
-            mid_x = 0.5 * (seg[0] + seg[2])
-            mid_y = 0.5 * (seg[1] + seg[3])
-            half_len = 0.5 * math.hypot(seg[2] - seg[0], seg[3] - seg[1])
-            lo1, hi1, hi2 = _sector(
-                ox, oy, heading, mid_x, mid_y, half_len, max_range, beam_min, offsets, step
-            )
-            if lo1 < 0:
+            bound = prim[m, 2]
+            dist = math.sqrt(dx * dx + dy * dy)
+            if not dist - bound <= max_range:
                 continue
-            tests += _segment_beams(
-                row, p, ox, oy, heading, seg, lo1, hi1, hi2, order, beams, cw, sw, stamp
-            )
+            # sector culling: sorted beams [lo1, hi1) and, past the seam, [0, hi2)
+            lo1 = 0
+            hi1 = n_beam
+            hi2 = 0
+            half = math.pi
+            if dist > bound and step >= 0.0:
+                half = _half_angle(bound / dist) + _ANGLE_MARGIN
+            if half < math.pi:
+                start = math.atan2(dy, dx) - heading - half - beam_min
+                start -= _TWO_PI * math.floor(start / _TWO_PI)  # in [0, 2π], 2π ≡ 0
+                end = start + 2.0 * half
+                if step > 0.0:
+                    lo1 = _grid_index(start, step, n_beam, False)
+                    hi1 = _grid_index(end, step, n_beam, True)
+                    hi2 = _grid_index(end - _TWO_PI, step, n_beam, True)
+                else:
+                    lo1 = _search(offsets, start, False)
+                    hi1 = _search(offsets, end, True)
+                    hi2 = _search(offsets, end - _TWO_PI, True)
+                hi1 = max(hi1, lo1)
+                hi2 = min(hi2, lo1)
+            count = hi1 - lo1 + hi2
+            tests += count
+            if k < 0:
+                cos_om = prim[m, 4]
+                sin_om = prim[m, 5]
+                inv_a = prim[m, 6]
+                inv_b = prim[m, 7]
+                ex_o = ox - ellipses[m, 0]
+                ey_o = oy - ellipses[m, 1]
+                px = (cos_om * ex_o + sin_om * ey_o) * inv_a
+                py = (cos_om * ey_o - sin_om * ex_o) * inv_b
+                qc = px * px + py * py - 1.0
+            else:
+                ex = prim[m, 4]
+                ey = prim[m, 5]
+                length = prim[m, 6]
+                wx = segments[k, 0] - ox
+                wy = segments[k, 1] - oy
+                w_cross_e = wx * ey - wy * ex
+                par_tol = _PAR_TOL * length
+                col_tol = _PAR_TOL * (1.0 + max(abs(wx), abs(wy)) + length)
+            for jj in range(count):
+                i = lo1 + jj if lo1 + jj < hi1 else jj - (hi1 - lo1)
+                j = order[i]
+                if stamp[j] != p:
+                    angle = heading + beams[j]
+                    cw[j] = math.cos(angle)
+                    sw[j] = math.sin(angle)
+                    stamp[j] = p
+                if k < 0:
+                    t = _ray_ellipse_t(px, py, qc, cos_om, sin_om, inv_a, inv_b, cw[j], sw[j])
+                else:
+                    t = _ray_segment_t(wx, wy, ex, ey, w_cross_e, par_tol, col_tol, cw[j], sw[j])
+                if t < out[p, j]:
+                    out[p, j] = t
     return tests
 
 
