@@ -15,24 +15,32 @@ collinear edges, sensor inside an obstacle) are therefore those of
 
 Culling and cost
 ----------------
-The same bounding circles as :mod:`formnav.lidar` (inflated by the same margins) cull
-each (sensor, primitive) pair:
+The bounding circles of :mod:`formnav.lidar` (inflated by the same margins) cull each
+(sensor, primitive) pair:
 
 1. by range: the pair is dropped when ``d - r > max_range`` (a squared-distance
    pre-test skips the far pairs without a square root);
 2. by angular sector: only the beams within ``asin(r / d)`` of the centre's bearing are
    tested (all beams when the sensor is inside the circle); a sector crossing the
-   seam of the sorted beam angles is split in two index ranges.
+   seam of the sorted beam angles (e.g. ±π) is split in two index ranges.
 
-The beams are described once by a *beam grid* (:func:`beam_grid`): their ascending
-order, their offsets from the smallest angle modulo 2π and, when the offsets are
-uniform (as :func:`formnav.lidar.beam_angles` makes them), the step. A sector's
-index range is then found in ``O(1)`` (a guess from the step corrected by a short
-walk, exactly ``searchsorted``); other beam sets fall back to binary search.
-``cos``/``sin`` of a beam are computed only when a primitive first tests it. The cost
-per scan is ``O(P (Me + Ms) + K + P R)`` with ``K`` the ray tests left (returned by
-:func:`scan_into`), plus ``O(R)`` for the grid in :func:`scan_into` (``O(R log R)`` if
-the beams are not ascending); :func:`scan_grid_into` takes a precomputed grid.
+The bounds used are never narrower than the reference's (``tan(asin r)`` for
+``asin r`` when ``r <= 1/2``), so at most a beam more is tested, never one less, and
+an extra test cannot change a range: the results are those of ``cull=False`` too.
+
+The beams are described by a *beam grid* (:func:`beam_grid`): their ascending order,
+their offsets from the smallest angle modulo 2π and, when the offsets are within
+``1e-9`` rad of ``j * step`` (as :func:`formnav.lidar.beam_angles` makes them), the
+step. A sector's index range is then computed in ``O(1)`` from the step (widened by
+``1e-9`` rad); other beam sets fall back to binary search, and beams spanning 2π or
+more test every beam of a pair kept by range. ``cos``/``sin`` of a beam are computed
+when a primitive first tests it for a sensor. The cost per scan is
+``O(P (Me + Ms) + K + P R)``, ``K`` the ray tests left (returned by :func:`scan_into`),
+plus ``O(R)`` for the grid in :func:`scan_into` (``O(R log R)`` if the beams are not
+ascending); :func:`scan_grid_into` takes a grid computed once.
+
+Implementation note: the hot loop is one function; the helpers it calls take scalars
+only, since a compiled call that passes arrays costs reference counting per call.
 
 Randomness
 ----------
@@ -122,7 +130,7 @@ def beam_grid_into(order: IntArray, offsets: FloatArray, beams: FloatArray) -> f
     Returns
     -------
     float
-        The uniform step of the offsets (each within half a step of ``j * step``),
+        The uniform step of the offsets (each within ``1e-9`` rad of ``j * step``),
         ``0.0`` when they are not uniform (binary search), ``-1.0`` when they are not
         ascending (beams spanning 2π or more: every beam of a kept pair is tested).
     """
