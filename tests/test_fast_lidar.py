@@ -370,3 +370,15 @@ def test_free_width_sides() -> None:
     assert got == float(free_width_ahead(xs, ys, 10.0, 10.0))
     assert got == pytest.approx(3.5, abs=1e-12)
     assert leader_free_width(0.0, 0.0, 0.0, ranges[:1], beams[:1], 30.0, 10.0, 10.0) == math.inf
+
+
+@pytest.mark.parametrize("beams", [[0.0], [0.3, -0.2], [-math.pi, 0.0]])
+def test_scan_few_beams_and_empty_inputs(beams: list[float]) -> None:
+    ell, seg, seg_owner, sensors, owner = _random_world(3)
+    args = (*sensors.T, beams, 9.0, ell, seg, seg_owner, owner)
+    np.testing.assert_allclose(_fast_scan(*args), scan(*args), rtol=0, atol=TOL)
+    empty = (*sensors.T, beams, 9.0, NO_ELLIPSES, NO_SEGMENTS, NO_OWNERS, owner)
+    np.testing.assert_array_equal(_fast_scan(*empty), np.full((len(sensors), len(beams)), 9.0))
+    none = np.empty((0, len(beams)))
+    assert scan_into(none, _f([]), _f([]), _f([]), _f(beams), 9.0, ell, seg, seg_owner,
+                     _i([])) == 0  # fmt: skip
