@@ -33,12 +33,13 @@ install navground "navground==0.7.0" || status=1
 
 echo "setup.sh: installed in $VENV:"
 "$PY" -m pip list 2>/dev/null | grep -i -E '^(numpy|ir-sim|irsim|navground|shapely|matplotlib|scipy) ' || true
-"$PY" - <<'PYEOF'
+MPLBACKEND=Agg "$PY" - <<'PYEOF' 2>&1 | grep -v -i "backend"
 import importlib
-for mod in ("numpy", "irsim", "navground.sim"):
+from importlib.metadata import version
+for mod, dist in (("numpy", "numpy"), ("irsim", "ir-sim"), ("navground.sim", "navground")):
     try:
-        m = importlib.import_module(mod)
-        print(f"setup.sh: import {mod}: OK ({getattr(m, '__version__', '?')})")
+        importlib.import_module(mod)
+        print(f"setup.sh: import {mod}: OK ({dist} {version(dist)})")
     except Exception as exc:  # report and go on: the other peer may still work
         print(f"setup.sh: import {mod}: FAILED: {type(exc).__name__}: {exc}")
 PYEOF
