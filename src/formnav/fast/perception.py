@@ -356,6 +356,23 @@ def segment_into(
 
 
 @_njit
+def _zero() -> int:
+    """``0`` typed ``int64``: a literal argument would compile the callee once more."""
+    return np.int64(0)  # type: ignore[return-value]
+
+
+@_njit
+def _copy_rows(dst: FloatArray, d0: int, src: FloatArray, s0: int, n: int) -> None:
+    """``dst[d0:d0 + n] = src[s0:s0 + n]`` for ``(.., 2)`` arrays, as a loop.
+
+    (A sliced array assignment costs numba seconds of compile time.)
+    """
+    for k in range(n):
+        dst[d0 + k, 0] = src[s0 + k, 0]
+        dst[d0 + k, 1] = src[s0 + k, 1]
+
+
+@_njit
 def _grid_build(pts: FloatArray, h: float) -> tuple[IntArray, IntArray, IntArray, IntArray]:
     """Hash grid of cell size ``h`` over ``pts``: chain heads, links and cell indices."""
     n = pts.shape[0]
@@ -416,23 +433,35 @@ def _grid_near(
 
 @_njit
 def _lex_order(pts: FloatArray) -> IntArray:
-    """Indices sorting the rows of ``pts`` by x, then y (stable)."""
+    """Indices sorting the rows of ``pts`` by x, then y (stable bottom-up merge sort)."""
     n = pts.shape[0]
-    order = np.argsort(pts[:, 0], kind="mergesort")
-    i = 0
-    while i < n:
-        j = i + 1
-        while j < n and pts[order[j], 0] == pts[order[i], 0]:
-            j += 1
-        if j - i > 1:
-            run = order[i:j].copy()
-            ys = np.empty(j - i)
-            for k in range(j - i):
-                ys[k] = pts[run[k], 1]
-            sub = np.argsort(ys, kind="mergesort")
-            for k in range(j - i):
-                order[i + k] = run[sub[k]]
-        i = j
+    order = np.arange(n)
+    tmp = np.empty(n, dtype=np.int64)
+    width = 1
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid = min(lo + width, n)
+            hi = min(lo + 2 * width, n)
+            i, j, k = lo, mid, lo
+            while i < mid and j < hi:
+                a, b = order[i], order[j]
+                if pts[b, 0] < pts[a, 0] or (pts[b, 0] == pts[a, 0] and pts[b, 1] < pts[a, 1]):
+                    tmp[k] = b
+                    j += 1
+                else:
+                    tmp[k] = a
+                    i += 1
+                k += 1
+            while i < mid:
+                tmp[k] = order[i]
+                i += 1
+                k += 1
+            while j < hi:
+                tmp[k] = order[j]
+                j += 1
+                k += 1
+        order, tmp = tmp, order
+        width *= 2
     return order
 
 
@@ -465,7 +494,8 @@ def _hull_keep(pts: FloatArray, max_points: int) -> tuple[int, IntArray]:
         nu += 1
     on_hull_u = np.zeros(nu, dtype=np.bool_)
     if nu <= 2:
-        on_hull_u[:] = True
+        for u in range(nu):
+            on_hull_u[u] = True
         n_hull = nu
     else:
         chain = np.empty(nu, dtype=np.int64)
@@ -590,7 +620,7 @@ def reduce_points_into(
         raise ValueError("max_points must be >= 8")
     m_in = new.shape[0]
     add = np.empty((m_in, 2))
-    m = 0
+    m = _zero()
     for k in range(m_in):
         if np.isfinite(new[k, 0]) and np.isfinite(new[k, 1]):
             add[m, 0] = new[k, 0]
@@ -605,7 +635,7 @@ def reduce_points_into(
         nxt = np.empty(m, dtype=np.int64)
         gx = np.empty(m, dtype=np.int64)
         gy = np.empty(m, dtype=np.int64)
-        w = 0
+        w = _zero()
         for k in range(m):
             ix = np.int64(math.floor(add[k, 0] / dedup_dist))
             iy = np.int64(math.floor(add[k, 1] / dedup_dist))
@@ -630,7 +660,7 @@ def reduce_points_into(
         if n_old > 0 and m > 0:  # drop points nearer than dedup_dist to the memory
             h = dedup_dist * _GRID_SLACK
             ghead, gnxt, ggx, ggy = _grid_build(mem[:n_old], h)
-            w = 0
+            w = _zero()
             for k in range(m):
                 if not _grid_near(
                     mem, ghead, gnxt, ggx, ggy, h, add[k, 0], add[k, 1], dedup_dist, math.inf
@@ -640,14 +670,14 @@ def reduce_points_into(
                     w += 1
             m = w
     n = n_old + m
-    mem[n_old:n] = add[:m]
+    _copy_rows(mem, n_old, add, _zero(), m)
     if n <= max_points:
         return n
     count, rows = _hull_keep(mem[:n], max_points)
     if count < 0:
         poly = np.empty((max_points, 2))
         _support_polygon(mem[:n], max_points, poly)
-        mem[:max_points] = poly
+        _copy_rows(mem, _zero(), poly, _zero(), max_points)
         return max_points
     for k in range(count):  # rows increase: compaction in place
         mem[k, 0] = mem[rows[k], 0]
@@ -840,7 +870,7 @@ def update_tracks_into(
         if t0 < 0:
             continue
         n = n_points[t0]
-        mem[:n] = points[slot[t0], :n]
+        _copy_rows(mem, _zero(), points[slot[t0]], _zero(), n)
         for t in range(t0 + 1, n_t):
             if track_group[t] == g:
                 n = reduce_points_into(
@@ -849,7 +879,7 @@ def update_tracks_into(
         for c in range(n_c):
             if cluster_group[c] == g:
                 n = reduce_points_into(mem, n, cl[off[c] : off[c + 1]], dedup_dist, max_points)
-        points[slot[t0], :n] = mem[:n]
+        _copy_rows(points[slot[t0]], _zero(), mem, _zero(), n)
         n_points[t0] = n
         e = enclosing_ellipse_nb(mem[:n], b_min)
         for q in range(5):
@@ -863,7 +893,8 @@ def update_tracks_into(
     for t in range(n_t):
         if keep_row[t]:
             ids[w] = ids[t]
-            ellipses[w] = ellipses[t]
+            for q in range(5):
+                ellipses[w, q] = ellipses[t, q]
             last_seen[w] = last_seen[t]
             n_points[w] = n_points[t]
             slot[w] = old_slot[t]
@@ -881,12 +912,12 @@ def update_tracks_into(
     for g in range(n_g):
         if leader[g] >= 0:
             continue
-        n = 0
+        n = _zero()
         for c in range(n_c):
             if cluster_group[c] == g:
                 n = reduce_points_into(mem, n, cl[off[c] : off[c + 1]], dedup_dist, max_points)
         s = slot[w]
-        points[s, :n] = mem[:n]
+        _copy_rows(points[s], _zero(), mem, _zero(), n)
         n_points[w] = n
         e = enclosing_ellipse_nb(mem[:n], b_min)
         for q in range(5):
@@ -970,13 +1001,13 @@ def perceive_into(
     )  # fmt: skip
     cpts = np.empty((n * r, 2))
     coff = np.zeros(n * r + 1, dtype=np.int64)
-    nc = 0
+    nc = _zero()
     for i in range(n):
         nc = segment_into(pts[i], gap, min_points, wrap, cpts, coff, nc)
     return update_tracks_into(
         ids, ellipses, last_seen, n_points, slot, points, meta, cpts, coff, nc, step,
-        assoc_dist, MAX_POINTS, DEDUP_DIST, b_min, True, -1,
-    )  # fmt: skip
+        assoc_dist, _zero() + MAX_POINTS, DEDUP_DIST, b_min, _zero() == 0, _zero() - 1,
+    )  # fmt: skip  (typed int64/bool, not literals: see _zero)
 
 
 # ------------------------------------------------------------------ Python helpers
