@@ -87,13 +87,14 @@ def main() -> None:
     v = lidar.vehicle
     static = np.ascontiguousarray(world.segments)
     out = np.empty((3, lidar.beams.size))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     fleet_scan_into(out, x, y, th, lidar.beams, lidar.spec.max_range, world.ellipses, static,
                     v.length, v.width, v.rear_overhang, np.empty((static.shape[0] + 12, 4)),
                     np.empty(static.shape[0] + 12, dtype=np.int64))  # fmt: skip
-    compile_s = time.perf_counter() - t0
+    compile_s, compile_cpu = time.perf_counter() - t0, time.process_time() - c0
     print("fleet LIDAR scan, matched world (median per fleet scan)")
-    print(f"first call of fleet_scan_into (compilation, empty cache): {compile_s:.1f} s")
+    print(f"first call of fleet_scan_into (compilation, empty cache): {compile_s:.1f} s "
+          f"({compile_cpu:.1f} s CPU)")  # fmt: skip
     print(f"\n{'cars':>5} {'beams':>6} {'numpy µs':>10} {'compiled µs':>12} {'speed-up':>9} "
           f"{'ray tests':>10} {'max |diff|':>11}")  # fmt: skip
     for n in (3, 30):
