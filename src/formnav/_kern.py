@@ -5,7 +5,8 @@ broadcast over leading axes.  The two numpy calls that would allocate a 0-d
 array on scalars inside compiled code are spelled through this module instead:
 
 * :func:`asf` — ``np.asarray(x, dtype=float64)``; identity on a compiled scalar;
-* :func:`where` — ``np.where(c, a, b)``; a branch on compiled scalars.
+* :func:`where` — ``np.where(c, a, b)``; a branch on compiled scalars;
+* :func:`wrap_angle` — angles into ``(-π, π]`` (``np.mod`` only where needed).
 
 :func:`kernel` only marks a function (no registry, nothing imported here).
 :func:`formnav.fast.jit.register_kernels` later registers the marked functions
@@ -55,3 +56,19 @@ def where(cond: Any, a: Any, b: Any) -> Any:
     [1.0, 2.0]
     """
     return np.where(cond, a, b)
+
+
+def wrap_angle(angle: npt.ArrayLike) -> FloatArray:
+    """Angles wrapped into ``(-π, π]``; angles already inside are returned unchanged.
+
+    ``π − mod(π − a, 2π)`` outside; compiled on a scalar, the same formula behind
+    a branch (the floating-point ``mod`` is the costliest operation of a step).
+
+    Examples
+    --------
+    >>> wrap_angle(np.array([0.5, 3 * np.pi / 2, -np.pi])).round(6).tolist()
+    [0.5, -1.570796, 3.141593]
+    """
+    a = np.asarray(angle, dtype=np.float64)
+    inside = (a > -np.pi) & (a <= np.pi)
+    return np.asarray(np.where(inside, a, np.pi - np.mod(np.pi - a, 2.0 * np.pi)))

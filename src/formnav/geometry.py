@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from formnav._kern import asf, kernel
+from formnav._kern import asf, kernel, wrap_angle
 from formnav._typing import ArrayOrFloat, FloatArray
 
 X, Y, THETA = 0, 1, 2
@@ -34,4 +34,4 @@ def wrap_to_pi(angle: ArrayOrFloat) -> FloatArray:
     >>> float(wrap_to_pi(-np.pi))
     3.141592653589793
     """
-    return asf(np.pi - np.mod(np.pi - asf(angle), 2.0 * np.pi))
+    return asf(wrap_angle(angle))

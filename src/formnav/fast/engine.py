@@ -18,7 +18,7 @@ import numpy as np
 from formnav.behaviour import avoidance_direction, obstacle_frame
 from formnav.control import lyapunov, stop_triggered, target_reaching_law, tracking_errors
 from formnav.fast import kernels as fk
-from formnav.fast.jit import JIT_OPTIONS, register_kernels
+from formnav.fast.jit import JIT_OPTIONS, inline, register_kernels
 from formnav.formation import sfr_longitudinal, virtual_targets
 from formnav.limitcycle import (
     ellipse_coefficients,
@@ -53,7 +53,7 @@ BOOL_FIELDS = ("stopped", "feasible")
 NRF = len(FLOAT_FIELDS)
 
 
-@numba.njit(**JIT_OPTIONS)
+@inline
 def _params(vp: np.ndarray, b: int, i: int, curv: int) -> tuple[ControlParams, VehicleLimits]:
     p = vp[b, i]
     ctrl = ControlParams(
@@ -62,7 +62,7 @@ def _params(vp: np.ndarray, b: int, i: int, curv: int) -> tuple[ControlParams, V
     return ctrl, VehicleLimits(p[WB], p[VMIN], p[VMAX], p[GMAX], p[AMAX])
 
 
-@numba.njit(**JIT_OPTIONS)
+@inline
 def _switch(b: int, to: int, t: float, shape_nodes: np.ndarray, mp: np.ndarray, fs: tuple) -> None:
     """One reconfiguration of member ``b`` to shape ``to`` at ``t`` (SFR, Eqs. (20)-(21))."""
     h_new, l_cur, e_h, t_sw, shape, _, count = fs
@@ -77,7 +77,7 @@ def _switch(b: int, to: int, t: float, shape_nodes: np.ndarray, mp: np.ndarray, 
     count[b] += 1
 
 
-@numba.njit(**JIT_OPTIONS)
+@inline
 def _select(
     b: int,
     gx: float,
@@ -108,7 +108,7 @@ def _select(
             cycle[b, 2] += growth
             cycle[b, 3] += growth
         xp, _ = obstacle_frame(xl, yl, cycle[b, 0], cycle[b, 1], alpha[b])
-        if xp > 0.0 and not fk.way_blocked(xl, yl, gx, gy, cycle[b], 0.0):
+        if xp > 0.0 and not fk.way_blocked(xl, yl, gx, gy, fk.row5(cycle, b), 0.0):
             active[b] = False
             pending[b] = after >= 0
     else:
@@ -119,8 +119,9 @@ def _select(
                 for i in range(l_cur.shape[1]):
                     r_f = max(r_f, abs(l_cur[b, i]))
         enlargement = gp[MARGIN] + r_f
-        fk.boundary_distances(xl, yl, obs, n_obs, gp[DETECT], dist)
-        k = fk.select_obstacle(xl, yl, gx, gy, obs, n_obs, dist, gp[DETECT], enlargement)
+        k = fk.select_obstacle(
+            xl, yl, gx, gy, obs, n_obs, gp[DETECT], enlargement, dist[0], dist[1]
+        )
         if k >= 0:
             again = k == ident[b]
             active[b] = True
@@ -181,13 +182,18 @@ def _member_steps(
     curv = int(gp[CURV])
     n_obs = int(mp[b, NOBS])
     obs = obstacles[b]
-    dist = dist_all[b]
+    dist = dist_all[:, b]
     track = TargetTrack(
         int(tg[b, 0]), tg[b, 1], tg[b, 2], tg[b, 3], tg[b, 4], tg[b, 5], tg[b, 6], tg[b, 7],
         tg[b, 8], tg[b, 9],
     )  # fmt: skip
     psi = psi_all[b]
     nearest = near_all[b]
+    r_int = np.ascontiguousarray(vp[b, :, RINT])
+    ctrls = [_params(vp, b, i, curv)[0] for i in range(n)]
+    lims = [_params(vp, b, i, curv)[1] for i in range(n)]
+    xb, yb, thb = x[b], y[b], th[b]
+    keys_b, order_b = keys[b], order[b]
     w_max = switch_times.shape[1]
     for k in range(k0, k1):
         t = k * dt
@@ -218,14 +224,14 @@ def _member_steps(
             tv = gp[SPEED_F] * mp[b, VMAXV]
             tc = field_curvature(xs, ys, coef, m[b], k_tan, mu) if gp[CURV_FF] != 0.0 else 0.0
         # 4 leader law
-        ctrl, lim = _params(vp, b, 0, curv)
+        ctrl, lim = ctrls[0], lims[0]
         err = tracking_errors(x[b, 0], y[b, 0], th[b, 0], tx, ty, tth, ctrl.xi)
         law = target_reaching_law(err, tv, tc, ctrl, lim)
         # 5 penalty from the positions at t; leader's final command
         if gp[PEN_ON] != 0.0:
             fk.inter_vehicle_penalty(
-                x[b], y[b], th[b], vp[b, :, RINT], gp[REXT], int(gp[COMBINE]), int(gp[SCOPE]),
-                psi, nearest, keys[b], order[b],
+                xb, yb, thb, r_int, gp[REXT], int(gp[COMBINE]), int(gp[SCOPE]), psi, nearest,
+                keys_b, order_b,
             )  # fmt: skip
         else:
             psi[:] = 1.0
@@ -262,7 +268,7 @@ def _member_steps(
             node_v = node.v
             if gp[HDOT] != 0.0:
                 node_v = np.hypot(v_l * (1.0 - li * c_l) + h_dot, v_l * h * c_l)
-            ctrl, lim = _params(vp, b, i, curv)
+            ctrl, lim = ctrls[i], lims[i]
             err = tracking_errors(x[b, i], y[b, i], th[b, i], node.x, node.y, node.theta, ctrl.xi)
             law = target_reaching_law(err, node_v, node.c, ctrl, lim)
             stop_i = False
@@ -282,12 +288,13 @@ def _member_steps(
                 x[b, i], y[b, i], th[b, i], v_i, law.gamma, lim.wheelbase, dt
             )
             v[b, i], gam[b, i], stopped[b, i] = v_i, law.gamma, stop_i
-        lim0 = _params(vp, b, 0, curv)[1]
-        x[b, 0], y[b, 0], th[b, 0] = integrate_arc(xl, yl, thl, v_l, lead_gamma, lim0.wheelbase, dt)
+        x[b, 0], y[b, 0], th[b, 0] = integrate_arc(
+            xl, yl, thl, v_l, lead_gamma, lims[0].wheelbase, dt
+        )
         v[b, 0], gam[b, 0], stopped[b, 0] = v_l, lead_gamma, stop
 
 
-@numba.njit(**JIT_OPTIONS)
+@inline
 def _record(rf: np.ndarray, s: int, b: int, i: int, vals: tuple) -> None:
     """One vehicle's float fields of a :class:`~formnav.step.StepRecord` (``FLOAT_FIELDS``)."""
     (rf[0, s, b, i], rf[1, s, b, i], rf[2, s, b, i], rf[3, s, b, i], rf[4, s, b, i],
@@ -323,5 +330,35 @@ def run_chunk(
     """
     b_size = st[0].shape[0]
     for b in numba.prange(b_size):
+        _member_steps(b, k0, k1, every, st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times,
+                      switch_to, obstacles, rec, work)  # fmt: skip
+
+
+@numba.njit(**JIT_OPTIONS)
+def run_chunk_serial(
+    k0: int,
+    k1: int,
+    every: int,
+    st: tuple,
+    fs: tuple,
+    av: tuple,
+    vp: np.ndarray,
+    mp: np.ndarray,
+    gp: np.ndarray,
+    tg: np.ndarray,
+    shape_nodes: np.ndarray,
+    switch_times: np.ndarray,
+    switch_to: np.ndarray,
+    obstacles: np.ndarray,
+    rec: tuple,
+    work: tuple,
+) -> None:
+    """:func:`run_chunk` one member after the other (small batches: no thread start-up).
+
+    ``every = 0`` records nothing; otherwise step ``k`` is recorded at sample
+    ``k // every`` when ``k % every == 0``.
+    """
+    b_size = st[0].shape[0]
+    for b in range(b_size):
         _member_steps(b, k0, k1, every, st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times,
                       switch_to, obstacles, rec, work)  # fmt: skip

@@ -67,6 +67,21 @@ def register_kernels() -> tuple[str, ...]:
             return lambda cond, a, b: float(a) if cond else float(b)
         return lambda cond, a, b: np.where(cond, a, b)
 
+    @overload(_kern.wrap_angle, jit_options=JIT_OPTIONS)
+    def _wrap(angle):  # type: ignore[no-untyped-def]
+        if _is_scalar(angle):
+
+            def wrap_scalar(angle):  # type: ignore[no-untyped-def]
+                a = float(angle)
+                if a > -np.pi and a <= np.pi:
+                    return a
+                return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+            return wrap_scalar
+        return lambda angle: np.where(
+            (angle > -np.pi) & (angle <= np.pi), angle, np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
+        )
+
     names = []
     for module in KERNEL_MODULES:
         for name, fn in inspect.getmembers(module, inspect.isfunction):
@@ -79,3 +94,13 @@ def register_kernels() -> tuple[str, ...]:
 def njit(fn: Any) -> Any:
     """``numba.njit`` with the engine's options, compiled lazily (first call)."""
     return numba.njit(**JIT_OPTIONS)(fn)
+
+
+def inline(fn: Any) -> Any:
+    """``numba.njit(inline="always")``: merged into its caller at numba IR level.
+
+    For the small helpers that take arrays: a compiled call passing arrays pays
+    an atomic reference-count increment and decrement per array (tens of ns per
+    call); inlined, the pairs are pruned.
+    """
+    return numba.njit(inline="always", **JIT_OPTIONS)(fn)

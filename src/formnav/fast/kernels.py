@@ -14,13 +14,19 @@ from __future__ import annotations
 import numpy as np
 
 from formnav.behaviour import HALF_PI, NEWTON_ITERATIONS
-from formnav.fast.jit import njit, register_kernels
+from formnav.fast.jit import inline, njit, register_kernels
 from formnav.penalty import COMBINE_PRODUCT, DENSE_MAX_N, SCOPE_FRONT, penalty_factor
 
 register_kernels()
 
 
-@njit
+@inline
+def row5(arr: np.ndarray, k: int) -> tuple[float, float, float, float, float]:
+    """Row ``k`` of an ``(K, ≥5)`` ellipse array as a tuple ``(cx, cy, a, b, Ω)``."""
+    return arr[k, 0], arr[k, 1], arr[k, 2], arr[k, 3], arr[k, 4]
+
+
+@inline
 def to_normalised(
     px: float, py: float, cx: float, cy: float, a: float, b: float, om: float
 ) -> tuple[float, float]:
@@ -30,13 +36,15 @@ def to_normalised(
     return (c * dx + s * dy) / a, (-s * dx + c * dy) / b
 
 
-@njit
+@inline
 def segment_depths(
-    x0: float, y0: float, x1: float, y1: float, e: np.ndarray, grow: float
+    x0: float, y0: float, x1: float, y1: float, e: tuple[float, float, float, float, float],
+    grow: float,
 ) -> tuple[float, float]:
     """:func:`formnav.behaviour._segment_depths` against ellipse ``e`` enlarged by ``grow``."""
-    u0, w0 = to_normalised(x0, y0, e[0], e[1], e[2] + grow, e[3] + grow, e[4])
-    u1, w1 = to_normalised(x1, y1, e[0], e[1], e[2] + grow, e[3] + grow, e[4])
+    cx, cy, a, b, om = e
+    u0, w0 = to_normalised(x0, y0, cx, cy, a + grow, b + grow, om)
+    u1, w1 = to_normalised(x1, y1, cx, cy, a + grow, b + grow, om)
     du, dw = u1 - u0, w1 - w0
     len2 = du * du + dw * dw
     t = -(u0 * du + w0 * dw) / len2 if len2 > 0.0 else 0.0
@@ -45,16 +53,19 @@ def segment_depths(
     return u0 * u0 + w0 * w0, cu * cu + cw * cw
 
 
-@njit
-def way_blocked(x0: float, y0: float, x1: float, y1: float, e: np.ndarray, grow: float) -> bool:
-    """:func:`formnav.behaviour.way_blocked` for one ellipse enlarged by ``grow``."""
+@inline
+def way_blocked(
+    x0: float, y0: float, x1: float, y1: float, e: tuple[float, float, float, float, float],
+    grow: float,
+) -> bool:
+    """:func:`formnav.behaviour.way_blocked` for one ellipse ``(cx, cy, a, b, Ω)`` + ``grow``."""
     start, deepest = segment_depths(x0, y0, x1, y1, e, grow)
     if start > 1.0:
         return deepest <= 1.0
     return deepest < start
 
 
-@njit
+@inline
 def _newton_distance(px: float, py: float, a: float, b: float, t: float) -> float:
     for _ in range(NEWTON_ITERATIONS):
         ct, st = np.cos(t), np.sin(t)
@@ -64,15 +75,17 @@ def _newton_distance(px: float, py: float, a: float, b: float, t: float) -> floa
     return float(np.hypot(px - a * np.cos(t), py - b * np.sin(t)))
 
 
-@njit
-def ellipse_signed_distance(x: float, y: float, e: np.ndarray, axis_starts: bool) -> float:
+@inline
+def ellipse_signed_distance(
+    x: float, y: float, e: tuple[float, float, float, float, float], axis_starts: bool
+) -> float:
     """:func:`formnav.behaviour.ellipse_signed_distance` of one point to one ellipse.
 
     ``axis_starts`` adds the two axis starts of the Newton search, as the numpy
     version does for every ellipse of a call as soon as one of them contains the point.
     """
-    a, b = e[2], e[3]
-    u, w = to_normalised(x, y, e[0], e[1], a, b, e[4])
+    cx, cy, a, b, om = e
+    u, w = to_normalised(x, y, cx, cy, a, b, om)
     px, py = abs(u * a), abs(w * b)
     inside = u * u + w * w <= 1.0
     dist = _newton_distance(px, py, a, b, np.arctan2(a * py, b * px))
@@ -82,27 +95,7 @@ def ellipse_signed_distance(x: float, y: float, e: np.ndarray, axis_starts: bool
     return -dist if inside else dist
 
 
-@njit
-def boundary_distances(
-    x: float, y: float, obs: np.ndarray, n_obs: int, detect_range: float, out: np.ndarray
-) -> None:
-    """:func:`formnav.avoidance._boundary_distance` into ``out[:n_obs]``."""
-    any_inside = False
-    for k in range(n_obs):
-        lower = np.hypot(x - obs[k, 0], y - obs[k, 1]) - max(obs[k, 2], obs[k, 3])
-        out[k] = lower
-        if lower <= detect_range:
-            u, w = to_normalised(x, y, obs[k, 0], obs[k, 1], obs[k, 2], obs[k, 3], obs[k, 4])
-            if u * u + w * w <= 1.0:
-                any_inside = True
-    for k in range(n_obs):
-        if out[k] <= detect_range:
-            out[k] = max(ellipse_signed_distance(x, y, obs[k], any_inside), 0.0)
-        else:
-            out[k] = np.inf
-
-
-@njit
+@inline
 def select_obstacle(
     x: float,
     y: float,
@@ -110,44 +103,78 @@ def select_obstacle(
     gy: float,
     obs: np.ndarray,
     n_obs: int,
-    dist: np.ndarray,
     detect_range: float,
     enlargement: float,
+    near: np.ndarray,
+    dist: np.ndarray,
 ) -> int:
-    """:func:`formnav.behaviour.select_obstacle`: closest detected hindering obstacle or −1."""
-    best, best_d = -1, np.inf
+    """Obstacle to avoid, or −1: :func:`formnav.behaviour.select_obstacle` on the distances of
+    :func:`formnav.avoidance._boundary_distance`, with the same result and less work.
+
+    Among the obstacles whose boundary is within ``detect_range`` (``≤``) and whose
+    ellipse enlarged by ``enlargement`` hinders [leader, goal], the closest (ties: the
+    lowest index).  The exact (Newton) distance is computed only where it can change
+    the answer: ``|p − c| − max(a, b)`` and ``|p − c| − min(a, b)`` bound it, so an
+    obstacle surely out of range is skipped, and a single candidate surely in range
+    needs no distance at all.  ``near``/``dist`` are ``(K,)`` work arrays.
+    """
+    any_inside = False
+    n_cand = 0
+    sure = True
     for k in range(n_obs):
-        if dist[k] <= detect_range and way_blocked(x, y, gx, gy, obs[k], enlargement):
-            if dist[k] < best_d:
-                best, best_d = k, dist[k]
+        dx, dy = x - obs[k, 0], y - obs[k, 1]
+        reach = detect_range + max(obs[k, 2], obs[k, 3])
+        if dx * dx + dy * dy > reach * reach * (1.0 + SLACK):
+            continue  # surely beyond the detection range
+        r = np.hypot(dx, dy)
+        if r - max(obs[k, 2], obs[k, 3]) > detect_range:
+            continue
+        u, w = to_normalised(x, y, obs[k, 0], obs[k, 1], obs[k, 2], obs[k, 3], obs[k, 4])
+        if u * u + w * w <= 1.0:
+            any_inside = True
+        if way_blocked(x, y, gx, gy, row5(obs, k), enlargement):
+            near[n_cand] = k
+            n_cand += 1
+            sure = sure and r - min(obs[k, 2], obs[k, 3]) <= detect_range
+    if n_cand == 0:
+        return -1
+    if n_cand == 1 and sure:
+        return int(near[0])
+    best, best_d = -1, np.inf
+    for c in range(n_cand):
+        k = int(near[c])
+        d = max(ellipse_signed_distance(x, y, row5(obs, k), any_inside), 0.0)
+        if d <= detect_range and d < best_d:
+            best, best_d = k, d
+        dist[c] = d
     return best
 
 
-@njit
-def _pair(
-    x: np.ndarray,
-    y: np.ndarray,
-    theta: np.ndarray,
-    r_int: np.ndarray,
-    i: int,
-    j: int,
-    r_ext: float,
-    scope: int,
-    product: bool,
-    psi: np.ndarray,
-    nearest: np.ndarray,
-) -> None:
-    dx, dy = x[j] - x[i], y[j] - y[i]
+#: Relative slack of the squared-distance pre-tests: a pair within it of the threshold
+#: takes the exact test, so the shortcut never changes a result.
+SLACK = 1e-9
+
+
+@inline
+def pair_factors(
+    dx: float, dy: float, th_i: float, th_j: float, r_i: float, r_j: float, r_ext: float,
+    front: bool,
+) -> tuple[float, float, float]:
+    """``(ψ_i^j, ψ_j^i, d_ij)`` of one pair (Eq. (22)); ``(1, 1, inf)`` beyond ``R_ext``.
+
+    ``(dx, dy) = p_j − p_i``.  The squared pre-test skips the square root for far pairs.
+    """
+    if dx * dx + dy * dy > r_ext * r_ext * (1.0 + SLACK):
+        return 1.0, 1.0, np.inf
     d = np.hypot(dx, dy)
-    f = penalty_factor(d, r_int[i], r_ext)
-    if scope == SCOPE_FRONT and not dx * np.cos(theta[i]) + dy * np.sin(theta[i]) > 0.0:
-        f = 1.0
-    if d < r_ext and d < nearest[i]:
-        nearest[i] = d
-    if product:
-        psi[i] *= f
-    elif f < psi[i]:
-        psi[i] = f
+    f_i = penalty_factor(d, r_i, r_ext)
+    f_j = penalty_factor(d, r_j, r_ext)
+    if front:
+        if not dx * np.cos(th_i) + dy * np.sin(th_i) > 0.0:
+            f_i = 1.0
+        if not -dx * np.cos(th_j) - dy * np.sin(th_j) > 0.0:
+            f_j = 1.0
+    return f_i, f_j, d
 
 
 @njit
@@ -174,6 +201,7 @@ def inter_vehicle_penalty(
     """
     n = x.shape[0]
     product = combine == COMBINE_PRODUCT
+    front = scope == SCOPE_FRONT
     for i in range(n):
         psi[i] = 1.0
         nearest[i] = np.inf
@@ -181,25 +209,70 @@ def inter_vehicle_penalty(
         return
     if n <= DENSE_MAX_N:
         for i in range(n):
-            for j in range(n):
-                if i != j:
-                    _pair(x, y, theta, r_int, i, j, r_ext, scope, product, psi, nearest)
+            for j in range(i + 1, n):
+                f_i, f_j, d = pair_factors(
+                    x[j] - x[i], y[j] - y[i], theta[i], theta[j], r_int[i], r_int[j], r_ext, front
+                )
+                if d < np.inf:
+                    if d < r_ext:
+                        nearest[i] = min(nearest[i], d)
+                        nearest[j] = min(nearest[j], d)
+                    if product:
+                        psi[i] *= f_i
+                        psi[j] *= f_j
+                    else:
+                        psi[i] = min(psi[i], f_i)
+                        psi[j] = min(psi[j], f_j)
         return
+    # Grid of R_ext cells: keys of the vehicles' cells, sorted by an insertion sort of the
+    # previous step's order (vehicles move little per step, so the order is nearly sorted and
+    # the sort O(N) in practice; O(N log N) for the searches below).
     x_min, y_min, y_max = x.min(), y.min(), y.max()
     rows = int((y_max - y_min) / r_ext) + 3
     for i in range(n):
-        cx = int((x[i] - x_min) / r_ext) + 1
-        cy = int((y[i] - y_min) / r_ext) + 1
-        keys[i] = cx * rows + cy
-    order[:] = np.argsort(keys, kind="mergesort")
-    sorted_keys = keys[order]
+        keys[i] = (int((x[i] - x_min) / r_ext) + 1) * rows + int((y[i] - y_min) / r_ext) + 1
+    valid = True  # the work array holds the previous order (a permutation), or is reset
+    total = 0
+    for p in range(n):
+        valid = valid and 0 <= order[p] < n
+        total += order[p] - p
+    if not valid or total != 0:
+        for i in range(n):
+            order[i] = i
+    for p in range(1, n):
+        o = order[p]
+        key = keys[o]
+        q = p - 1
+        while q >= 0 and keys[order[q]] > key:
+            order[q + 1] = order[q]
+            q -= 1
+        order[q + 1] = o
     for i in range(n):
-        cx = int((x[i] - x_min) / r_ext) + 1
-        cy = int((y[i] - y_min) / r_ext) + 1
         for ddx in range(-1, 2):
-            lo = np.searchsorted(sorted_keys, (cx + ddx) * rows + cy - 1, side="left")
-            hi = np.searchsorted(sorted_keys, (cx + ddx) * rows + cy + 1, side="right")
-            for p in range(lo, hi):
+            first = keys[i] + ddx * rows - 1
+            lo, hi = 0, n  # binary search: first position whose key is >= first
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if keys[order[mid]] < first:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            p = lo
+            while p < n and keys[order[p]] <= first + 2:
                 j = order[p]
-                if j != i:
-                    _pair(x, y, theta, r_int, i, j, r_ext, scope, product, psi, nearest)
+                if j > i:
+                    f_i, f_j, d = pair_factors(
+                        x[j] - x[i], y[j] - y[i], theta[i], theta[j], r_int[i], r_int[j], r_ext,
+                        front,
+                    )  # fmt: skip
+                    if d < np.inf:
+                        if d < r_ext:
+                            nearest[i] = min(nearest[i], d)
+                            nearest[j] = min(nearest[j], d)
+                        if product:
+                            psi[i] *= f_i
+                            psi[j] *= f_j
+                        else:
+                            psi[i] = min(psi[i], f_i)
+                            psi[j] = min(psi[j], f_j)
+                p += 1

@@ -227,6 +227,11 @@ def obstacle_returns_into(
     front = length - rear_overhang
     half = 0.5 * width
     m2 = margin * margin
+    cos_t = np.empty(n)
+    sin_t = np.empty(n)
+    for k in range(n):
+        cos_t[k] = math.cos(theta[k])
+        sin_t[k] = math.sin(theta[k])
     for i in range(n):
         for j in range(r):
             rho = ranges[i, j]
@@ -241,8 +246,8 @@ def obstacle_returns_into(
             for k in range(n):
                 dx = px - x[k]
                 dy = py - y[k]
-                c = math.cos(theta[k])
-                s = math.sin(theta[k])
+                c = cos_t[k]
+                s = sin_t[k]
                 u = c * dx + s * dy
                 v = -s * dx + c * dy
                 ex = max(-rear_overhang - u, u - front, 0.0)
@@ -1005,8 +1010,23 @@ def perceive_into(
     for i in range(n):
         nc = segment_into(pts[i], gap, min_points, wrap, cpts, coff, nc)
     return update_tracks_into(
-        ids, ellipses, last_seen, n_points, slot, points, meta, cpts, coff, nc, step,
-        assoc_dist, _zero() + MAX_POINTS, DEDUP_DIST, b_min, _zero() == 0, _zero() - 1,
+        ids,
+        ellipses,
+        last_seen,
+        n_points,
+        slot,
+        points,
+        meta,
+        cpts,
+        coff,
+        nc,
+        step,
+        assoc_dist,
+        _zero() + MAX_POINTS,
+        DEDUP_DIST,
+        b_min,
+        _zero() == 0,
+        _zero() - 1,
     )  # fmt: skip  (typed int64/bool, not literals: see _zero)
 
 

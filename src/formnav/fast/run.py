@@ -21,6 +21,8 @@ from formnav.penalty import SCOPE_FRONT
 from formnav.state import FleetState, FormationState, Setup
 from formnav.targets import PATH
 
+#: Smallest batch run with members in parallel (below, thread start-up costs more).
+PARALLEL_MIN_BATCH = 8
 #: Steps per compiled call: progress and callbacks are reported between chunks.
 CHUNK_STEPS = 2000
 
@@ -93,7 +95,7 @@ def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
         "switch_to": np.ascontiguousarray(setup.switch_to, dtype=np.int64),
         "obstacles": obstacles,
         "work": (np.ones(shape), np.full(shape, np.inf), np.zeros(shape, dtype=np.int64),
-                 np.zeros(shape, dtype=np.int64), np.zeros((b_size, k_max))),
+                 np.zeros(shape, dtype=np.int64), np.zeros((2, b_size, k_max))),
     }  # fmt: skip
 
 
@@ -131,7 +133,9 @@ def run_steps(
 ) -> None:
     """Advance the packed batch from step ``k0`` to ``k1`` (the compiled loop)."""
     p = packed
-    fe.run_chunk(k0, k1, every, p["st"], p["fs"], p["av"], p["vp"], p["mp"], p["gp"], p["tg"],
+    b_size = p["st"][0].shape[0]
+    run = fe.run_chunk if b_size >= PARALLEL_MIN_BATCH else fe.run_chunk_serial
+    run(k0, k1, every, p["st"], p["fs"], p["av"], p["vp"], p["mp"], p["gp"], p["tg"],
                  p["shape_nodes"], p["switch_times"], p["switch_to"], p["obstacles"], rec,
                  p["work"])  # fmt: skip
 
