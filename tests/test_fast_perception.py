@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pytest
 
@@ -139,6 +140,25 @@ def test_enclosing_ellipse_matches_reference(rng: np.random.Generator) -> None:
             ref = enclosing_ellipse(pts, b_min)
             got = fp.enclosing_ellipse_nb(np.ascontiguousarray(pts, dtype=np.float64), b_min)
             _assert_same_ellipse(tuple(ref), got)
+
+
+@numba.njit(cache=True)
+def _eigh_nb(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.linalg.eigh(cov)  # type: ignore[no-any-return]
+
+
+def test_numba_eigh_is_numpy_eigh(rng: np.random.Generator) -> None:
+    """The ellipse fit's principal axis: numba's LAPACK path gives numpy's bits."""
+    covs = [np.zeros((2, 2)), np.eye(2), np.diag([1.0, 1.0 + 1e-15])]
+    for i in range(2000):
+        a = rng.normal(size=(2, 2)) * (1e-9 if i % 3 == 0 else 1.0)
+        covs.append(a @ a.T + (np.eye(2) if i % 3 == 0 else 0.0))
+        covs.append(np.outer(a[0], a[0]))
+    for cov in covs:
+        w_ref, v_ref = np.linalg.eigh(cov)
+        w, v = _eigh_nb(cov)
+        np.testing.assert_array_equal(w, w_ref)
+        np.testing.assert_array_equal(v, v_ref)
 
 
 # ------------------------------------------------------------------ point memory
@@ -325,11 +345,15 @@ def test_perceive_wraps_full_scans(world_lidar: tuple[World, LidarSetup]) -> Non
     store = fp.new_track_store(8)
     ref: tuple[TrackedObstacle, ...] = ()
     rng = np.random.default_rng(0)
+    merges = 0
     for step, (x, y, th) in enumerate(_trajectory(30)[8:30:2]):
         ref, ranges = perceive(x, y + 1.5, th, ref, step, world, full, rng)
         fp.perceive_store(store, ranges, x, y + 1.5, th, step, full)
         _assert_same_tracks(ref, fp.tracks_from_store(store))
+        for scan in obstacle_returns(x, y + 1.5, th, ranges, full):
+            merges += len(segment_scan(scan, wrap=True)) < len(segment_scan(scan))
     assert len(ref) >= 1
+    assert merges > 0  # an obstacle straddled the first and last beams
 
 
 # ------------------------------------------------------------------------ the store
