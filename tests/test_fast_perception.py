@@ -43,11 +43,14 @@ def _assert_same_ellipse(ref: tuple[float, ...], got: tuple[float, ...]) -> None
     assert abs(d_omega) <= ORACLE, (ref, got)
 
 
-def _assert_same_tracks(ref: tuple[TrackedObstacle, ...], got: tuple[TrackedObstacle, ...]) -> None:
+def _assert_same_tracks(
+    ref: tuple[TrackedObstacle, ...], got: tuple[TrackedObstacle, ...], points_atol: float = 0.0
+) -> None:
     assert [t.id for t in got] == [t.id for t in ref]
     assert [t.last_seen_step for t in got] == [t.last_seen_step for t in ref]
     for r, g in zip(ref, got, strict=True):
-        np.testing.assert_array_equal(g.points, r.points)
+        assert g.points.shape == r.points.shape
+        np.testing.assert_allclose(g.points, r.points, rtol=0.0, atol=points_atol)
         _assert_same_ellipse(tuple(r.ellipse), tuple(g.ellipse))
 
 
@@ -213,10 +216,13 @@ def _arc(cx: float, cy: float, r: float, t0: float, t1: float, k: int) -> np.nda
 
 def test_update_tracks_sequence_matches_reference(rng: np.random.Generator) -> None:
     """Random obstacles seen piece by piece: tracks appear, grow, merge and age out."""
-    events = {"merge": 0, "aged": 0, "reissued": 0}
-    for trial in range(12):
+    events = {"merge": 0, "aged": 0, "reissued": 0, "capped": 0}
+    for trial in range(16):
         centres = rng.uniform(-6.0, 6.0, (5, 2))
         max_age = None if trial % 2 else 3
+        # small caps: reduce_points' hull thinning and support polygon inside the update
+        # (the polygon's vertices are computed: equal to rounding)
+        max_points, atol = (2000, 0.0) if trial < 12 else (40 + 20 * (trial % 2), SAME_FORMULA)
         ref: tuple[TrackedObstacle, ...] = ()
         store = fp.new_track_store(16, 2000)
         seen: set[int] = set()
@@ -229,10 +235,11 @@ def test_update_tracks_sequence_matches_reference(rng: np.random.Generator) -> N
                 arc = _arc(cx, cy, r, t0, t0 + rng.uniform(0.2, 2.0), int(rng.integers(3, 60)))
                 clusters.append(arc + rng.normal(scale=0.005, size=arc.shape))
             before = {t.id: t.last_seen_step for t in ref}
-            ref = update_tracks(ref, clusters, step, max_age=max_age)
-            n = _store_update(store, clusters, step, max_age=max_age)
+            ref = update_tracks(ref, clusters, step, max_points=max_points, max_age=max_age)
+            n = _store_update(store, clusters, step, max_points=max_points, max_age=max_age)
             assert n == len(ref) == store.meta[0]
-            _assert_same_tracks(ref, fp.tracks_from_store(store))
+            _assert_same_tracks(ref, fp.tracks_from_store(store), atol)
+            events["capped"] += any(t.points.shape[0] == max_points for t in ref)
             after = {t.id for t in ref}
             lost = set(before) - after
             if max_age is None:
@@ -359,7 +366,7 @@ def test_perceive_wraps_full_scans(world_lidar: tuple[World, LidarSetup]) -> Non
 # ------------------------------------------------------------------------ the store
 
 
-def test_store_round_trip_and_capacity() -> None:
+def test_store_round_trip_and_capacity(world_lidar: tuple[World, LidarSetup]) -> None:
     arcs = [_arc(5.0 * i, 0.0, 1.0, 0.0, 2.0, 20) for i in range(3)]
     ref = update_tracks((), arcs, 0)
     store = fp.store_from_tracks(ref, 3)
@@ -368,6 +375,10 @@ def test_store_round_trip_and_capacity() -> None:
     before = [a.copy() for a in store]
     with pytest.raises(ValueError, match="max_tracks capacity"):
         _store_update(store, [_arc(20.0, 0.0, 1.0, 0.0, 2.0, 20)], 1)
+    world, lidar = world_lidar
+    x, y, th = _trajectory(10)[5]
+    with pytest.raises(ValueError, match="4 tracks needed, max_tracks capacity is 3"):
+        fp.perceive_store(store, fleet_scan(x, y, th, world, lidar), x, y, th, 1, lidar)
     for a, b in zip(before, store, strict=True):
         np.testing.assert_array_equal(b, a)  # unchanged
     with pytest.raises(ValueError, match="max_tracks=2"):

@@ -865,7 +865,7 @@ def update_tracks_into(
             n_keep += 1
     if n_keep + n_new > cap:
         raise ValueError(
-            "track store full: max_tracks capacity", cap, "exceeded, tracks needed:", n_keep + n_new
+            "track store full: max_tracks capacity", cap, "tracks needed", n_keep + n_new
         )
 
     mem = np.empty((cap_p + max(cap_p, longest), 2))
@@ -1126,8 +1126,30 @@ def perceive_store(
 ) -> int:
     """:func:`perceive_into` with the settings of a :class:`~formnav.sensing.LidarSetup`.
 
-    Returns the number of tracks; ``store`` is updated in place.
+    Returns the number of tracks; ``store`` is updated in place.  A full store raises
+    ``ValueError`` with the capacity and the number of tracks needed.
     """
+    try:
+        count: int = _perceive(store, ranges, x, y, theta, step, lidar)
+    except ValueError as err:
+        if err.args and err.args[0] == "track store full: max_tracks capacity":
+            raise ValueError(
+                f"track store full: {err.args[3]} tracks needed, max_tracks capacity is "
+                f"{err.args[1]} (make the store with a larger new_track_store(max_tracks))"
+            ) from None
+        raise
+    return count
+
+
+def _perceive(
+    store: TrackStore,
+    ranges: FloatArray,
+    x: FloatArray,
+    y: FloatArray,
+    theta: FloatArray,
+    step: int,
+    lidar: LidarSetup,
+) -> int:
     spec, per, veh = lidar.spec, lidar.perception, lidar.vehicle
     count: int = perceive_into(
         *store,
