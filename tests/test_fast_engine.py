@@ -1,0 +1,228 @@
+"""The compiled engine (``engine="numba"``) against the readable numpy engine.
+
+Both engines call the same kernels (compiled on scalars in one, vectorised in the
+other); the compiled loop re-composes the stages of :func:`formnav.step.step`.
+These tests hold the two to the same runs: every recorded float field within
+``RUN_ATOL`` over whole scenarios, every integer and boolean field (modes, shapes,
+stop flags, feasibility) exactly, and the loop forms of the reductions (selection,
+penalty) equal to their numpy originals on random inputs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from formnav import load_scenario, simulate, simulate_batch
+from formnav.avoidance import _boundary_distance
+from formnav.behaviour import ellipse_signed_distance, select_obstacle, way_blocked
+from formnav.log import RECORD_FIELDS, RunLog
+from formnav.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
+from formnav.penalty import inter_vehicle_penalty as np_penalty
+from formnav.run import EngineError, choose_engine
+from formnav.state import build_setup
+
+fk = pytest.importorskip("formnav.fast.kernels")
+
+#: Whole runs: largest difference of a recorded float between the engines.  The kernels
+#: agree to a few ulps per call (numba's and numpy's libm differ in the last bit); over a
+#: closed-loop run of 10^4 steps that stays below 1e-9 on every scenario here.
+RUN_ATOL = 1e-8
+
+ORACLE_SCENARIOS = [
+    "target-line", "target-circle", "target-static", "formation-straight", "formation-large",
+    "formation-switch", "avoid-single", "avoid-formation", "paper", "paper-two-obstacles",
+    "cluttered", "wedge-5",
+]  # fmt: skip
+
+
+def assert_same_runs(a: RunLog, b: RunLog, atol: float = RUN_ATOL) -> None:
+    assert a.t.shape == b.t.shape
+    np.testing.assert_array_equal(a.t, b.t)
+    for name in RECORD_FIELDS:
+        x, y = a.data[name], b.data[name]
+        assert x.shape == y.shape, name
+        if x.dtype.kind == "f":
+            np.testing.assert_allclose(x, y, rtol=0, atol=atol, err_msg=name)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=name)
+    for name in ("x", "y", "theta", "v", "gamma"):
+        np.testing.assert_allclose(
+            getattr(a.final, name), getattr(b.final, name), rtol=0, atol=atol, err_msg=name
+        )
+    np.testing.assert_array_equal(a.final.stopped, b.final.stopped)
+    np.testing.assert_array_equal(a.final.formation.shape, b.final.formation.shape)
+    np.testing.assert_array_equal(a.final.formation.switches, b.final.formation.switches)
+    np.testing.assert_array_equal(a.final.avoid.active, b.final.avoid.active)
+
+
+def _short(name: str, seconds: float | None = None) -> object:
+    cfg = load_scenario(name)
+    if seconds is not None and cfg.time.duration > seconds:
+        cfg = load_scenario(name, [f"time.duration={seconds}"])
+    return cfg
+
+
+@pytest.mark.parametrize("name", ORACLE_SCENARIOS)
+def test_whole_runs_agree(name: str) -> None:
+    cfg = _short(name, None if name in ("paper", "formation-switch") else 60.0)
+    assert_same_runs(simulate(cfg, engine="numpy"), simulate(cfg, engine="numba"))
+
+
+def test_paper_metrics_identical_between_engines() -> None:
+    from formnav.metrics import compute_metrics
+
+    cfg = load_scenario("paper")
+    ma = compute_metrics(simulate(cfg, engine="numpy"))
+    mb = compute_metrics(simulate(cfg, engine="numba"))
+    assert_close_metrics(ma, mb)
+
+
+def assert_close_metrics(a: object, b: object, path: str = "") -> None:
+    """Metrics equal: floats to 1e-9, everything else exactly, recursively."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), path
+        for key in a:
+            assert_close_metrics(a[key], b[key], f"{path}.{key}")
+    elif isinstance(a, list | tuple):
+        assert isinstance(b, list | tuple) and len(a) == len(b), path
+        for i, (u, w) in enumerate(zip(a, b, strict=True)):
+            assert_close_metrics(u, w, f"{path}[{i}]")
+    elif isinstance(a, float) and not isinstance(a, bool):
+        assert b == pytest.approx(a, rel=1e-9, abs=1e-9, nan_ok=True), path
+    else:
+        assert a == b, path
+
+
+def test_heterogeneous_batch_matches_runs_one_by_one() -> None:
+    rng = np.random.default_rng(3)
+    configs = [
+        load_scenario(
+            "avoid-formation",
+            [
+                "time.duration=40",
+                f"control.gains.kd={rng.uniform(0.5, 1.5)}",
+                f"vehicle.v_max={rng.uniform(1.0, 2.0)}",
+                f"fleet.leader.start.y={rng.uniform(-1, 1)}",
+                f"formation.sfr.k_r={rng.uniform(0.1, 0.4)}",
+            ],
+        )
+        for _ in range(9)  # >= PARALLEL_MIN_BATCH: the parallel loop
+    ]
+    batch = simulate_batch(configs, engine="numba")
+    reference = simulate_batch(configs, engine="numpy")
+    assert_same_runs(reference, batch)
+    for b in (0, 5):
+        single = simulate(configs[b], engine="numba")
+        for name in RECORD_FIELDS:
+            np.testing.assert_array_equal(single.data[name][:, 0], batch.data[name][:, b])
+
+
+def test_keep_none_records_nothing_and_ends_in_the_same_state() -> None:
+    cfg = load_scenario("formation-switch", ["time.duration=30"])
+    full = simulate(cfg, engine="numba")
+    bare = simulate(cfg, engine="numba", keep="none")
+    assert bare.t.size == 0
+    assert all(arr.shape[0] == 0 for arr in bare.data.values())
+    np.testing.assert_array_equal(full.final.x, bare.final.x)
+    np.testing.assert_array_equal(full.final.theta, bare.final.theta)
+
+
+def test_log_decimation_samples_the_same_steps() -> None:
+    cfg = load_scenario("avoid-single", ["time.duration=20", "time.log_every=7"])
+    a, b = simulate(cfg, engine="numpy"), simulate(cfg, engine="numba")
+    assert a.t.size == b.t.size == -(-2000 // 7)
+    assert_same_runs(a, b)
+
+
+def test_unsupported_features_fall_back_or_raise_with_the_key() -> None:
+    cfg = load_scenario("urban")  # a path target
+    setup = build_setup([cfg])
+    assert choose_engine("auto", setup) == "numpy"
+    with pytest.raises(EngineError, match=r"fleet\.leader\.target\.kind: path"):
+        choose_engine("numba", setup)
+    with pytest.raises(EngineError, match="unknown engine"):
+        choose_engine("fortran", setup)
+    with pytest.raises(EngineError, match="keep: unknown value"):
+        simulate("target-line", keep="everything")
+    assert choose_engine("auto", build_setup([load_scenario("paper")])) == "numba"
+
+
+# ------------------------------------------------------------------ kernels on random inputs
+ellipse = st.tuples(
+    st.floats(-20, 20), st.floats(-20, 20), st.floats(0.3, 6), st.floats(0.3, 6),
+    st.floats(-np.pi, np.pi),
+)  # fmt: skip
+point = st.tuples(st.floats(-30, 30), st.floats(-30, 30))
+
+
+@settings(max_examples=300, deadline=None)
+@given(p=point, q=point, e=ellipse, grow=st.floats(0, 3))
+def test_way_blocked_matches_numpy(p, q, e, grow) -> None:
+    grown = np.array([e[0], e[1], e[2] + grow, e[3] + grow, e[4]])
+    expected = bool(way_blocked(p[0], p[1], q[0], q[1], grown))
+    assert fk.way_blocked(p[0], p[1], q[0], q[1], e, grow) == expected
+
+
+@settings(max_examples=300, deadline=None)
+@given(p=point, e=ellipse, axis=st.booleans())
+def test_ellipse_distance_matches_numpy(p, e, axis) -> None:
+    arr = np.array([e])
+    ref = float(ellipse_signed_distance(p[0], p[1], arr)[0])
+    got = fk.ellipse_signed_distance(p[0], p[1], e, axis)
+    # the numpy call adds the axis starts only when the point is inside one of the
+    # ellipses of the call; with a single ellipse that is exactly "inside this one"
+    inside = ref < 0.0
+    assert (got < 0.0) == inside or abs(ref) < 1e-12
+    if axis == inside:
+        assert got == pytest.approx(ref, abs=1e-12)
+    elif axis:  # more starts than numpy: the nearest root can only be nearer
+        assert abs(got) <= abs(ref) + 1e-12
+    else:  # fewer starts than numpy
+        assert abs(got) >= abs(ref) - 1e-12
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    p=point,
+    goal=point,
+    obstacles=st.lists(ellipse, min_size=0, max_size=8),
+    detect=st.floats(1.0, 15.0),
+    grow=st.floats(0.0, 3.0),
+)
+def test_select_obstacle_matches_numpy(p, goal, obstacles, detect, grow) -> None:
+    obs = np.array(obstacles, dtype=np.float64).reshape(-1, 5)
+    dist = _boundary_distance(p[0], p[1], obs, detect)
+    expected = select_obstacle(p[0], p[1], goal[0], goal[1], obs, dist, detect, grow)
+    work = np.zeros((2, max(len(obstacles), 1)))
+    got = fk.select_obstacle(
+        p[0], p[1], goal[0], goal[1], obs, obs.shape[0], detect, grow, work[0], work[1]
+    )
+    assert got == expected
+
+
+@pytest.mark.parametrize("n", [2, 3, 7, 48, 49, 200, 1000])
+@pytest.mark.parametrize(("combine", "scope"), [(COMBINE_MIN, SCOPE_ALL),
+                                                (COMBINE_PRODUCT, SCOPE_FRONT)])  # fmt: skip
+def test_penalty_matches_numpy_dense_and_grid(n: int, combine: int, scope: int) -> None:
+    rng = np.random.default_rng(n + 10 * combine)
+    side = 2.0 * np.sqrt(n)
+    x, y = rng.uniform(0, side, (1, n)), rng.uniform(0, side, (1, n))
+    x[0, 1], y[0, 1] = x[0, 0] + 1.1, y[0, 0] + 0.2  # at least one close pair
+    theta = rng.uniform(-np.pi, np.pi, (1, n))
+    theta[0, 0] = 0.0  # vehicle 1 ahead of vehicle 0 (front scope)
+    r_int = rng.uniform(0.8, 1.4, (1, n))
+    psi_ref, near_ref = np_penalty(x, y, theta, r_int, 1.5, combine, scope)
+    psi, near = np.ones(n), np.ones(n)
+    keys, order = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+    for _ in range(2):  # second call: insertion sort from the previous order
+        fk.inter_vehicle_penalty(
+            x[0], y[0], theta[0], r_int[0], 1.5, combine, scope, psi, near, keys, order
+        )
+        np.testing.assert_allclose(psi, psi_ref[0], rtol=1e-14, atol=1e-15)
+        np.testing.assert_array_equal(near, near_ref[0])
+        if n > 48:  # the grid path keeps its sort order for the next call
+            assert sorted(order) == list(range(n))
+    assert (psi < 1.0).any()  # the test saw close pairs
