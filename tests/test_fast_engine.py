@@ -137,11 +137,36 @@ def test_log_decimation_samples_the_same_steps() -> None:
     assert_same_runs(a, b)
 
 
+@pytest.mark.parametrize(
+    ("name", "overrides"),
+    [
+        ("avoid-formation", ["perception.mode=lidar", "time.duration=60"]),
+        ("cluttered", ["perception.mode=lidar", "time.duration=50"]),
+        ("paper", ["perception.mode=lidar", "lidar.noise_sigma=0.02", "lidar.dropout=0.05",
+                   "time.duration=50"]),
+        ("corridor", ["time.duration=80"]),
+        ("corridor", ["time.duration=40", "perception.mode=lidar"]),
+        ("urban", ["time.duration=60"]),
+    ],
+)  # fmt: skip
+def test_lidar_perception_corridor_and_paths_agree(name: str, overrides: list[str]) -> None:
+    cfg = load_scenario(name, overrides)
+    a, b = simulate(cfg, engine="numpy"), simulate(cfg, engine="numba")
+    assert_same_runs(a, b)
+    ta, tb = a.final.tracks[0], b.final.tracks[0]
+    assert [t.id for t in ta] == [t.id for t in tb]
+    for u, w in zip(ta, tb, strict=True):
+        np.testing.assert_allclose(tuple(u.ellipse), tuple(w.ellipse), atol=1e-9)
+        np.testing.assert_allclose(u.points, w.points, atol=1e-9)
+    if "perception.mode=lidar" in overrides and name != "corridor":
+        assert ta  # the run did detect something
+
+
 def test_unsupported_features_fall_back_or_raise_with_the_key() -> None:
-    cfg = load_scenario("urban")  # a path target
+    cfg = load_scenario("formation-large", ["formation.assignment=optimal", "time.duration=5"])
     setup = build_setup([cfg])
     assert choose_engine("auto", setup) == "numpy"
-    with pytest.raises(EngineError, match=r"fleet\.leader\.target\.kind: path"):
+    with pytest.raises(EngineError, match=r"formation\.assignment: optimal"):
         choose_engine("numba", setup)
     with pytest.raises(EngineError, match="unknown engine"):
         choose_engine("fortran", setup)

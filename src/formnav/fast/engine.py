@@ -19,6 +19,8 @@ from formnav.behaviour import avoidance_direction, obstacle_frame
 from formnav.control import lyapunov, stop_triggered, target_reaching_law, tracking_errors
 from formnav.fast import kernels as fk
 from formnav.fast.jit import JIT_OPTIONS, inline, register_kernels
+from formnav.fast.lidar import fleet_scan_into, leader_free_width, scan_into
+from formnav.fast.perception import perceive_into
 from formnav.formation import sfr_longitudinal, virtual_targets
 from formnav.limitcycle import (
     ellipse_coefficients,
@@ -28,7 +30,7 @@ from formnav.limitcycle import (
     limit_cycle_field,
 )
 from formnav.params import ControlParams, VehicleLimits
-from formnav.targets import TargetTrack, motion_state
+from formnav.targets import TargetState, TargetTrack, motion_state
 from formnav.vehicle import integrate_arc, postprocess_speed
 
 register_kernels()
@@ -41,8 +43,10 @@ KR, VMAXV, DURING, AFTER, NOBS = range(5)
 NMP = 5
 # Entries of the global array ``gp`` (NGP,).
 (DT, CURV, STOP_ON, PEN_ON, COMBINE, SCOPE, REXT, HDOT, BRATE, AV_ON, MARGIN, FMARGIN,
- LITERAL, MU0, SPEED_F, CURV_FF, DETECT, OPTIMAL) = range(18)  # fmt: skip
-NGP = 18
+ LITERAL, MU0, SPEED_F, CURV_FF, DETECT, OPTIMAL, LIDAR_ON, CORRIDOR_ON, SCAN_EVERY, MAX_RANGE,
+ FOOT_L, FOOT_W, FOOT_R, SIGMA, DROPOUT, GAP, MIN_PTS, WRAP, ASSOC, B_MIN, LOOKAHEAD,
+ PROBE, TABLED) = range(35)  # fmt: skip
+NGP = 35
 # Columns of the per-member target array ``tg`` (B, 10): a TargetTrack row.
 # Float record fields, in this order, in ``rf`` (NRF, T, B, N).
 FLOAT_FIELDS = ("x", "y", "theta", "v", "gamma", "v_raw", "gamma_raw", "target_x", "target_y",
@@ -85,6 +89,7 @@ def _select(
     x: np.ndarray,
     y: np.ndarray,
     obs: np.ndarray,
+    obs_ids: np.ndarray,
     n_obs: int,
     l_cur: np.ndarray,
     shape: int,
@@ -99,12 +104,18 @@ def _select(
     xl, yl = x[b, 0], y[b, 0]
     during, after = int(mp[b, DURING]), int(mp[b, AFTER])
     if active[b]:
-        # oracle ids are the obstacle indices and the ellipses never change
-        if ident[b] >= 0 and ident[b] < n_obs:
+        # a perceived obstacle grows as more of it is seen: follow its latest ellipse, with
+        # the enlargement and direction frozen at activation
+        same = -1
+        for q in range(n_obs):
+            if obs_ids[q] == ident[b]:
+                same = q
+                break
+        if same >= 0:
             growth = cycle[b, 2] - obstacle[b, 2]
             for j in range(5):
-                obstacle[b, j] = obs[ident[b], j]
-                cycle[b, j] = obs[ident[b], j]
+                obstacle[b, j] = obs[same, j]
+                cycle[b, j] = obs[same, j]
             cycle[b, 2] += growth
             cycle[b, 3] += growth
         xp, _ = obstacle_frame(xl, yl, cycle[b, 0], cycle[b, 1], alpha[b])
@@ -123,7 +134,7 @@ def _select(
             xl, yl, gx, gy, obs, n_obs, gp[DETECT], enlargement, dist[0], dist[1]
         )
         if k >= 0:
-            again = k == ident[b]
+            again = obs_ids[k] == ident[b]
             active[b] = True
             for j in range(5):
                 obstacle[b, j] = obs[k, j]
@@ -134,7 +145,7 @@ def _select(
                 alpha[b] = np.arctan2(gy - obs[k, 1], gx - obs[k, 0])
                 _, yp = obstacle_frame(xl, yl, obs[k, 0], obs[k, 1], alpha[b])
                 m[b] = avoidance_direction(yp)
-            ident[b] = k
+            ident[b] = obs_ids[k]
             pending[b] = False
             if during >= 0 and shape != during:
                 request = during
@@ -149,6 +160,95 @@ def _select(
             if shape != after:
                 request = after
     return request
+
+
+@inline
+def _corridor(
+    b: int, width: float, x: np.ndarray, y: np.ndarray, th: np.ndarray, shape: int, cor: tuple
+) -> int:
+    """:func:`formnav.avoidance.corridor_update` for member ``b``; its switch request or −1."""
+    free_width, inside, exit_pose, need, during_all, after_all = cor
+    free_width[b] = width
+    during, after = during_all[b], after_all[b]
+    request = -1
+    if during < 0:
+        return request
+    if not inside[b]:
+        if width < need[b, shape]:
+            inside[b] = True
+            exit_pose[b, 0] = exit_pose[b, 1] = exit_pose[b, 2] = np.nan
+            if shape != during:
+                request = during
+    elif np.isnan(exit_pose[b, 0]):
+        if width >= need[b, after]:
+            exit_pose[b, 0], exit_pose[b, 1], exit_pose[b, 2] = x[b, 0], y[b, 0], th[b, 0]
+    elif width < need[b, after]:
+        exit_pose[b, 0] = exit_pose[b, 1] = exit_pose[b, 2] = np.nan
+    else:
+        ex, ey, eth = exit_pose[b, 0], exit_pose[b, 1], exit_pose[b, 2]
+        along = np.inf
+        for i in range(1, x.shape[1]):
+            along = min(along, (x[b, i] - ex) * np.cos(eth) + (y[b, i] - ey) * np.sin(eth))
+        if x.shape[1] == 1 or along > 0.0:
+            inside[b] = False
+            exit_pose[b, 0] = exit_pose[b, 1] = exit_pose[b, 2] = np.nan
+            if shape != after:
+                request = after
+    return request
+
+
+@numba.njit(**JIT_OPTIONS)
+def _sense(
+    b: int, k: int, j_scan: int, x: np.ndarray, y: np.ndarray, th: np.ndarray, gp: np.ndarray,
+    lid: tuple, sto: tuple, noise: np.ndarray, width: float,
+) -> float:  # fmt: skip
+    """Stage 1 at a scan step: the fleet's LIDAR scans, perception, the leader's free width.
+
+    ``lidar`` perception: every vehicle scans (others' footprints seen), noise from the
+    pre-drawn ``noise[b, j_scan]`` (normals, uniforms), the returns update the fleet's
+    tracks (:func:`formnav.fast.perception.perceive_into`).  The corridor trigger takes
+    the leader's scan (its noisy fleet scan, or a static-world scan in ``oracle`` mode).
+    Returns the free width ahead of the leader (``width`` unchanged without corridor).
+    """
+    (beams, ells, n_ell, segs, n_seg, ranges, work_seg, work_own, one_range, lead_owner,
+     static_own) = lid  # fmt: skip
+    max_range = gp[MAX_RANGE]
+    e_b = ells[b, : n_ell[b]]
+    s_b = segs[b, : n_seg[b]]
+    r_b = ranges[b]
+    if gp[LIDAR_ON] != 0.0:
+        n_w = n_seg[b] + 4 * x.shape[1]
+        fleet_scan_into(
+            r_b, x[b], y[b], th[b], beams, max_range, e_b, s_b, gp[FOOT_L], gp[FOOT_W],
+            gp[FOOT_R], work_seg[b, :n_w], work_own[b, :n_w],
+        )  # fmt: skip
+        if gp[SIGMA] > 0.0 or gp[DROPOUT] > 0.0:
+            sigma, dropout = gp[SIGMA], gp[DROPOUT]
+            for i in range(r_b.shape[0]):
+                for q in range(r_b.shape[1]):
+                    clean = r_b[i, q]
+                    noisy = min(max(clean + sigma * noise[b, j_scan, 0, i, q], 0.0), max_range)
+                    drop = noise[b, j_scan, 1, i, q] < dropout
+                    r_b[i, q] = max_range if (drop or clean >= max_range) else noisy
+        ids, ell, last_seen, n_points, slot, points, meta = sto
+        perceive_into(
+            ids[b], ell[b], last_seen[b], n_points[b], slot[b], points[b], meta[b], r_b,
+            x[b], y[b], th[b], beams, max_range, gp[FOOT_L], gp[FOOT_W], gp[FOOT_R], gp[GAP],
+            int(gp[MIN_PTS]), gp[WRAP] != 0.0, gp[ASSOC], gp[B_MIN], k,
+        )  # fmt: skip
+    if gp[CORRIDOR_ON] == 0.0:
+        return width
+    if gp[LIDAR_ON] != 0.0:
+        lead = r_b[0]
+    else:
+        lead = one_range[b, 0]
+        scan_into(
+            one_range[b], x[b, 0:1], y[b, 0:1], th[b, 0:1], beams, max_range, e_b, s_b,
+            static_own[b, : n_seg[b]], lead_owner,
+        )  # fmt: skip
+    return leader_free_width(
+        x[b, 0], y[b, 0], th[b, 0], lead, beams, max_range, gp[LOOKAHEAD], gp[PROBE]
+    )
 
 
 @numba.njit(**JIT_OPTIONS)
@@ -170,8 +270,17 @@ def _member_steps(
     obstacles: np.ndarray,
     rec: tuple,
     work: tuple,
+    lid: tuple,
+    sto: tuple,
+    noise: np.ndarray,
+    cor: tuple,
+    refs: np.ndarray,
 ) -> None:
-    """Steps ``k0 … k1 − 1`` of batch member ``b`` (the stages of :func:`formnav.step.step`)."""
+    """Steps ``k0 … k1 − 1`` of batch member ``b`` (the stages of :func:`formnav.step.step`).
+
+    ``refs[b, k − k0]`` is the leader's reference ``(x, y, θ, v, c)`` when it is tabled
+    (path targets, ``gp[TABLED]``); otherwise it comes from :func:`motion_state`.
+    """
     x, y, th, v, gam, stopped = st
     h_new, l_cur, e_h, t_sw, shape, next_sw, count = fs
     active, m, cycle, obstacle, alpha, pending, ident = av
@@ -182,6 +291,15 @@ def _member_steps(
     curv = int(gp[CURV])
     n_obs = int(mp[b, NOBS])
     obs = obstacles[b]
+    obs_ids = np.arange(obs.shape[0])
+    perceiving = gp[LIDAR_ON] != 0.0
+    scanning = perceiving or gp[CORRIDOR_ON] != 0.0
+    scan_every = int(gp[SCAN_EVERY])
+    j_scan = 0
+    if perceiving:
+        obs = sto[1][b]
+        obs_ids = sto[0][b]
+        n_obs = sto[6][b, 0]
     dist = dist_all[:, b]
     track = TargetTrack(
         int(tg[b, 0]), tg[b, 1], tg[b, 2], tg[b, 3], tg[b, 4], tg[b, 5], tg[b, 6], tg[b, 7],
@@ -197,15 +315,29 @@ def _member_steps(
     w_max = switch_times.shape[1]
     for k in range(k0, k1):
         t = k * dt
-        # 1 sense (oracle): the true enclosing ellipses, ids = indices
-        # 2 behaviour: scheduled switches, then the leader's action selection
+        # 1 sense: oracle ellipses (ids = indices), or the tracks of the fleet's scans
+        width = cor[0][b]
+        if scanning and k % scan_every == 0:
+            width = _sense(b, k, j_scan, x, y, th, gp, lid, sto, noise, width)
+            j_scan += 1
+            if perceiving:
+                n_obs = sto[6][b, 0]
+        # 2 behaviour: corridor trigger and scheduled switches, then the leader's selection
         ref = motion_state(track, t)
+        if gp[TABLED] != 0.0:
+            r = refs[b, k - k0]
+            ref = TargetState(r[0], r[1], r[2], r[3], r[4])
+        narrow = -1
+        if gp[CORRIDOR_ON] != 0.0:
+            narrow = _corridor(b, width, x, y, th, shape[b], cor)
         while next_sw[b] < w_max and switch_times[b, next_sw[b]] <= t + 1e-9:
             _switch(b, switch_to[b, next_sw[b]], t, shape_nodes, mp, fs)
             next_sw[b] += 1
+        if narrow >= 0:
+            _switch(b, narrow, t, shape_nodes, mp, fs)
         if gp[AV_ON] != 0.0:
             req = _select(
-                b, ref.x, ref.y, x, y, obs, n_obs, l_cur, shape[b], mp, gp,
+                b, ref.x, ref.y, x, y, obs, obs_ids, n_obs, l_cur, shape[b], mp, gp,
                 (active, m, cycle, obstacle, alpha, pending, ident), dist,
             )  # fmt: skip
             if req >= 0:
@@ -322,6 +454,11 @@ def run_chunk(
     obstacles: np.ndarray,
     rec: tuple,
     work: tuple,
+    lid: tuple,
+    sto: tuple,
+    noise: np.ndarray,
+    cor: tuple,
+    refs: np.ndarray,
 ) -> None:
     """Steps ``k0 … k1 − 1`` of every batch member, members in parallel (``prange``).
 
@@ -331,7 +468,7 @@ def run_chunk(
     b_size = st[0].shape[0]
     for b in numba.prange(b_size):
         _member_steps(b, k0, k1, every, st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times,
-                      switch_to, obstacles, rec, work)  # fmt: skip
+                      switch_to, obstacles, rec, work, lid, sto, noise, cor, refs)  # fmt: skip
 
 
 @numba.njit(**JIT_OPTIONS)
@@ -352,6 +489,11 @@ def run_chunk_serial(
     obstacles: np.ndarray,
     rec: tuple,
     work: tuple,
+    lid: tuple,
+    sto: tuple,
+    noise: np.ndarray,
+    cor: tuple,
+    refs: np.ndarray,
 ) -> None:
     """:func:`run_chunk` one member after the other (small batches: no thread start-up).
 
@@ -361,4 +503,4 @@ def run_chunk_serial(
     b_size = st[0].shape[0]
     for b in range(b_size):
         _member_steps(b, k0, k1, every, st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times,
-                      switch_to, obstacles, rec, work)  # fmt: skip
+                      switch_to, obstacles, rec, work, lid, sto, noise, cor, refs)  # fmt: skip

@@ -16,28 +16,25 @@ import numpy as np
 
 from formnav.config import ScenarioConfig
 from formnav.fast import engine as fe
+from formnav.fast import perception as fp
 from formnav.log import RECORD_FIELDS, RunLog
 from formnav.penalty import SCOPE_FRONT
 from formnav.state import FleetState, FormationState, Setup
-from formnav.targets import PATH
+from formnav.targets import PATH, target_state
 
 #: Smallest batch run with members in parallel (below, thread start-up costs more).
 PARALLEL_MIN_BATCH = 8
 #: Steps per compiled call: progress and callbacks are reported between chunks.
 CHUNK_STEPS = 2000
+#: Largest pre-drawn LIDAR noise buffer of one chunk [bytes].
+NOISE_BYTES = 64 * 2**20
 
 
 def unsupported(setup: Setup) -> list[str]:
     """Features of ``setup`` the compiled engine does not run, as ``key: reason`` lines."""
     out = []
-    if np.any(np.asarray(setup.tracks.kind) == PATH):
-        out.append("fleet.leader.target.kind: path targets run on the numpy engine only")
     if setup.optimal_assignment:
         out.append("formation.assignment: optimal assignment runs on the numpy engine only")
-    if setup.avoid.corridor:
-        out.append("avoidance.corridor: the corridor trigger runs on the numpy engine only")
-    if setup.perception_lidar:
-        out.append("perception.mode: lidar perception runs on the numpy engine only")
     return out
 
 
@@ -77,11 +74,46 @@ def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
     gp[fe.AV_ON], gp[fe.MARGIN], gp[fe.FMARGIN] = av.enabled, av.margin, av.formation_margin
     gp[fe.LITERAL], gp[fe.MU0], gp[fe.SPEED_F] = av.literal, av.mu0, av.speed_factor
     gp[fe.CURV_FF], gp[fe.DETECT] = av.curvature_feedforward, av.detect_range
+    spec, perc, veh = setup.lidar.spec, setup.lidar.perception, setup.lidar.vehicle
+    gp[fe.LIDAR_ON], gp[fe.CORRIDOR_ON] = setup.perception_lidar, av.corridor
+    gp[fe.SCAN_EVERY], gp[fe.MAX_RANGE] = spec.scan_every, spec.max_range
+    gp[fe.FOOT_L], gp[fe.FOOT_W], gp[fe.FOOT_R] = veh.length, veh.width, veh.rear_overhang
+    gp[fe.SIGMA], gp[fe.DROPOUT] = spec.noise_sigma, spec.dropout
+    gp[fe.GAP], gp[fe.MIN_PTS], gp[fe.ASSOC] = perc.gap, perc.min_points, perc.assoc_dist
+    gp[fe.WRAP], gp[fe.B_MIN] = spec.fov >= 2 * np.pi - 1e-9, perc.b_min
+    gp[fe.LOOKAHEAD], gp[fe.PROBE] = av.corridor_lookahead, av.corridor_probe
     tr = setup.tracks
+    gp[fe.TABLED] = bool(np.any(np.asarray(tr.kind) == PATH))
     tg = np.stack(
         [np.asarray(f, dtype=np.float64).reshape(b_size) for f in tr], axis=-1
     )  # TargetTrack field order
     fst, avs = state.formation, state.avoid
+    beams = np.ascontiguousarray(setup.lidar.beams, dtype=np.float64)
+    n_beams = beams.shape[0]
+    e_max = max([w.ellipses.shape[0] for w in setup.worlds] + [1])
+    s_max = max([w.segments.shape[0] for w in setup.worlds] + [1])
+    ells, segs = np.zeros((b_size, e_max, 5)), np.zeros((b_size, s_max, 4))
+    n_ell = np.zeros(b_size, dtype=np.int64)
+    n_seg = np.zeros(b_size, dtype=np.int64)
+    for b, world in enumerate(setup.worlds):
+        n_ell[b], n_seg[b] = world.ellipses.shape[0], world.segments.shape[0]
+        ells[b, : n_ell[b]], segs[b, : n_seg[b]] = world.ellipses, world.segments
+    scanning = setup.perception_lidar or av.corridor
+    rows = n if setup.perception_lidar else 0
+    lid = (
+        beams, ells, n_ell, segs, n_seg,
+        np.zeros((b_size, rows, n_beams)),
+        np.zeros((b_size, s_max + 4 * n if scanning else 0, 4)),
+        np.zeros((b_size, s_max + 4 * n if scanning else 0), dtype=np.int64),
+        np.zeros((b_size, 1 if av.corridor else 0, n_beams)),
+        np.full(1, -1, dtype=np.int64),
+        np.full((b_size, s_max), -1, dtype=np.int64),
+    )  # fmt: skip
+    shape_l = setup.shape_nodes[..., 1]
+    need = shape_l.max(axis=-1) - shape_l.min(axis=-1) + av.vehicle_width + 2 * av.corridor_margin
+    cor = (avs.free_width.copy(), avs.corridor.copy(), avs.corridor_exit.copy(),
+           np.ascontiguousarray(need), np.asarray(av.corridor_during, dtype=np.int64),
+           np.asarray(av.corridor_after, dtype=np.int64))  # fmt: skip
     return {
         "st": (state.x.copy(), state.y.copy(), state.theta.copy(), state.v.copy(),
                state.gamma.copy(), state.stopped.copy()),
@@ -96,7 +128,69 @@ def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
         "obstacles": obstacles,
         "work": (np.ones(shape), np.full(shape, np.inf), np.zeros(shape, dtype=np.int64),
                  np.zeros(shape, dtype=np.int64), np.zeros((2, b_size, k_max))),
+        "lid": lid, "cor": cor,
+        "sto": track_stores(state, setup),
+        "noise": np.zeros((b_size, 0, 2, rows, n_beams)),
+        "refs": np.zeros((b_size, 0, 5)),
     }  # fmt: skip
+
+
+def track_stores(
+    state: FleetState, setup: Setup, max_tracks: int | None = None
+) -> tuple[np.ndarray, ...]:
+    """The fleets' tracks as stacked :class:`~formnav.fast.perception.TrackStore` arrays.
+
+    ``(B, K, …)`` for lidar perception (``K = max_tracks``, by default room for four
+    tracks per obstacle and 8 more), zero-sized otherwise.
+    """
+    b_size = state.shape[0]
+    if not setup.perception_lidar:
+        return tuple(np.zeros((b_size, 0) + a.shape[1:], dtype=a.dtype)
+                     for a in fp.new_track_store(1, 8))  # fmt: skip
+    if max_tracks is None:
+        max_tracks = 4 * max(w.enclosing.shape[0] for w in setup.worlds) + 8
+        max_tracks = max(max_tracks, max(len(t) for t in state.tracks))
+    stores = [fp.store_from_tracks(t, max_tracks) for t in state.tracks]
+    return tuple(np.stack([st[j] for st in stores]) for j in range(len(stores[0])))
+
+
+def table_references(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
+    """The leaders' references ``(B, k1 − k0, 5)`` of steps ``[k0, k1)`` for path targets.
+
+    Rounded routes (:mod:`formnav.paths`) stay in Python: their poses are tabled per
+    chunk with :func:`formnav.targets.target_state`, the function the numpy engine calls.
+    """
+    if not packed["gp"][fe.TABLED]:
+        return
+    b_size = packed["st"][0].shape[0]
+    refs = np.empty((b_size, k1 - k0, 5))
+    for j, k in enumerate(range(k0, k1)):
+        ref = target_state(setup.tracks, k * setup.dt, setup.paths)
+        for c, field in enumerate(ref):
+            refs[:, j, c] = np.asarray(field).reshape(b_size)
+    packed["refs"] = refs
+
+
+def draw_noise(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
+    """Pre-draw the LIDAR noise of the scans in steps ``[k0, k1)`` (as numpy draws it).
+
+    For every scan of every member, in order: standard normals ``(N, R)``, then
+    uniforms ``(N, R)`` from the member's generator — the draws of
+    :func:`formnav.lidar.add_noise`, so both engines see the same noise.
+    """
+    spec = setup.lidar.spec
+    b_size, n = packed["st"][0].shape
+    r = packed["lid"][0].shape[0]
+    if not setup.perception_lidar or (spec.noise_sigma <= 0.0 and spec.dropout <= 0.0):
+        packed["noise"] = np.zeros((b_size, 0, 2, n if setup.perception_lidar else 0, r))
+        return
+    scans = [k for k in range(k0, k1) if k % spec.scan_every == 0]
+    noise = np.empty((b_size, len(scans), 2, n, r))
+    for b, rng in enumerate(setup.rngs[: b_size]):
+        for j in range(len(scans)):
+            noise[b, j, 0] = rng.standard_normal((n, r))
+            noise[b, j, 1] = rng.random((n, r))
+    packed["noise"] = noise
 
 
 def record_buffers(samples: int, b_size: int, n: int) -> tuple[np.ndarray, ...]:
@@ -114,13 +208,22 @@ def _unpack(packed: dict[str, Any], state: FleetState, k: int, dt: float) -> Fle
     x, y, th, v, gam, stopped = packed["st"]
     h_new, l_cur, e_h, t_sw, shape, next_sw, count = packed["fs"]
     active, m, cycle, obstacle, alpha, pending, ident = packed["av"]
+    free_width, inside, exit_pose = packed["cor"][:3]
     b_size = x.shape[0]
+    tracks = state.tracks
+    if packed["sto"][0].shape[1]:
+        sto = packed["sto"]
+        tracks = tuple(
+            fp.tracks_from_store(fp.TrackStore(*(a[b] for a in sto))) for b in range(b_size)
+        )
     return replace(
         state, t=k * dt, k=k, x=x, y=y, theta=th, v=v, gamma=gam, stopped=stopped,
         formation=FormationState(h_new, l_cur, e_h, t_sw.reshape(b_size, 1), shape, next_sw,
                                  count),
         avoid=replace(state.avoid, active=active, m=m, cycle=cycle, obstacle=obstacle,
-                      alpha=alpha, return_pending=pending, obstacle_id=ident),
+                      alpha=alpha, return_pending=pending, obstacle_id=ident,
+                      free_width=free_width, corridor=inside, corridor_exit=exit_pose),
+        tracks=tracks,
     )  # fmt: skip
 
 
@@ -136,8 +239,8 @@ def run_steps(
     b_size = p["st"][0].shape[0]
     run = fe.run_chunk if b_size >= PARALLEL_MIN_BATCH else fe.run_chunk_serial
     run(k0, k1, every, p["st"], p["fs"], p["av"], p["vp"], p["mp"], p["gp"], p["tg"],
-                 p["shape_nodes"], p["switch_times"], p["switch_to"], p["obstacles"], rec,
-                 p["work"])  # fmt: skip
+        p["shape_nodes"], p["switch_times"], p["switch_to"], p["obstacles"], rec, p["work"],
+        p["lid"], p["sto"], p["noise"], p["cor"], p["refs"])  # fmt: skip
 
 
 def compile_seconds(setup: Setup, state: FleetState) -> float:
@@ -174,8 +277,15 @@ def simulate_compiled(
     b_size, n = state.shape
     packed = pack(setup, state)
     rec = record_buffers(samples, b_size, n)
-    for k0 in range(0, steps, CHUNK_STEPS):
-        k1 = min(steps, k0 + CHUNK_STEPS)
+    chunk = CHUNK_STEPS
+    spec = setup.lidar.spec
+    if setup.perception_lidar and (spec.noise_sigma > 0.0 or spec.dropout > 0.0):
+        per_scan = 16 * b_size * n * setup.lidar.beams.shape[0]  # bytes of one scan's draws
+        chunk = max(spec.scan_every, min(chunk, NOISE_BYTES // per_scan * spec.scan_every))
+    for k0 in range(0, steps, chunk):
+        k1 = min(steps, k0 + chunk)
+        draw_noise(packed, setup, k0, k1)
+        table_references(packed, setup, k0, k1)
         run_steps(packed, k0, k1, every, rec)
         if tick is not None:
             tick(k1)
