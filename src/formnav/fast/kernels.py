@@ -43,8 +43,17 @@ def segment_depths(
 ) -> tuple[float, float]:
     """:func:`formnav.behaviour._segment_depths` against ellipse ``e`` enlarged by ``grow``."""
     cx, cy, a, b, om = e
-    u0, w0 = to_normalised(x0, y0, cx, cy, a + grow, b + grow, om)
-    u1, w1 = to_normalised(x1, y1, cx, cy, a + grow, b + grow, om)
+    return segment_depths_cs(x0, y0, x1, y1, cx, cy, a + grow, b + grow, np.cos(om), np.sin(om))
+
+
+@inline
+def segment_depths_cs(
+    x0: float, y0: float, x1: float, y1: float, cx: float, cy: float, a: float, b: float,
+    c: float, s: float,
+) -> tuple[float, float]:  # fmt: skip
+    """:func:`segment_depths` with the ellipse's ``cos Ω, sin Ω`` given (computed once)."""
+    u0, w0 = ((x0 - cx) * c + (y0 - cy) * s) / a, (-(x0 - cx) * s + (y0 - cy) * c) / b
+    u1, w1 = ((x1 - cx) * c + (y1 - cy) * s) / a, (-(x1 - cx) * s + (y1 - cy) * c) / b
     du, dw = u1 - u0, w1 - w0
     len2 = du * du + dw * dw
     t = -(u0 * du + w0 * dw) / len2 if len2 > 0.0 else 0.0
@@ -129,10 +138,15 @@ def select_obstacle(
         r = np.hypot(dx, dy)
         if r - max(obs[k, 2], obs[k, 3]) > detect_range:
             continue
-        u, w = to_normalised(x, y, obs[k, 0], obs[k, 1], obs[k, 2], obs[k, 3], obs[k, 4])
+        c, s = np.cos(obs[k, 4]), np.sin(obs[k, 4])
+        a, b = obs[k, 2], obs[k, 3]
+        u, w = (dx * c + dy * s) / a, (-dx * s + dy * c) / b
         if u * u + w * w <= 1.0:
             any_inside = True
-        if way_blocked(x, y, gx, gy, row5(obs, k), enlargement):
+        start, deepest = segment_depths_cs(
+            x, y, gx, gy, obs[k, 0], obs[k, 1], a + enlargement, b + enlargement, c, s
+        )
+        if (deepest <= 1.0) if start > 1.0 else (deepest < start):
             near[n_cand] = k
             n_cand += 1
             sure = sure and r - min(obs[k, 2], obs[k, 3]) <= detect_range
