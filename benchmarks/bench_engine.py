@@ -88,15 +88,18 @@ def randomized_formations(n: int, beams: int, duration: float, seed: int = 0) ->
         f"lidar.resolution={2 * np.pi / beams}", "lidar.scan_every=1",
     ]  # fmt: skip
     return [
-        load_scenario("avoid-formation", [
-            f"time.duration={duration}",
-            f"fleet.leader.start.y={rng.uniform(-1.0, 1.0)}",
-            f"fleet.leader.start.theta={rng.uniform(-0.3, 0.3)}",
-            f"control.gains.kd={rng.uniform(0.7, 1.3)}",
-            f"obstacles.0.center=[{rng.uniform(15.0, 25.0)}, {rng.uniform(-1.0, 1.0)}]",
-            f"obstacles.0.omega={rng.uniform(-np.pi, np.pi)}",
-            *lidar,
-        ])  # fmt: skip
+        load_scenario(
+            "avoid-formation",
+            [
+                f"time.duration={duration}",
+                f"fleet.leader.start.y={rng.uniform(-1.0, 1.0)}",
+                f"fleet.leader.start.theta={rng.uniform(-0.3, 0.3)}",
+                f"control.gains.kd={rng.uniform(0.7, 1.3)}",
+                f"obstacles.0.center=[{rng.uniform(15.0, 25.0)}, {rng.uniform(-1.0, 1.0)}]",
+                f"obstacles.0.omega={rng.uniform(-np.pi, np.pi)}",
+                *lidar,
+            ],
+        )
         for _ in range(n)
     ]
 
@@ -191,6 +194,33 @@ def row_compile(quick: bool) -> dict[str, Any]:
     return out
 
 
+def row_memory_long(quick: bool) -> dict[str, Any]:
+    """Peak memory of ``paper`` run 10× longer with nothing recorded (``keep="none"``)."""
+    from formnav import simulate
+
+    simulate(paper(["time.duration=1300"]), keep="none")
+    return {"value": None, "unit": "MB"}
+
+
+def row_memory_log(quick: bool) -> dict[str, Any]:
+    """Peak memory of ``paper`` with its full log (``keep="log"``, every step)."""
+    from formnav import simulate
+
+    simulate(paper())
+    return {"value": None, "unit": "MB"}
+
+
+def row_memory_batch(quick: bool) -> dict[str, Any]:
+    """Peak memory of metrics of 1,000 randomized runs in groups of 64 (no log kept)."""
+    from formnav import batch_metrics
+
+    configs = randomized_formations(200 if quick else 1000, 0, 20.0)
+    t0 = time.perf_counter()
+    metrics = batch_metrics(configs, group=64)
+    return {"value": None, "unit": "MB", "runs": len(metrics),
+            "seconds": time.perf_counter() - t0}  # fmt: skip
+
+
 def row_scaling(quick: bool) -> dict[str, Any]:
     sizes = [3, 10, 30, 100, 300, 1000]
     by_n = [median_rate([big_formation(n)], "numba", 100 if quick else 400, 3) for n in sizes]
@@ -222,7 +252,8 @@ ROWS: dict[str, tuple[str, float | None, str, str, str, str, Callable[[bool], di
     "n1000": ("one formation of N = 1,000 vehicles, steps/s", 1e3, "≥ 1,000", "—", "—", "—",
               row_n1000),
 }  # fmt: skip
-EXTRA = {"compile": row_compile, "scaling": row_scaling}
+EXTRA = {"compile": row_compile, "scaling": row_scaling, "memory_log": row_memory_log,
+         "memory_long": row_memory_long, "memory_batch": row_memory_batch}  # fmt: skip
 
 
 def run_row(name: str, quick: bool, env: dict[str, str] | None = None) -> dict[str, Any]:
@@ -309,12 +340,23 @@ def main() -> None:
         c = results["compile"]
         print(f"\nfirst call with an empty cache: oracle loop {c['oracle']:.1f} s, lidar loop "
               f"{c['lidar']:.1f} s more (engine import {c['import_s']:.2f} s)")  # fmt: skip
+    mem = {k: results[k] for k in ("memory_log", "memory_long", "memory_batch") if k in results}
+    if mem and all("error" not in r for r in mem.values()):
+        print("\npeak memory (whole process, MB): "
+              + ", ".join(f"{k.removeprefix('memory_')}: {r['peak_rss_mb']:.0f}"
+                          for k, r in mem.items())
+              + "  (log: paper 130 s, every step kept; long: paper 1300 s, keep='none'; "
+                "batch: metrics of 1,000 runs in groups of 64)")  # fmt: skip
     if "scaling" in results and "error" not in results["scaling"]:
         s = results["scaling"]
-        print("\nsteps/s vs N: " + ", ".join(f"{n}: {_fmt(v)}" for n, v in
-                                             zip(s["sizes"], s["by_n"], strict=True)))
-        print("steps/s vs beams (3 cars): " + ", ".join(
-            f"{b}: {_fmt(v)}" for b, v in zip(s["beams"], s["by_beams"], strict=True)))
+        print(
+            "\nsteps/s vs N: "
+            + ", ".join(f"{n}: {_fmt(v)}" for n, v in zip(s["sizes"], s["by_n"], strict=True))
+        )
+        print(
+            "steps/s vs beams (3 cars): "
+            + ", ".join(f"{b}: {_fmt(v)}" for b, v in zip(s["beams"], s["by_beams"], strict=True))
+        )
         args.plot.parent.mkdir(parents=True, exist_ok=True)
         scaling_plot(s, args.plot)
         print(f"scaling plot: {args.plot}")

@@ -83,11 +83,13 @@ def test_paper_metrics_identical_between_engines() -> None:
 def assert_close_metrics(a: object, b: object, path: str = "") -> None:
     """Metrics equal: floats to 1e-9, everything else exactly, recursively."""
     if isinstance(a, dict):
-        assert isinstance(b, dict) and a.keys() == b.keys(), path
+        assert isinstance(b, dict), path
+        assert a.keys() == b.keys(), path
         for key in a:
             assert_close_metrics(a[key], b[key], f"{path}.{key}")
     elif isinstance(a, list | tuple):
-        assert isinstance(b, list | tuple) and len(a) == len(b), path
+        assert isinstance(b, list | tuple), path
+        assert len(a) == len(b), path
         for i, (u, w) in enumerate(zip(a, b, strict=True)):
             assert_close_metrics(u, w, f"{path}[{i}]")
     elif isinstance(a, float) and not isinstance(a, bool):

@@ -19,14 +19,16 @@ __version__ = "0.1.0"
 from formnav.config import ScenarioConfig
 from formnav.log import RunLog
 from formnav.metrics import compute_metrics
-from formnav.run import simulate, simulate_batch
+from formnav.run import EngineError, batch_metrics, simulate, simulate_batch
 from formnav.scenario import ScenarioError, load_scenario, packaged_scenarios
 
 __all__ = [
+    "EngineError",
     "RunLog",
     "ScenarioConfig",
     "ScenarioError",
     "__version__",
+    "batch_metrics",
     "compute_metrics",
     "load_scenario",
     "packaged_scenarios",

@@ -17,7 +17,7 @@ from formnav import __version__
 from formnav.io import ANIMATION_NAME, LOG_NAME, OutputError, prepare_run_dir, write_run_dir
 from formnav.log import LogError, RunLog
 from formnav.report import summary_table
-from formnav.run import simulate
+from formnav.run import ENGINES, EngineError, simulate
 from formnav.scenario import (
     ScenarioError,
     dump_scenario,
@@ -53,6 +53,13 @@ def _parser() -> argparse.ArgumentParser:
         "--animate",
         action="store_true",
         help=f"also write {ANIMATION_NAME} (at most about {ANIMATION_TARGET_S:g} s long)",
+    )
+    run.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="auto",
+        help="numba: compiled loop; numpy: the readable reference loop (debugging); "
+        "auto (default): numba unless the scenario needs numpy",
     )
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
 
@@ -133,7 +140,7 @@ def _cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     cfg = load_scenario(args.scenario, overrides)
     out_dir = args.out if args.out is not None else Path("out") / cfg.name
     prepare_run_dir(out_dir, create=False)  # refuse an unsafe directory before the run, not after
-    log = simulate(cfg, progress=not args.quiet)
+    log = simulate(cfg, progress=not args.quiet, engine=args.engine)
     metrics = write_run_dir(log, out_dir, figures=not args.no_figures, argv=["formnav", *argv])
     if args.animate:
         from formnav.viz.animate import animate
@@ -229,7 +236,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "validate":
             return _cmd_validate(args)
         return _cmd_scenarios()
-    except (ScenarioError, LogError, RunDirError) as exc:
+    except (ScenarioError, LogError, RunDirError, EngineError) as exc:
         print(f"formnav: {exc}", file=sys.stderr)
         return 2
     except OutputError as exc:

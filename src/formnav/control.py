@@ -285,4 +285,4 @@ def stop_triggered(errors: TrackingErrors, d_stop: ArrayOrFloat, d_pass: ArrayOr
     (...) bool array
     """
     passed = np.logical_and(errors.d < d_pass, errors.delta < 0.0)
-    return np.logical_or(errors.d < d_stop, passed)  # type: ignore[no-any-return]
+    return np.logical_or(errors.d < d_stop, passed)

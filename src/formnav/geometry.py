@@ -5,8 +5,6 @@ All functions are pure and broadcast over any leading axes.
 
 from __future__ import annotations
 
-import numpy as np
-
 from formnav._kern import asf, kernel, wrap_angle
 from formnav._typing import ArrayOrFloat, FloatArray
 

@@ -166,6 +166,7 @@ def run_info(log: RunLog, b: int = 0, argv: Sequence[str] | None = None) -> dict
         vehicles.append(entry)
     return {
         "formnav_version": log.version,
+        "engine": log.engine,
         "python": sys.version.split()[0],
         "numpy": np.__version__,
         "platform": platform.platform(),

@@ -147,6 +147,9 @@ class RunLog:
         The resolved scenario of each batch member.
     version : str
         formnav version that produced the log.
+    engine : str
+        The time loop that produced it: ``numpy`` (:func:`formnav.step.step`) or
+        ``numba`` (:mod:`formnav.fast`).
     """
 
     t: FloatArray
@@ -154,6 +157,7 @@ class RunLog:
     final: FleetState
     configs: tuple[ScenarioConfig, ...]
     version: str = field(default=__version__)
+    engine: str = "numpy"
 
     def __getitem__(self, name: str) -> np.ndarray:
         """The ``(T, B, N)`` array of a recorded quantity."""
@@ -192,6 +196,7 @@ class RunLog:
         arrays: dict[str, np.ndarray] = {
             "format": np.asarray(LOG_FORMAT, dtype=np.int64),
             "version": np.asarray(self.version),
+            "engine": np.asarray(self.engine),
             "t": np.asarray(self.t),
             "configs": np.asarray([dump_scenario(cfg) for cfg in self.configs]),
         }
@@ -253,6 +258,7 @@ class RunLog:
                     final=_load_final(z, len(configs)),
                     configs=configs,
                     version=str(z["version"]),
+                    engine=str(z["engine"]) if "engine" in z else "numpy",
                 )
         except LogError:
             raise

@@ -14,7 +14,7 @@ from formnav.scenario import load_scenario
 from formnav.state import Setup, build_setup, initial_state
 from formnav.step import step
 
-__all__ = ["ENGINES", "KEEP", "EngineError", "simulate", "simulate_batch"]
+__all__ = ["ENGINES", "KEEP", "EngineError", "batch_metrics", "simulate", "simulate_batch"]
 
 
 def _as_config(source: ScenarioConfig | str | Path) -> ScenarioConfig:
@@ -150,3 +150,48 @@ def simulate(
     (6000, 1, 1)
     """
     return simulate_batch([scenario], progress=progress, engine=engine, keep=keep)
+
+
+def batch_metrics(
+    scenarios: Sequence[ScenarioConfig | str | Path],
+    *,
+    engine: str = "auto",
+    group: int = 64,
+    progress: bool = False,
+) -> list[dict[str, Any]]:
+    """Metrics of every batch member, keeping no run log beyond ``group`` members.
+
+    The members run ``group`` at a time (one batch each, in parallel on the
+    compiled engine); each group's log is reduced to
+    :func:`formnav.metrics.compute_metrics` and dropped, so memory follows the
+    group size and ``time.log_every``, not the number of runs.
+
+    Parameters
+    ----------
+    scenarios : sequence of ScenarioConfig, path or packaged name
+        Structurally equal scenarios (as for :func:`simulate_batch`).
+    engine : {"auto", "numba", "numpy"}
+    group : int
+        Members simulated together.
+    progress : bool
+        Show a progress bar over the members.
+
+    Returns
+    -------
+    list of dict
+        One metrics dictionary per member, in order.
+    """
+    from formnav.metrics import compute_metrics
+
+    if group < 1:
+        raise EngineError(f"group: must be at least 1, got {group}")
+    configs = [_as_config(s) for s in scenarios]
+    out: list[dict[str, Any]] = []
+    with tqdm(total=len(configs), disable=not progress, desc="runs", unit="run") as bar:
+        for start in range(0, len(configs), group):
+            members = configs[start : start + group]
+            log = simulate_batch(members, engine=engine)
+            out += [compute_metrics(log, b) for b in range(len(members))]
+            del log
+            bar.update(len(members))
+    return out

@@ -10,6 +10,10 @@ The set-up and the state are packed into plain arrays by :mod:`formnav.fast.pack
 this module only sees arrays and numbers.
 """
 
+# The kernels are annotated for their numpy use (arrays in, arrays out); this module
+# calls them on scalars inside compiled code, which mypy cannot see.
+# mypy: disable-error-code="arg-type,assignment"
+
 from __future__ import annotations
 
 import numba
@@ -18,7 +22,7 @@ import numpy as np
 from formnav.behaviour import avoidance_direction, obstacle_frame
 from formnav.control import lyapunov, stop_triggered, target_reaching_law, tracking_errors
 from formnav.fast import kernels as fk
-from formnav.fast.jit import JIT_OPTIONS, inline, register_kernels
+from formnav.fast.jit import inline, njit, njit_parallel, register_kernels
 from formnav.fast.lidar import fleet_scan_into, leader_free_width, scan_into
 from formnav.fast.perception import perceive_into
 from formnav.formation import sfr_longitudinal, virtual_targets
@@ -34,6 +38,9 @@ from formnav.targets import TargetState, TargetTrack, motion_state
 from formnav.vehicle import integrate_arc, postprocess_speed
 
 register_kernels()
+
+#: The engine's tuples of state, parameter and work arrays.
+Arrays = tuple[np.ndarray, ...]
 
 # Columns of the per-vehicle parameter array ``vp`` (B, N, NVP).
 WB, VMIN, VMAX, GMAX, AMAX, KD, KL, KO, KX, KRT, KTH, EPS, CMIN, XI, DSTOP, DPASS, RINT = range(17)
@@ -60,14 +67,12 @@ NRF = len(FLOAT_FIELDS)
 @inline
 def _params(vp: np.ndarray, b: int, i: int, curv: int) -> tuple[ControlParams, VehicleLimits]:
     p = vp[b, i]
-    ctrl = ControlParams(
-        p[KD], p[KL], p[KO], p[KX], p[KRT], p[KTH], p[EPS], p[CMIN], p[XI], curv
-    )
+    ctrl = ControlParams(p[KD], p[KL], p[KO], p[KX], p[KRT], p[KTH], p[EPS], p[CMIN], p[XI], curv)
     return ctrl, VehicleLimits(p[WB], p[VMIN], p[VMAX], p[GMAX], p[AMAX])
 
 
 @inline
-def _switch(b: int, to: int, t: float, shape_nodes: np.ndarray, mp: np.ndarray, fs: tuple) -> None:
+def _switch(b: int, to: int, t: float, shape_nodes: np.ndarray, mp: np.ndarray, fs: Arrays) -> None:
     """One reconfiguration of member ``b`` to shape ``to`` at ``t`` (SFR, Eqs. (20)-(21))."""
     h_new, l_cur, e_h, t_sw, shape, _, count = fs
     n = h_new.shape[1]
@@ -95,7 +100,7 @@ def _select(
     shape: int,
     mp: np.ndarray,
     gp: np.ndarray,
-    av: tuple,
+    av: Arrays,
     dist: np.ndarray,
 ) -> int:
     """:func:`formnav.avoidance.select` for member ``b``; returns its switch request or −1."""
@@ -164,7 +169,7 @@ def _select(
 
 @inline
 def _corridor(
-    b: int, width: float, x: np.ndarray, y: np.ndarray, th: np.ndarray, shape: int, cor: tuple
+    b: int, width: float, x: np.ndarray, y: np.ndarray, th: np.ndarray, shape: int, cor: Arrays
 ) -> int:
     """:func:`formnav.avoidance.corridor_update` for member ``b``; its switch request or −1."""
     free_width, inside, exit_pose, need, during_all, after_all = cor
@@ -197,10 +202,10 @@ def _corridor(
     return request
 
 
-@numba.njit(**JIT_OPTIONS)
+@njit
 def _sense(
     b: int, k: int, j_scan: int, x: np.ndarray, y: np.ndarray, th: np.ndarray, gp: np.ndarray,
-    lid: tuple, sto: tuple, noise: np.ndarray, width: float,
+    lid: Arrays, sto: Arrays, noise: np.ndarray, width: float,
 ) -> float:  # fmt: skip
     """Stage 1 at a scan step: the fleet's LIDAR scans, perception, the leader's free width.
 
@@ -251,15 +256,15 @@ def _sense(
     )
 
 
-@numba.njit(**JIT_OPTIONS)
+@njit
 def _member_steps(
     b: int,
     k0: int,
     k1: int,
     every: int,
-    st: tuple,
-    fs: tuple,
-    av: tuple,
+    st: Arrays,
+    fs: Arrays,
+    av: Arrays,
     vp: np.ndarray,
     mp: np.ndarray,
     gp: np.ndarray,
@@ -268,12 +273,12 @@ def _member_steps(
     switch_times: np.ndarray,
     switch_to: np.ndarray,
     obstacles: np.ndarray,
-    rec: tuple,
-    work: tuple,
-    lid: tuple,
-    sto: tuple,
+    rec: Arrays,
+    work: Arrays,
+    lid: Arrays,
+    sto: Arrays,
     noise: np.ndarray,
-    cor: tuple,
+    cor: Arrays,
     refs: np.ndarray,
 ) -> None:
     """Steps ``k0 … k1 − 1`` of batch member ``b`` (the stages of :func:`formnav.step.step`).
@@ -282,7 +287,7 @@ def _member_steps(
     (path targets, ``gp[TABLED]``); otherwise it comes from :func:`motion_state`.
     """
     x, y, th, v, gam, stopped = st
-    h_new, l_cur, e_h, t_sw, shape, next_sw, count = fs
+    h_new, l_cur, e_h, t_sw, shape, next_sw, _ = fs
     active, m, cycle, obstacle, alpha, pending, ident = av
     rf, ri, rb, rcyc, rm = rec
     psi_all, near_all, keys, order, dist_all = work
@@ -427,7 +432,7 @@ def _member_steps(
 
 
 @inline
-def _record(rf: np.ndarray, s: int, b: int, i: int, vals: tuple) -> None:
+def _record(rf: np.ndarray, s: int, b: int, i: int, vals: tuple[float, ...]) -> None:
     """One vehicle's float fields of a :class:`~formnav.step.StepRecord` (``FLOAT_FIELDS``)."""
     (rf[0, s, b, i], rf[1, s, b, i], rf[2, s, b, i], rf[3, s, b, i], rf[4, s, b, i],
      rf[5, s, b, i], rf[6, s, b, i], rf[7, s, b, i], rf[8, s, b, i], rf[9, s, b, i],
@@ -436,14 +441,14 @@ def _record(rf: np.ndarray, s: int, b: int, i: int, vals: tuple) -> None:
      rf[20, s, b, i]) = vals  # fmt: skip
 
 
-@numba.njit(parallel=True, **JIT_OPTIONS)
+@njit_parallel
 def run_chunk(
     k0: int,
     k1: int,
     every: int,
-    st: tuple,
-    fs: tuple,
-    av: tuple,
+    st: Arrays,
+    fs: Arrays,
+    av: Arrays,
     vp: np.ndarray,
     mp: np.ndarray,
     gp: np.ndarray,
@@ -452,12 +457,12 @@ def run_chunk(
     switch_times: np.ndarray,
     switch_to: np.ndarray,
     obstacles: np.ndarray,
-    rec: tuple,
-    work: tuple,
-    lid: tuple,
-    sto: tuple,
+    rec: Arrays,
+    work: Arrays,
+    lid: Arrays,
+    sto: Arrays,
     noise: np.ndarray,
-    cor: tuple,
+    cor: Arrays,
     refs: np.ndarray,
 ) -> None:
     """Steps ``k0 … k1 − 1`` of every batch member, members in parallel (``prange``).
@@ -471,14 +476,14 @@ def run_chunk(
                       switch_to, obstacles, rec, work, lid, sto, noise, cor, refs)  # fmt: skip
 
 
-@numba.njit(**JIT_OPTIONS)
+@njit
 def run_chunk_serial(
     k0: int,
     k1: int,
     every: int,
-    st: tuple,
-    fs: tuple,
-    av: tuple,
+    st: Arrays,
+    fs: Arrays,
+    av: Arrays,
     vp: np.ndarray,
     mp: np.ndarray,
     gp: np.ndarray,
@@ -487,12 +492,12 @@ def run_chunk_serial(
     switch_times: np.ndarray,
     switch_to: np.ndarray,
     obstacles: np.ndarray,
-    rec: tuple,
-    work: tuple,
-    lid: tuple,
-    sto: tuple,
+    rec: Arrays,
+    work: Arrays,
+    lid: Arrays,
+    sto: Arrays,
     noise: np.ndarray,
-    cor: tuple,
+    cor: Arrays,
     refs: np.ndarray,
 ) -> None:
     """:func:`run_chunk` one member after the other (small batches: no thread start-up).

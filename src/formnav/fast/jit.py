@@ -12,9 +12,10 @@ from __future__ import annotations
 import functools
 import hashlib
 import inspect
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import numba
 import numpy as np
@@ -57,7 +58,7 @@ def _sources_digest() -> str:
     """SHA-256 of the sources the compiled engine is built from (kernels and ``fast/``)."""
     digest = hashlib.sha256()
     files = [Path(inspect.getfile(m)) for m in KERNEL_MODULES]
-    files += sorted(Path(__file__).parent.glob("*.py")) + [Path(inspect.getfile(_kern))]
+    files += [*sorted(Path(__file__).parent.glob("*.py")), Path(inspect.getfile(_kern))]
     for path in files:
         digest.update(path.read_bytes())
     return digest.hexdigest()
@@ -92,19 +93,19 @@ def register_kernels() -> tuple[str, ...]:
     """Register the kernels with numba once; returns their qualified names."""
     _drop_stale_cache()
 
-    @overload(_kern.asf, jit_options=JIT_OPTIONS)
+    @overload(_kern.asf, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
     def _asf(x):  # type: ignore[no-untyped-def]  # numba needs the bare signature
         if _is_scalar(x):
             return lambda x: float(x)
         return lambda x: np.asarray(x, dtype=np.float64)
 
-    @overload(_kern.where, jit_options=JIT_OPTIONS)
+    @overload(_kern.where, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
     def _where(cond, a, b):  # type: ignore[no-untyped-def]
         if _is_scalar(cond) and _is_scalar(a) and _is_scalar(b):
             return lambda cond, a, b: float(a) if cond else float(b)
         return lambda cond, a, b: np.where(cond, a, b)
 
-    @overload(_kern.wrap_angle, jit_options=JIT_OPTIONS)
+    @overload(_kern.wrap_angle, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
     def _wrap(angle):  # type: ignore[no-untyped-def]
         if _is_scalar(angle):
 
@@ -128,16 +129,24 @@ def register_kernels() -> tuple[str, ...]:
     return tuple(names)
 
 
-def njit(fn: Any) -> Any:
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def njit(fn: F) -> F:
     """``numba.njit`` with the engine's options, compiled lazily (first call)."""
-    return numba.njit(**JIT_OPTIONS)(fn)
+    return cast(F, numba.njit(**JIT_OPTIONS)(fn))
 
 
-def inline(fn: Any) -> Any:
+def njit_parallel(fn: F) -> F:
+    """:func:`njit` with ``parallel=True`` (``numba.prange`` loops run on all cores)."""
+    return cast(F, numba.njit(parallel=True, **JIT_OPTIONS)(fn))
+
+
+def inline(fn: F) -> F:
     """``numba.njit(inline="always")``: merged into its caller at numba IR level.
 
     For the small helpers that take arrays: a compiled call passing arrays pays
     an atomic reference-count increment and decrement per array (tens of ns per
     call); inlined, the pairs are pruned.
     """
-    return numba.njit(inline="always", **JIT_OPTIONS)(fn)
+    return cast(F, numba.njit(inline="always", **JIT_OPTIONS)(fn))

@@ -38,7 +38,11 @@ def to_normalised(
 
 @inline
 def segment_depths(
-    x0: float, y0: float, x1: float, y1: float, e: tuple[float, float, float, float, float],
+    x0: float,
+    y0: float,
+    x1: float,
+    y1: float,
+    e: tuple[float, float, float, float, float],
     grow: float,
 ) -> tuple[float, float]:
     """:func:`formnav.behaviour._segment_depths` against ellipse ``e`` enlarged by ``grow``."""
@@ -64,7 +68,11 @@ def segment_depths_cs(
 
 @inline
 def way_blocked(
-    x0: float, y0: float, x1: float, y1: float, e: tuple[float, float, float, float, float],
+    x0: float,
+    y0: float,
+    x1: float,
+    y1: float,
+    e: tuple[float, float, float, float, float],
     grow: float,
 ) -> bool:
     """:func:`formnav.behaviour.way_blocked` for one ellipse ``(cx, cy, a, b, Ω)`` + ``grow``."""
@@ -117,8 +125,9 @@ def select_obstacle(
     near: np.ndarray,
     dist: np.ndarray,
 ) -> int:
-    """Obstacle to avoid, or −1: :func:`formnav.behaviour.select_obstacle` on the distances of
-    :func:`formnav.avoidance._boundary_distance`, with the same result and less work.
+    """Obstacle to avoid, or −1: :func:`formnav.behaviour.select_obstacle`, less work.
+
+    The same result as on the distances of :func:`formnav.avoidance._boundary_distance`.
 
     Among the obstacles whose boundary is within ``detect_range`` (``≤``) and whose
     ellipse enlarged by ``enlargement`` hinders [leader, goal], the closest (ties: the
@@ -171,7 +180,13 @@ SLACK = 1e-9
 
 @inline
 def pair_factors(
-    dx: float, dy: float, th_i: float, th_j: float, r_i: float, r_j: float, r_ext: float,
+    dx: float,
+    dy: float,
+    th_i: float,
+    th_j: float,
+    r_i: float,
+    r_j: float,
+    r_ext: float,
     front: bool,
 ) -> tuple[float, float, float]:
     """``(ψ_i^j, ψ_j^i, d_ij)`` of one pair (Eq. (22)); ``(1, 1, inf)`` beyond ``R_ext``.
@@ -181,8 +196,8 @@ def pair_factors(
     if dx * dx + dy * dy > r_ext * r_ext * (1.0 + SLACK):
         return 1.0, 1.0, np.inf
     d = np.hypot(dx, dy)
-    f_i = penalty_factor(d, r_i, r_ext)
-    f_j = penalty_factor(d, r_j, r_ext)
+    f_i = float(penalty_factor(d, r_i, r_ext))
+    f_j = float(penalty_factor(d, r_j, r_ext))
     if front:
         if not dx * np.cos(th_i) + dy * np.sin(th_i) > 0.0:
             f_i = 1.0

@@ -47,7 +47,7 @@ def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
     b_size, n = state.shape
     shape = (b_size, n)
     lim, ctrl, stop = setup.limits, setup.control, setup.stop
-    cols = [None] * fe.NVP
+    cols: list[Any] = [None] * fe.NVP
     cols[fe.WB], cols[fe.VMIN], cols[fe.VMAX] = lim.wheelbase, lim.v_min, lim.v_max
     cols[fe.GMAX], cols[fe.AMAX] = lim.gamma_max, lim.a_max
     cols[fe.KD], cols[fe.KL], cols[fe.KO], cols[fe.KX] = ctrl.kd, ctrl.kl, ctrl.ko, ctrl.kx
@@ -145,7 +145,7 @@ def track_stores(
     """
     b_size = state.shape[0]
     if not setup.perception_lidar:
-        return tuple(np.zeros((b_size, 0) + a.shape[1:], dtype=a.dtype)
+        return tuple(np.zeros((b_size, 0, *a.shape[1:]), dtype=a.dtype)
                      for a in fp.new_track_store(1, 8))  # fmt: skip
     if max_tracks is None:
         max_tracks = 4 * max(w.enclosing.shape[0] for w in setup.worlds) + 8
@@ -186,7 +186,7 @@ def draw_noise(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
         return
     scans = [k for k in range(k0, k1) if k % spec.scan_every == 0]
     noise = np.empty((b_size, len(scans), 2, n, r))
-    for b, rng in enumerate(setup.rngs[: b_size]):
+    for b, rng in enumerate(setup.rngs[:b_size]):
         for j in range(len(scans)):
             noise[b, j, 0] = rng.standard_normal((n, r))
             noise[b, j, 1] = rng.random((n, r))
@@ -299,6 +299,6 @@ def simulate_compiled(
         data[name] = rb[j]
     data["cycle"], data["m"] = rcyc, rm
     data = {name: data[name] for name in RECORD_FIELDS}
-    t = np.arange(samples) * every * setup.dt if every else np.zeros(0)
+    t = np.asarray(np.arange(samples) * every * setup.dt if every else np.zeros(0), dtype=float)
     final = _unpack(packed, state, steps, setup.dt)
-    return RunLog(t=t, data=data, final=final, configs=configs)
+    return RunLog(t=t, data=data, final=final, configs=configs, engine="numba")
