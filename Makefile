@@ -4,13 +4,14 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint bench clean help
+.PHONY: demo test test-fast lint bench bench-numpy clean help
 
 help:
 	@echo "make demo   set up .venv and run the paper scenario into out/paper/ (figures, animation, metrics)"
 	@echo "make test   set up .venv, lint (ruff), type-check (mypy) and run the test suite"
 	@echo "make test-fast  the same without the slow whole-scenario smoke tests"
-	@echo "make bench  run the benchmarks"
+	@echo "make bench  the speed table, scaling plot and the IR-SIM/navground comparison"
+	@echo "make bench-numpy  per-step costs of the numpy engine and per-scan LIDAR costs"
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -35,8 +36,14 @@ test-fast: lint
 	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 -m 'not slow'
 
 bench: $(STAMP)
+	$(PY) benchmarks/bench_engine.py
+	bash benchmarks/peers/setup.sh
+	$(PY) benchmarks/peers/run.py
+
+bench-numpy: $(STAMP)
 	$(PY) benchmarks/bench_step.py
 	$(PY) benchmarks/bench_lidar.py
+	$(PY) benchmarks/bench_fast_lidar.py
 
 clean:
 	rm -rf out .pytest_cache .mypy_cache .ruff_cache

@@ -126,8 +126,15 @@ def test_keep_none_records_nothing_and_ends_in_the_same_state() -> None:
     cfg = load_scenario("formation-switch", ["time.duration=30"])
     full = simulate(cfg, engine="numba")
     bare = simulate(cfg, engine="numba", keep="none")
-    assert bare.t.size == 0
-    assert all(arr.shape[0] == 0 for arr in bare.data.values())
+    bare_np = simulate(cfg, engine="numpy", keep="none")
+    assert bare.t.size == bare_np.t.size == 0
+    assert list(bare.data) == list(bare_np.data) == list(RECORD_FIELDS)
+    for name in RECORD_FIELDS:
+        assert bare.data[name].shape == bare_np.data[name].shape, name
+        assert bare.data[name].shape[0] == 0
+        assert bare.data[name].shape[1:] == full.data[name].shape[1:], name
+        assert bare.data[name].dtype == full.data[name].dtype == bare_np.data[name].dtype
+    np.testing.assert_allclose(bare_np.final.x, bare.final.x, atol=RUN_ATOL)
     np.testing.assert_array_equal(full.final.x, bare.final.x)
     np.testing.assert_array_equal(full.final.theta, bare.final.theta)
 
@@ -162,6 +169,19 @@ def test_lidar_perception_corridor_and_paths_agree(name: str, overrides: list[st
         np.testing.assert_allclose(u.points, w.points, atol=1e-9)
     if "perception.mode=lidar" in overrides and name != "corridor":
         assert ta  # the run did detect something
+
+
+def test_full_track_store_reruns_with_more_room_and_matches_numpy() -> None:
+    from formnav.fast.run import simulate_compiled
+    from formnav.state import initial_state
+
+    cfg = load_scenario("cluttered", ["perception.mode=lidar", "time.duration=60"])
+    configs = (cfg,)
+    log = simulate_compiled(configs, build_setup(configs), initial_state(configs), max_tracks=1)
+    reference = simulate(cfg, engine="numpy")
+    assert len(reference.final.tracks[0]) > 1  # a store of 1 track did overflow
+    assert_same_runs(reference, log)
+    assert [t.id for t in log.final.tracks[0]] == [t.id for t in reference.final.tracks[0]]
 
 
 def test_unsupported_features_fall_back_or_raise_with_the_key() -> None:

@@ -27,6 +27,7 @@ def wrap_to_pi(angle: ArrayOrFloat) -> FloatArray:
 
     Examples
     --------
+    >>> import numpy as np
     >>> float(wrap_to_pi(3 * np.pi / 2))
     -1.5707963267948966
     >>> float(wrap_to_pi(-np.pi))

@@ -305,7 +305,14 @@ class Recorder:
         self._n += 1
 
     def finish(self, final: FleetState, configs: tuple[ScenarioConfig, ...]) -> RunLog:
-        """Freeze the buffers into a :class:`RunLog`."""
+        """Freeze the buffers into a :class:`RunLog` (zero-length fields if nothing was added)."""
+        if not self._data:
+            b_size, n_veh = self._shape
+            for name in RECORD_FIELDS:
+                dtype = {"mode": np.int64, "shape": np.int64, "stopped": bool,
+                         "feasible": bool}.get(name, np.float64)  # fmt: skip
+                tail = {"cycle": (b_size, 5), "m": (b_size,)}.get(name, (b_size, n_veh))
+                self._data[name] = np.empty((0, *tail), dtype=dtype)
         n = self._n
         data = {name: arr[:n] for name, arr in self._data.items()}
         return RunLog(t=self._t[:n].copy(), data=data, final=final, configs=configs)

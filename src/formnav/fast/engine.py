@@ -216,7 +216,7 @@ def _sense(
     Returns the free width ahead of the leader (``width`` unchanged without corridor).
     """
     (beams, ells, n_ell, segs, n_seg, ranges, work_seg, work_own, one_range, lead_owner,
-     static_own) = lid  # fmt: skip
+     static_own, status) = lid  # fmt: skip
     max_range = gp[MAX_RANGE]
     e_b = ells[b, : n_ell[b]]
     s_b = segs[b, : n_seg[b]]
@@ -236,11 +236,15 @@ def _sense(
                     drop = noise[b, j_scan, 1, i, q] < dropout
                     r_b[i, q] = max_range if (drop or clean >= max_range) else noisy
         ids, ell, last_seen, n_points, slot, points, meta = sto
-        perceive_into(
-            ids[b], ell[b], last_seen[b], n_points[b], slot[b], points[b], meta[b], r_b,
-            x[b], y[b], th[b], beams, max_range, gp[FOOT_L], gp[FOOT_W], gp[FOOT_R], gp[GAP],
-            int(gp[MIN_PTS]), gp[WRAP] != 0.0, gp[ASSOC], gp[B_MIN], k,
-        )  # fmt: skip
+        try:
+            perceive_into(
+                ids[b], ell[b], last_seen[b], n_points[b], slot[b], points[b], meta[b], r_b,
+                x[b], y[b], th[b], beams, max_range, gp[FOOT_L], gp[FOOT_W], gp[FOOT_R],
+                gp[GAP], int(gp[MIN_PTS]), gp[WRAP] != 0.0, gp[ASSOC], gp[B_MIN], k,
+            )  # fmt: skip
+        except Exception:  # the track store is full: flag it, the caller enlarges and reruns
+            status[b] = 1
+            return width
     if gp[CORRIDOR_ON] == 0.0:
         return width
     if gp[LIDAR_ON] != 0.0:
@@ -324,6 +328,8 @@ def _member_steps(
         width = cor[0][b]
         if scanning and k % scan_every == 0:
             width = _sense(b, k, j_scan, x, y, th, gp, lid, sto, noise, width)
+            if lid[-1][b] != 0:
+                return  # exceptions do not cross prange threads: the status array reports it
             j_scan += 1
             if perceiving:
                 n_obs = sto[6][b, 0]

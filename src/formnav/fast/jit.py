@@ -54,44 +54,9 @@ def _is_scalar(t: Any) -> bool:
     return isinstance(t, types.Number | types.Boolean)
 
 
-def _sources_digest() -> str:
-    """SHA-256 of the sources the compiled engine is built from (kernels and ``fast/``)."""
-    digest = hashlib.sha256()
-    files = [Path(inspect.getfile(m)) for m in KERNEL_MODULES]
-    files += [*sorted(Path(__file__).parent.glob("*.py")), Path(inspect.getfile(_kern))]
-    for path in files:
-        digest.update(path.read_bytes())
-    return digest.hexdigest()
-
-
-def _drop_stale_cache() -> None:
-    """Delete numba's on-disk cache of formnav when any source it was built from changed.
-
-    numba keys a cached function on its own file only; a change in a kernel it calls
-    (another file) would otherwise reuse stale machine code.  Best effort: a read-only
-    install simply keeps numba's own behaviour.
-    """
-    cache_dirs = [Path(inspect.getfile(m)).parent / "__pycache__" for m in KERNEL_MODULES]
-    cache_dirs.append(Path(__file__).parent / "__pycache__")
-    stamp = Path(__file__).parent / "__pycache__" / "formnav-engine-sources.sha256"
-    digest = _sources_digest()
-    try:
-        if stamp.exists() and stamp.read_text() == digest:
-            return
-        for folder in set(cache_dirs):
-            for pattern in ("*.nbi", "*.nbc"):
-                for path in folder.glob(pattern):
-                    path.unlink(missing_ok=True)
-        stamp.parent.mkdir(exist_ok=True)
-        stamp.write_text(digest)
-    except OSError:
-        pass
-
-
 @functools.cache
 def register_kernels() -> tuple[str, ...]:
     """Register the kernels with numba once; returns their qualified names."""
-    _drop_stale_cache()
 
     @overload(_kern.asf, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
     def _asf(x):  # type: ignore[no-untyped-def]  # numba needs the bare signature

@@ -19,7 +19,7 @@ from formnav.fast import engine as fe
 from formnav.fast import perception as fp
 from formnav.log import RECORD_FIELDS, RunLog
 from formnav.penalty import SCOPE_FRONT
-from formnav.state import FleetState, FormationState, Setup
+from formnav.state import FleetState, FormationState, Setup, build_setup, initial_state
 from formnav.targets import PATH, target_state
 
 #: Smallest batch run with members in parallel (below, thread start-up costs more).
@@ -42,8 +42,12 @@ def _full(value: Any, shape: tuple[int, int]) -> np.ndarray:
     return np.broadcast_to(np.asarray(value, dtype=np.float64), shape).astype(np.float64)
 
 
-def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
-    """Plain arrays of a set-up and a state (copies: the engine mutates the state arrays)."""
+def pack(setup: Setup, state: FleetState, max_tracks: int | None = None) -> dict[str, Any]:
+    """Plain arrays of a set-up and a state (copies: the engine mutates the state arrays).
+
+    ``max_tracks``: capacity of each fleet's track store (lidar perception; see
+    :func:`track_stores`).
+    """
     b_size, n = state.shape
     shape = (b_size, n)
     lim, ctrl, stop = setup.limits, setup.control, setup.stop
@@ -88,6 +92,7 @@ def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
         [np.asarray(f, dtype=np.float64).reshape(b_size) for f in tr], axis=-1
     )  # TargetTrack field order
     fst, avs = state.formation, state.avoid
+    stores = track_stores(state, setup, max_tracks)
     beams = np.ascontiguousarray(setup.lidar.beams, dtype=np.float64)
     n_beams = beams.shape[0]
     e_max = max([w.ellipses.shape[0] for w in setup.worlds] + [1])
@@ -108,6 +113,7 @@ def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
         np.zeros((b_size, 1 if av.corridor else 0, n_beams)),
         np.full(1, -1, dtype=np.int64),
         np.full((b_size, s_max), -1, dtype=np.int64),
+        np.zeros(b_size, dtype=np.int64),
     )  # fmt: skip
     shape_l = setup.shape_nodes[..., 1]
     need = shape_l.max(axis=-1) - shape_l.min(axis=-1) + av.vehicle_width + 2 * av.corridor_margin
@@ -127,9 +133,10 @@ def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
         "switch_to": np.ascontiguousarray(setup.switch_to, dtype=np.int64),
         "obstacles": obstacles,
         "work": (np.ones(shape), np.full(shape, np.inf), np.zeros(shape, dtype=np.int64),
-                 np.zeros(shape, dtype=np.int64), np.zeros((2, b_size, k_max))),
+                 np.zeros(shape, dtype=np.int64),
+                 np.zeros((2, b_size, max(k_max, stores[0].shape[1])))),
         "lid": lid, "cor": cor,
-        "sto": track_stores(state, setup),
+        "sto": stores,
         "noise": np.zeros((b_size, 0, 2, rows, n_beams)),
         "refs": np.zeros((b_size, 0, 5)),
     }  # fmt: skip
@@ -251,6 +258,10 @@ def compile_seconds(setup: Setup, state: FleetState) -> float:
     return time.perf_counter() - t0
 
 
+class _StoreFull(Exception):
+    """A fleet's track store overflowed during a chunk (the compiled loop flagged it)."""
+
+
 def simulate_compiled(
     configs: tuple[ScenarioConfig, ...],
     setup: Setup,
@@ -258,6 +269,7 @@ def simulate_compiled(
     *,
     keep: str = "log",
     tick: Callable[[int], Any] | None = None,
+    max_tracks: int | None = None,
 ) -> RunLog:
     """Run a batch on the compiled engine.
 
@@ -270,12 +282,37 @@ def simulate_compiled(
         ``none``: record nothing (the log then holds no samples; final state only).
     tick : callable, optional
         Called with the number of steps done after every chunk.
+    max_tracks : int, optional
+        Initial capacity of the track stores (default: :func:`track_stores`).
+
+    Notes
+    -----
+    LIDAR tracks live in fixed-capacity stores (:func:`track_stores`).  When a fleet
+    sees more tracks than its store holds, the run starts again from a fresh set-up
+    (the same random streams) with twice the capacity, so the result is the one the
+    numpy engine gives, whatever the capacity.
     """
+    while True:
+        try:
+            return _simulate_compiled(configs, setup, state, keep, tick, max_tracks)
+        except _StoreFull as full:
+            max_tracks = 2 * int(full.args[0])
+            setup, state = build_setup(configs), initial_state(configs)
+
+
+def _simulate_compiled(
+    configs: tuple[ScenarioConfig, ...],
+    setup: Setup,
+    state: FleetState,
+    keep: str,
+    tick: Callable[[int], Any] | None,
+    max_tracks: int | None,
+) -> RunLog:
     steps = configs[0].time.steps
     every = configs[0].time.log_every if keep == "log" else 0
     samples = (steps + every - 1) // every if every else 0
     b_size, n = state.shape
-    packed = pack(setup, state)
+    packed = pack(setup, state, max_tracks)
     rec = record_buffers(samples, b_size, n)
     chunk = CHUNK_STEPS
     spec = setup.lidar.spec
@@ -287,6 +324,8 @@ def simulate_compiled(
         draw_noise(packed, setup, k0, k1)
         table_references(packed, setup, k0, k1)
         run_steps(packed, k0, k1, every, rec)
+        if packed["lid"][-1].any():
+            raise _StoreFull(packed["sto"][0].shape[1])
         if tick is not None:
             tick(k1)
     rf, ri, rb, rcyc, rm = rec
