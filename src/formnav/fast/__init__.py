@@ -31,4 +31,4 @@ def _cache_dir() -> Path:
     return Path(base) / f"src-{digest.hexdigest()[:16]}"
 
 
-numba.config.CACHE_DIR = str(_cache_dir())
+numba.config.CACHE_DIR = str(_cache_dir())  # type: ignore[attr-defined]

@@ -10,10 +10,8 @@ the first time the compiled engine is used; importing formnav compiles nothing.
 from __future__ import annotations
 
 import functools
-import hashlib
 import inspect
 from collections.abc import Callable
-from pathlib import Path
 from types import ModuleType
 from typing import Any, TypeVar, cast
 
