@@ -40,24 +40,36 @@ QUICK = os.environ.get("FORMNAV_BENCH_QUICK") == "1"
 
 # ------------------------------------------------------------------ timing helpers
 def _loop_seconds(configs: list[Any], engine: str, steps: int) -> float:
-    """Wall time of the time loop of ``steps`` steps, set-up untimed, nothing recorded."""
+    """Wall time of the time loop of ``steps`` steps, set-up untimed, nothing recorded.
+
+    Compiled engine: a LIDAR track store that overflows (flagged by the loop) is
+    enlarged and the attempt repeated, as :func:`formnav.fast.run.simulate_compiled`
+    does; only the attempt that ran to the end is timed.
+    """
     from formnav.state import build_setup, initial_state
 
-    setup, state = build_setup(configs), initial_state(configs)
     if engine == "numba":
         from formnav.fast import run as fr
 
-        packed = fr.pack(setup, state)
-        rec = fr.record_buffers(0, *state.shape)
-        t0 = time.perf_counter()
-        for k0 in range(0, steps, fr.CHUNK_STEPS):
-            k1 = min(steps, k0 + fr.CHUNK_STEPS)
-            fr.draw_noise(packed, setup, k0, k1)
-            fr.table_references(packed, setup, k0, k1)
-            fr.run_steps(packed, k0, k1, 0, rec)
-        return time.perf_counter() - t0
+        max_tracks = None
+        while True:
+            setup, state = build_setup(configs), initial_state(configs)
+            packed = fr.pack(setup, state, max_tracks)
+            rec = fr.record_buffers(0, *state.shape)
+            t0 = time.perf_counter()
+            for k0 in range(0, steps, fr.CHUNK_STEPS):
+                k1 = min(steps, k0 + fr.CHUNK_STEPS)
+                fr.draw_noise(packed, setup, k0, k1)
+                fr.table_references(packed, setup, k0, k1)
+                fr.run_steps(packed, k0, k1, 0, rec)
+                if packed["lid"][-1].any():
+                    break
+            else:
+                return time.perf_counter() - t0
+            max_tracks = 2 * packed["sto"][0].shape[1]
     from formnav.step import step
 
+    setup, state = build_setup(configs), initial_state(configs)
     t0 = time.perf_counter()
     for _ in range(steps):
         state, _ = step(state, setup)

@@ -101,23 +101,19 @@ def matched_scenario(n_cars: int = 3, beams: int = 0, steps: int = 2000) -> Scen
 
 
 def time_formnav(
-    n_cars: int, beams: int, steps: int, repeats: int = 5, engine: str = "numpy"
+    n_cars: int, beams: int, steps: int, repeats: int = 5, engine: str = "numba"
 ) -> dict[str, float]:
-    """Median steps/s of formnav's closed loop on the matched world (no logging).
+    """Median steps/s of formnav's closed loop on the matched world (nothing recorded).
 
-    One warm-up run (it also compiles the ``numba`` engine), then ``repeats``
-    timed runs of ``steps`` steps; returns ``{"median": …, "min": …, "max": …}``.
+    As for the peers, each repeat builds its world untimed and times the stepping
+    only: the compiled loop (``engine="numba"``) or :func:`formnav.step.step`
+    (``"numpy"``).  One warm-up run first (it also loads or compiles the engine).
     """
     import statistics
-    import time
 
-    from formnav import simulate
+    from bench_engine import _loop_seconds
 
     cfg = matched_scenario(n_cars, beams, steps)
-    simulate(cfg, engine=engine, keep="none")
-    rates = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        simulate(cfg, engine=engine, keep="none")
-        rates.append(steps / (time.perf_counter() - t0))
+    _loop_seconds([cfg], engine, min(steps, 50))
+    rates = [steps / _loop_seconds([cfg], engine, steps) for _ in range(repeats)]
     return {"median": statistics.median(rates), "min": min(rates), "max": max(rates)}

@@ -227,6 +227,9 @@ def obstacle_returns_into(
     front = length - rear_overhang
     half = 0.5 * width
     m2 = margin * margin
+    # a return farther than this from a rear axle cannot be within margin of its footprint
+    reach = math.sqrt(max(front, rear_overhang) ** 2 + half * half) + margin
+    reach2 = reach * reach * (1.0 + 1e-9)
     cos_t = np.empty(n)
     sin_t = np.empty(n)
     for k in range(n):
@@ -246,6 +249,8 @@ def obstacle_returns_into(
             for k in range(n):
                 dx = px - x[k]
                 dy = py - y[k]
+                if dx * dx + dy * dy > reach2:
+                    continue
                 c = cos_t[k]
                 s = sin_t[k]
                 u = c * dx + s * dy
