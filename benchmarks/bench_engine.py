@@ -264,6 +264,21 @@ ROWS: dict[str, tuple[str, float | None, str, str, str, str, Callable[[bool], di
     "n1000": ("one formation of N = 1,000 vehicles, steps/s", 1e3, "≥ 1,000", "—", "—", "—",
               row_n1000),
 }  # fmt: skip
+#: What limits a row whose target is not met (docs/performance.md has the measurements).
+LIMITS = {
+    "matched3": "the full controller's arithmetic: ~25 transcendental calls per vehicle-step "
+    "(law, node, exact arc, wraps) plus the selection test on the obstacles in range",
+    "matched3_360": "LIDAR perception (segmentation, refits of the touched tracks), not the "
+    "ray casting",
+    "matched30_360": "perception of 10,800 returns per step (~750 µs) besides the fleet scan "
+    "(~280 µs)",
+    "paper_oracle": "as matched3: per-vehicle arithmetic of the controller",
+    "paper_lidar": "541 beams × 3 vehicles scanned and perceived every step (the paper scans "
+    "every 10th)",
+    "batch": "two cores; ~1.45 µs per member-step per core (selection and limit cycle run "
+    "every step near the obstacle)",
+    "batch_100": "perception per member-step, as the LIDAR rows",
+}
 EXTRA = {"compile": row_compile, "scaling": row_scaling, "memory_log": row_memory_log,
          "memory_long": row_memory_long, "memory_batch": row_memory_batch}  # fmt: skip
 
@@ -297,8 +312,8 @@ def scaling_plot(data: dict[str, Any], path: Path) -> None:
     ax1, ax2 = fig.subplots(1, 2)
     sizes, rates = np.asarray(data["sizes"]), np.asarray(data["by_n"])
     ax1.loglog(sizes, rates, "o-", label="formnav (numba), one formation")
-    ref = rates[0] * sizes[0] * np.log(sizes[0] + 1) / (sizes * np.log(sizes + 1))
-    ax1.loglog(sizes, ref, "k:", label="∝ 1/(N log N)")
+    ref = rates[-1] * sizes[-1] * np.log(sizes[-1]) / (sizes * np.log(sizes))
+    ax1.loglog(sizes, ref, "k:", label="∝ 1/(N log N), through N = 1,000")
     ax1.axhline(1000, color="tab:red", lw=0.8, ls="--", label="target at N = 1,000")
     ax1.set(xlabel="vehicles N", ylabel="steps/s", title="Formation size (wedge, penalty on)")
     ax1.legend(fontsize=8)
@@ -348,6 +363,12 @@ def main() -> None:
         numpy_rate = _fmt(r.get("numpy"))
         print(f"| {label} | {irsim} | {nav} | {vmas} | {target_text} | {_fmt(r['value'])} | "
               f"{numpy_rate} | {met} | {r['peak_rss_mb']:.0f} |")  # fmt: skip
+    missed = [n for n in names if n in ROWS and "error" not in results[n]
+              and ROWS[n][1] is not None and results[n]["value"] < ROWS[n][1]]  # fmt: skip
+    if missed:
+        print("\ntargets not met, and what limits them:")
+        for name in missed:
+            print(f"  {name}: {_fmt(results[name]['value'])} vs {ROWS[name][2]}: {LIMITS[name]}")
     if "compile" in results and "error" not in results["compile"]:
         c = results["compile"]
         print(f"\nfirst call with an empty cache: oracle loop {c['oracle']:.1f} s, lidar loop "
