@@ -38,7 +38,7 @@ def _number(pattern: str, text: str) -> float:
 
 def test_every_example_is_tested() -> None:
     tested = {"01_single_vehicle", "02_formation", "03_obstacle", "04_paper"}
-    tested |= {"05_custom_formation"}
+    tested |= {"05_custom_formation", "06_gain_sweep"}
     assert {p.stem for p in EXAMPLES.glob("[0-9][0-9]_*.py")} == tested
 
 
@@ -88,3 +88,13 @@ def test_05_custom_formation(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert all(2.7 < d < 10.0 for d in distances)  # never inside R_ext = 2.7 m
     assert distances == sorted(distances)  # a faster k_r opens the column sooner
     assert len(list((tmp_path / "05").glob("distances_kr*.png"))) == len(module.K_R)
+
+
+def test_06_gain_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out, text = _run("06_gain_sweep", tmp_path, capsys, duration=40.0)
+    assert _number(r"runs: (\d+)", text) == 40
+    assert _number(r"collisions in the sweep: (\d+)", text) == 0
+    assert _number(r"closest approach over the sweep: ([\d.]+) m", text) > 1.0
+    assert {p.name for p in out.iterdir()} == {"sweep.csv", "sweep.png"}
+    with (out / "sweep.csv").open() as f:
+        assert sum(1 for _ in f) == 41

@@ -219,6 +219,27 @@ def _contact_episodes(contact: np.ndarray) -> int:
     return int(contact[0]) + int(np.count_nonzero(contact[1:] & ~contact[:-1]))
 
 
+def _min_footprint_clearance(
+    feet: np.ndarray, x: np.ndarray, y: np.ndarray, union: Any, vehicle: Any
+) -> np.ndarray:
+    """``min_t`` of the footprint–obstacle distance of each vehicle ``(N,)``, exactly.
+
+    The reference point lies in its footprint, within ``radius`` of every footprint
+    point, so ``d_point − radius ≤ d_footprint ≤ d_point``; the exact (polygon) distance
+    is only computed at the samples whose lower bound is below the best upper bound.
+    """
+    import shapely
+
+    radius = float(np.hypot(max(vehicle.length - vehicle.rear_overhang, vehicle.rear_overhang),
+                            vehicle.width / 2))  # fmt: skip
+    d_point = np.asarray(shapely.distance(shapely.points(x, y), union))  # (T, N)
+    out = np.empty(x.shape[1])
+    for i in range(x.shape[1]):
+        candidates = np.flatnonzero(d_point[:, i] - radius <= d_point[:, i].min() + 1e-9)
+        out[i] = float(np.asarray(shapely.distance(feet[candidates, i], union)).min())
+    return out
+
+
 def obstacle_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
     """Collisions, clearances and avoidance events of batch member ``b``.
 
@@ -240,7 +261,7 @@ def obstacle_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
     if world.geometries:
         union = world.union
         touching = np.asarray(shapely.intersects(feet, union))
-        clearance = np.asarray(shapely.distance(feet, union))
+        min_clearance = _min_footprint_clearance(feet, x, y, union, cfg.vehicle)
         point_cl = point_clearance_to_ellipses(x, y, world.enclosing)
     for i, vid in enumerate(ids):
         entry: dict[str, Any] = {}
@@ -248,7 +269,7 @@ def obstacle_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
             hits = _contact_episodes(touching[:, i])
             obstacle_hits += hits
             entry["obstacle_collisions"] = hits
-            entry["min_clearance_m"] = float(clearance[:, i].min())
+            entry["min_clearance_m"] = float(min_clearance[i])
             entry["min_point_clearance_m"] = float(point_cl[:, i].min())
         per_vehicle[vid] = entry
     vehicle_hits = 0
