@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numba
 
-
 #: The modules whose source the compiled code is built from (kernels, constants, fast/).
 SOURCES = ("_kern", "_typing", "behaviour", "control", "formation", "geometry", "lidar",
            "limitcycle", "params", "paths", "penalty", "perception", "sensing", "targets",
