@@ -34,7 +34,7 @@ def main(out_dir: Path, duration: float = 60.0, seed: int = 0) -> None:
                 f"formation.sfr.k_r={kr}",
                 f"fleet.leader.start.y={rng.uniform(-0.5, 0.5)}",
             ],
-        )  # fmt: skip
+        )
         for kd, kr in grid
     ]
     t0 = time.perf_counter()
