@@ -60,6 +60,9 @@ FLOAT_FIELDS = ("x", "y", "theta", "v", "gamma", "v_raw", "gamma_raw", "target_x
                 "target_theta", "target_v", "target_c", "ex", "ey", "etheta", "d", "lyapunov",
                 "psi", "nearest", "h", "l")  # fmt: skip
 INT_FIELDS = ("mode", "shape")
+#: Order of the packed arrays (:func:`formnav.fast.run.pack`) in the compiled loop's ``batch``.
+BATCH_FIELDS = ("st", "fs", "av", "vp", "mp", "gp", "tg", "shape_nodes", "switch_times",
+                "switch_to", "obstacles", "work", "lid", "sto", "noise", "cor", "refs")  # fmt: skip
 BOOL_FIELDS = ("stopped", "feasible")
 NRF = len(FLOAT_FIELDS)
 
@@ -261,35 +264,15 @@ def _sense(
 
 
 @njit
-def _member_steps(
-    b: int,
-    k0: int,
-    k1: int,
-    every: int,
-    st: Arrays,
-    fs: Arrays,
-    av: Arrays,
-    vp: np.ndarray,
-    mp: np.ndarray,
-    gp: np.ndarray,
-    tg: np.ndarray,
-    shape_nodes: np.ndarray,
-    switch_times: np.ndarray,
-    switch_to: np.ndarray,
-    obstacles: np.ndarray,
-    rec: Arrays,
-    work: Arrays,
-    lid: Arrays,
-    sto: Arrays,
-    noise: np.ndarray,
-    cor: Arrays,
-    refs: np.ndarray,
-) -> None:
+def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arrays) -> None:
     """Steps ``k0 … k1 − 1`` of batch member ``b`` (the stages of :func:`formnav.step.step`).
 
     ``refs[b, k − k0]`` is the leader's reference ``(x, y, θ, v, c)`` when it is tabled
     (path targets, ``gp[TABLED]``); otherwise it comes from :func:`motion_state`.
+    ``batch`` holds the packed arrays in the order of :data:`BATCH_FIELDS`.
     """
+    (st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times, switch_to, obstacles, work, lid,
+     sto, noise, cor, refs) = batch  # fmt: skip
     x, y, th, v, gam, stopped = st
     h_new, l_cur, e_h, t_sw, shape, next_sw, _ = fs
     active, m, cycle, obstacle, alpha, pending, ident = av
@@ -317,8 +300,9 @@ def _member_steps(
     psi = psi_all[b]
     nearest = near_all[b]
     r_int = np.ascontiguousarray(vp[b, :, RINT])
-    ctrls = [_params(vp, b, i, curv)[0] for i in range(n)]
-    lims = [_params(vp, b, i, curv)[1] for i in range(n)]
+    params = [_params(vp, b, i, curv) for i in range(n)]
+    ctrls = [cl[0] for cl in params]
+    lims = [cl[1] for cl in params]
     xb, yb, thb = x[b], y[b], th[b]
     keys_b, order_b = keys[b], order[b]
     w_max = switch_times.shape[1]
@@ -448,70 +432,23 @@ def _record(rf: np.ndarray, s: int, b: int, i: int, vals: tuple[float, ...]) -> 
 
 
 @njit_parallel
-def run_chunk(
-    k0: int,
-    k1: int,
-    every: int,
-    st: Arrays,
-    fs: Arrays,
-    av: Arrays,
-    vp: np.ndarray,
-    mp: np.ndarray,
-    gp: np.ndarray,
-    tg: np.ndarray,
-    shape_nodes: np.ndarray,
-    switch_times: np.ndarray,
-    switch_to: np.ndarray,
-    obstacles: np.ndarray,
-    rec: Arrays,
-    work: Arrays,
-    lid: Arrays,
-    sto: Arrays,
-    noise: np.ndarray,
-    cor: Arrays,
-    refs: np.ndarray,
-) -> None:
+def run_chunk(k0: int, k1: int, every: int, batch: Arrays, rec: Arrays) -> None:
     """Steps ``k0 … k1 − 1`` of every batch member, members in parallel (``prange``).
 
-    ``every = 0`` records nothing; otherwise step ``k`` is recorded at sample
-    ``k // every`` when ``k % every == 0``.
+    ``batch``: the packed arrays in the order of :data:`BATCH_FIELDS`.  ``every = 0``
+    records nothing; otherwise step ``k`` is recorded at sample ``k // every`` when
+    ``k % every == 0``.
     """
-    b_size = st[0].shape[0]
-    for b in numba.prange(b_size):
-        _member_steps(b, k0, k1, every, st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times,
-                      switch_to, obstacles, rec, work, lid, sto, noise, cor, refs)  # fmt: skip
+    # a tuple of tuples cannot enter numba's parallel region: pass the members instead
+    (st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times, switch_to, obstacles, work, lid,
+     sto, noise, cor, refs) = batch  # fmt: skip
+    for b in numba.prange(st[0].shape[0]):
+        _member_steps(b, k0, k1, every, (st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times,
+                      switch_to, obstacles, work, lid, sto, noise, cor, refs), rec)  # fmt: skip
 
 
 @njit
-def run_chunk_serial(
-    k0: int,
-    k1: int,
-    every: int,
-    st: Arrays,
-    fs: Arrays,
-    av: Arrays,
-    vp: np.ndarray,
-    mp: np.ndarray,
-    gp: np.ndarray,
-    tg: np.ndarray,
-    shape_nodes: np.ndarray,
-    switch_times: np.ndarray,
-    switch_to: np.ndarray,
-    obstacles: np.ndarray,
-    rec: Arrays,
-    work: Arrays,
-    lid: Arrays,
-    sto: Arrays,
-    noise: np.ndarray,
-    cor: Arrays,
-    refs: np.ndarray,
-) -> None:
-    """:func:`run_chunk` one member after the other (small batches: no thread start-up).
-
-    ``every = 0`` records nothing; otherwise step ``k`` is recorded at sample
-    ``k // every`` when ``k % every == 0``.
-    """
-    b_size = st[0].shape[0]
-    for b in range(b_size):
-        _member_steps(b, k0, k1, every, st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times,
-                      switch_to, obstacles, rec, work, lid, sto, noise, cor, refs)  # fmt: skip
+def run_chunk_serial(k0: int, k1: int, every: int, batch: Arrays, rec: Arrays) -> None:
+    """:func:`run_chunk` one member after the other (small batches: no thread start-up)."""
+    for b in range(batch[0][0].shape[0]):
+        _member_steps(b, k0, k1, every, batch, rec)

@@ -77,6 +77,15 @@ def way_blocked(
 ) -> bool:
     """:func:`formnav.behaviour.way_blocked` for one ellipse ``(cx, cy, a, b, Ω)`` + ``grow``."""
     start, deepest = segment_depths(x0, y0, x1, y1, e, grow)
+    return blocked(start, deepest)
+
+
+@inline
+def blocked(start: float, deepest: float) -> bool:
+    """The rule of :func:`formnav.behaviour.way_blocked` on the two squared normalised radii.
+
+    From outside the ellipse the segment meets it; from inside, it goes deeper.
+    """
     if start > 1.0:
         return deepest <= 1.0
     return deepest < start
@@ -155,7 +164,7 @@ def select_obstacle(
         start, deepest = segment_depths_cs(
             x, y, gx, gy, obs[k, 0], obs[k, 1], a + enlargement, b + enlargement, c, s
         )
-        if (deepest <= 1.0) if start > 1.0 else (deepest < start):
+        if blocked(start, deepest):
             near[n_cand] = k
             n_cand += 1
             sure = sure and r - min(obs[k, 2], obs[k, 3]) <= detect_range

@@ -242,12 +242,9 @@ def run_steps(
     rec: tuple[np.ndarray, ...],
 ) -> None:
     """Advance the packed batch from step ``k0`` to ``k1`` (the compiled loop)."""
-    p = packed
-    b_size = p["st"][0].shape[0]
+    b_size = packed["st"][0].shape[0]
     run = fe.run_chunk if b_size >= PARALLEL_MIN_BATCH else fe.run_chunk_serial
-    run(k0, k1, every, p["st"], p["fs"], p["av"], p["vp"], p["mp"], p["gp"], p["tg"],
-        p["shape_nodes"], p["switch_times"], p["switch_to"], p["obstacles"], rec, p["work"],
-        p["lid"], p["sto"], p["noise"], p["cor"], p["refs"])  # fmt: skip
+    run(k0, k1, every, tuple(packed[name] for name in fe.BATCH_FIELDS), rec)
 
 
 def compile_seconds(setup: Setup, state: FleetState) -> float:
