@@ -19,30 +19,28 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from matched_world import (  # noqa: F401  (re-exported: the world's numbers)
+    CIRCLES,
+    DT,
+    LANES,
+    LENGTH,
+    MAX_RANGE,
+    PENTAGON,
+    PENTAGON_CENTRES,
+    REAR_OVERHANG,
+    SPEED,
+    WHEELBASE,
+    WIDTH,
+)
+from matched_world import car_poses as _car_poses
 
 from formnav import load_scenario
 from formnav.config import ScenarioConfig
 
-LANES = (5.0, 15.0, 25.0)
-CIRCLES = ((12.0, 10.0, 1.5), (24.0, 20.0, 2.0), (30.0, 10.0, 1.2), (40.0, 20.0, 1.8),
-           (48.0, 10.0, 1.5), (55.0, 20.0, 1.0))  # fmt: skip
-PENTAGON = ((-1.5, -1.0), (1.5, -1.2), (1.8, 1.0), (0.0, 1.8), (-1.6, 0.9))
-PENTAGON_CENTRES = ((18.0, 20.0), (36.0, 10.0), (44.0, 20.0), (52.0, 10.0))
-LENGTH, WIDTH, WHEELBASE = 1.0, 0.5, 0.6
-REAR_OVERHANG = 0.2  # footprint from 0.2 m behind to 0.8 m ahead of the rear axle
-MAX_RANGE = 10.0
-DT = 0.01
-
 
 def car_poses(n_cars: int) -> np.ndarray:
-    """Start poses ``(n, 3)`` of the workload's cars: lane-major, x = 2 + 3j, heading 0.
-
-    3 cars = one per lane; 30 cars = ten per lane (``n_cars`` a multiple of 3).
-    """
-    if n_cars % 3:
-        raise ValueError("the matched world has three lanes: n_cars must be a multiple of 3")
-    per_lane = n_cars // 3
-    return np.array([(2.0 + 3.0 * j, y, 0.0) for y in LANES for j in range(per_lane)])
+    """Start poses ``(n, 3)`` of the workload's cars (:func:`matched_world.car_poses`)."""
+    return np.array(_car_poses(n_cars))
 
 
 def obstacle_configs() -> list[dict[str, Any]]:
@@ -73,7 +71,7 @@ def matched_data(n_cars: int = 3, beams: int = 0, steps: int = 2000) -> dict[str
         "fleet": {
             "leader": {"id": "L", "start": {"x": float(lx), "y": float(ly), "theta": 0.0},
                        "target": {"kind": "line", "x": float(lx), "y": float(ly), "theta": 0.0,
-                                  "speed": 1.0},
+                                  "speed": SPEED},
                        "r_int": 1.0},
             "followers": {"vehicles": [{"id": f"F{k + 1}"} for k in range(len(others))],
                           "r_int": 1.0, "offset": [0.0, 0.0]},

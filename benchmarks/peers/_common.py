@@ -1,8 +1,8 @@
 """Shared by the peer scripts (run with the peer venv's python): the matched world and helpers.
 
-The numbers are the same as ``benchmarks/matched.py`` (WORKLOAD.md); they are repeated
-here because the peer venv does not have formnav installed. ``run.py`` checks that the
-two copies agree before it trusts any result.
+The world's numbers come from ``benchmarks/matched_world.py``, the one copy that
+formnav's side (``benchmarks/matched.py``) reads too; it imports neither formnav nor
+numpy, so the peer venv can read it.
 """
 
 from __future__ import annotations
@@ -23,21 +23,27 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUME
     os.environ.setdefault(_var, "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-WIDTH_M, HEIGHT_M = 60.0, 30.0
-LANES = (5.0, 15.0, 25.0)
-CIRCLES = ((12.0, 10.0, 1.5), (24.0, 20.0, 2.0), (30.0, 10.0, 1.2), (40.0, 20.0, 1.8),
-           (48.0, 10.0, 1.5), (55.0, 20.0, 1.0))  # fmt: skip
-PENTAGON = ((-1.5, -1.0), (1.5, -1.2), (1.8, 1.0), (0.0, 1.8), (-1.6, 0.9))
-PENTAGON_CENTRES = ((18.0, 20.0), (36.0, 10.0), (44.0, 20.0), (52.0, 10.0))
-LENGTH, WIDTH, WHEELBASE = 1.0, 0.5, 0.6
-REAR_OVERHANG = 0.2  # footprint from 0.2 m behind to 0.8 m ahead of the rear axle
-MAX_RANGE = 10.0
-DT = 0.01
-SPEED = 1.0
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from matched_world import (  # noqa: E402, F401  (the world, re-exported to the peer scripts)
+    CIRCLES,
+    DT,
+    HEIGHT_M,
+    LANES,
+    LENGTH,
+    MAX_RANGE,
+    PENTAGON,
+    PENTAGON_CENTRES,
+    REAR_OVERHANG,
+    SPEED,
+    WHEELBASE,
+    WIDTH,
+    WIDTH_M,
+    car_poses,
+)
 
 
 def world_description() -> dict[str, Any]:
-    """The constants above, so that run.py can compare them with benchmarks/matched.py."""
+    """The world's numbers, recorded in each peer's JSON output."""
     return {
         "lanes": list(LANES), "circles": [list(c) for c in CIRCLES],
         "pentagon": [list(p) for p in PENTAGON],
@@ -45,14 +51,6 @@ def world_description() -> dict[str, Any]:
         "length": LENGTH, "width": WIDTH, "wheelbase": WHEELBASE,
         "rear_overhang": REAR_OVERHANG, "max_range": MAX_RANGE, "dt": DT,
     }  # fmt: skip
-
-
-def car_poses(n_cars: int) -> list[tuple[float, float, float]]:
-    """Rear-axle poses, lane-major, x = 2 + 3j, heading 0 (as benchmarks/matched.py)."""
-    if n_cars % 3:
-        raise ValueError("n_cars must be a multiple of 3")
-    per_lane = n_cars // 3
-    return [(2.0 + 3.0 * j, y, 0.0) for y in LANES for j in range(per_lane)]
 
 
 def beam_angles(beams: int) -> list[float]:

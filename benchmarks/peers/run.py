@@ -34,9 +34,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # benchmarks/ for matched.py
-sys.path.insert(0, str(HERE))  # _common.py (pure constants + helpers)
 
-import _common as C  # noqa: E402
 import matched  # noqa: E402
 
 PEER_PYTHON = HERE / ".venv" / "bin" / "python"
@@ -48,25 +46,6 @@ SCAN_CONFIGS = [(3, 100), (3, 360), (30, 100), (30, 360)]
 
 
 # ---------------------------------------------------------------- formnav side
-
-
-def check_world_copy() -> list[str]:
-    """The peers' copy of the world (``_common.py``) must be benchmarks/matched.py's."""
-    problems = []
-    pairs = [("LANES", C.LANES, matched.LANES), ("CIRCLES", C.CIRCLES, matched.CIRCLES),
-             ("PENTAGON", C.PENTAGON, matched.PENTAGON),
-             ("PENTAGON_CENTRES", C.PENTAGON_CENTRES, matched.PENTAGON_CENTRES),
-             ("LENGTH", C.LENGTH, matched.LENGTH), ("WIDTH", C.WIDTH, matched.WIDTH),
-             ("WHEELBASE", C.WHEELBASE, matched.WHEELBASE),
-             ("REAR_OVERHANG", C.REAR_OVERHANG, matched.REAR_OVERHANG),
-             ("MAX_RANGE", C.MAX_RANGE, matched.MAX_RANGE), ("DT", C.DT, matched.DT)]  # fmt: skip
-    for name, ours, theirs in pairs:
-        if not np.allclose(np.asarray(ours, float), np.asarray(theirs, float)):
-            problems.append(f"{name}: peers use {ours}, matched.py has {theirs}")
-    for n in (3, 30):
-        if not np.allclose(np.asarray(C.car_poses(n)), matched.car_poses(n)):
-            problems.append(f"car_poses({n}) differ")
-    return problems
 
 
 def formnav_scans(n_cars: int, beams: int) -> dict[str, Any]:
@@ -274,11 +253,6 @@ def main() -> None:
     peers = [args.only] if args.only else list(PEERS)
     if not PEER_PYTHON.exists():
         sys.exit(f"no peer venv at {PEER_PYTHON}: run `bash {HERE / 'setup.sh'}` first")
-
-    problems = check_world_copy()
-    if problems:
-        sys.exit("benchmarks/peers/_common.py and benchmarks/matched.py disagree:\n"
-                 + "\n".join(problems))  # fmt: skip
 
     results: dict[str, Any] = {
         "date": datetime.datetime.now().isoformat(timespec="seconds"),
