@@ -3,9 +3,10 @@
 Every row runs in its own subprocess (so its peak memory is its own), times the
 compiled loop after a warm-up and reports the median of ``REPEATS`` runs; the
 numpy engine is timed on the same workload where that takes seconds, for the
-ratio.  The peers' figures are the ones of ``../shared/bench/WORKLOAD.md``
-(measured on a machine of this kind); ``benchmarks/peers/run.py`` times IR-SIM
-and navground *in the same run* as formnav and prints those ratios.
+ratio.  The peers' figures are the reference figures of docs/performance.md,
+section 'The matched benchmark world' (measured on a machine of this kind);
+``benchmarks/peers/run.py`` times IR-SIM and navground *in the same run* as
+formnav and prints those ratios.
 
 Run: ``make bench`` (everything) or ``.venv/bin/python benchmarks/bench_engine.py``
 (``--quick`` for fewer repeats and shorter horizons, ``--rows a,b`` for some rows).
@@ -43,13 +44,13 @@ def _loop_seconds(configs: list[Any], engine: str, steps: int) -> float:
     """Wall time of the time loop of ``steps`` steps, set-up untimed, nothing recorded.
 
     Compiled engine: a LIDAR track store that overflows (flagged by the loop) is
-    enlarged and the attempt repeated, as :func:`formnav.fast.run.simulate_compiled`
+    enlarged and the attempt repeated, as :func:`formnav.sim.engine.simulate_compiled`
     does; only the attempt that ran to the end is timed.
     """
-    from formnav.state import build_setup, initial_state
+    from formnav.sim.state import build_setup, initial_state
 
     if engine == "numba":
-        from formnav.fast import run as fr
+        from formnav.sim import engine as fr
 
         max_tracks = None
         while True:
@@ -67,7 +68,7 @@ def _loop_seconds(configs: list[Any], engine: str, steps: int) -> float:
             else:
                 return time.perf_counter() - t0
             max_tracks = 2 * packed["sto"][0].shape[1]
-    from formnav.step import step
+    from formnav.sim.step import step
 
     setup, state = build_setup(configs), initial_state(configs)
     t0 = time.perf_counter()
@@ -191,11 +192,11 @@ def row_n1000(quick: bool) -> dict[str, Any]:
 def row_compile(quick: bool) -> dict[str, Any]:
     """First-call time of the compiled loop with an empty numba cache (set by the parent)."""
     from formnav import load_scenario
-    from formnav.fast.run import compile_seconds
-    from formnav.state import build_setup, initial_state
+    from formnav.sim.engine import compile_seconds
+    from formnav.sim.state import build_setup, initial_state
 
     t0 = time.perf_counter()
-    import formnav.fast.engine  # noqa: F401
+    import formnav.sim.loop  # noqa: F401
 
     t_import = time.perf_counter() - t0
     out: dict[str, Any] = {"unit": "s", "import_s": t_import}

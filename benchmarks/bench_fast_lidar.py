@@ -1,10 +1,11 @@
-"""Cost of one fleet LIDAR scan: compiled (``formnav.fast.lidar``) against numpy.
+"""Cost of one fleet LIDAR scan: compiled (``formnav.sensing.lidar``) against numpy.
 
-The matched benchmark world of ``../shared/bench/WORKLOAD.md`` (``matched.py``: six
+The matched benchmark world of docs/performance.md, section 'The matched benchmark
+world' (``matched.py``: six
 circles, four pentagons, cars 1.0 m × 0.5 m in three lanes, LIDAR of 10 m over 2π minus
 one beam step) with 3 and 30 cars and 100 or 360 beams. Every car scans, the other
 cars' footprints are visible. Prints, in one run, the median time per fleet scan of
-``formnav.sensing.fleet_scan`` (numpy) and ``formnav.fast.lidar.fleet_scan_into``
+``formnav.sensing.scan_numpy.fleet_scan`` (numpy) and ``formnav.sensing.lidar.fleet_scan_into``
 (compiled, preallocated outputs), the number of ray tests left by the culling, and the
 first-call compile time of the compiled kernel (in a fresh, temporary numba cache, so
 that it is a real compilation and the package's cache is left alone).
@@ -31,9 +32,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from matched import car_poses, matched_scenario  # noqa: E402
 
-from formnav.fast.lidar import fleet_scan_into  # noqa: E402
-from formnav.sensing import fleet_scan  # noqa: E402
-from formnav.state import build_setup  # noqa: E402
+from formnav.sensing.lidar import fleet_scan_into  # noqa: E402
+from formnav.sensing.scan_numpy import fleet_scan  # noqa: E402
+from formnav.sim.state import build_setup  # noqa: E402
 
 REPEATS_NUMPY = 21
 REPEATS_FAST = 201

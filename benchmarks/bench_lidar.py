@@ -5,8 +5,9 @@ vehicles' footprints visible) for
 
 * the paper's layout (``avoid-formation``: 3 vehicles, 541 beams over 270°,
   one elliptic obstacle), and
-* the matched benchmark world of ``../shared/bench/WORKLOAD.md`` (6 circles and
-  4 pentagons, cars 1.0 m × 0.5 m) with 3 and 30 cars and 100 or 360 beams
+* the matched benchmark world (docs/performance.md, section 'The matched
+  benchmark world': 6 circles and 4 pentagons, cars 1.0 m × 0.5 m) with 3 and
+  30 cars and 100 or 360 beams
   over 2π, with and without culling.
 
 Run: ``.venv/bin/python benchmarks/bench_lidar.py``.  No test asserts on time.
@@ -21,9 +22,9 @@ import numpy as np
 
 from formnav import load_scenario
 from formnav.config import CircleObstacle, PolygonObstacle, VehicleConfig
-from formnav.lidar import beam_angles, scan
-from formnav.state import initial_state
-from formnav.world import build_world, footprint_segments
+from formnav.sensing.lidar_numpy import beam_angles, scan
+from formnav.sensing.world import build_world, footprint_segments
+from formnav.sim.state import initial_state
 
 REPEATS = 9
 

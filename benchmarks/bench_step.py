@@ -1,4 +1,4 @@
-"""Per-step cost of ``formnav.step.step`` for fleets of N independent vehicles.
+"""Per-step cost of ``formnav.sim.step.step`` for fleets of N independent vehicles.
 
 Prints a table of median wall time per step (and per vehicle-step) for
 B = 1, 10, 100 and 1000 independent single vehicles tracking circle targets,
@@ -17,8 +17,8 @@ import time
 import numpy as np
 
 from formnav import load_scenario, simulate
-from formnav.state import build_setup, initial_state
-from formnav.step import step
+from formnav.sim.state import build_setup, initial_state
+from formnav.sim.step import step
 
 REPEATS = 7
 

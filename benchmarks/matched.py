@@ -1,4 +1,6 @@
-"""The matched benchmark world of ``../shared/bench/WORKLOAD.md`` as formnav scenarios.
+"""The matched benchmark world as formnav scenarios.
+
+The world is described in docs/performance.md, section 'The matched benchmark world'.
 
 One world, translated into every simulator that is compared: 60 m × 30 m, six
 circles and four pentagons between three lanes (y = 5, 15, 25), cars of
@@ -104,7 +106,7 @@ def time_formnav(
     """Median steps/s of formnav's closed loop on the matched world (nothing recorded).
 
     As for the peers, each repeat builds its world untimed and times the stepping
-    only: the compiled loop (``engine="numba"``) or :func:`formnav.step.step`
+    only: the compiled loop (``engine="numba"``) or :func:`formnav.sim.step.step`
     (``"numpy"``).  One warm-up run first (it also loads or compiles the engine).
     """
     import statistics

@@ -1,4 +1,6 @@
-"""The numbers of the matched benchmark world (``../shared/bench/WORKLOAD.md``), one copy.
+"""The numbers of the matched benchmark world, one copy.
+
+The world is described in docs/performance.md, section 'The matched benchmark world'.
 
 Plain constants and the car poses, with no formnav or numpy import, so that both
 formnav's side (:mod:`matched`) and the peer scripts (``peers/_common.py``, run in the

@@ -12,8 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import formnav
-from formnav.io import write_run_dir
-from formnav.report import summary_table
+from formnav.results.io import write_run_dir
+from formnav.results.report import summary_table
 
 
 def main(out_dir: Path, duration: float | None = None) -> None:

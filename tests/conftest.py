@@ -18,3 +18,11 @@ settings.load_profile("formnav")
 def rng() -> np.random.Generator:
     """The one seeded generator of the test suite (no global ``np.random``)."""
     return np.random.default_rng(20240607)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _compile_cache() -> None:
+    """Compiled functions called directly by tests use the engine's on-disk cache too."""
+    from formnav._jit import ready
+
+    ready()

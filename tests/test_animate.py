@@ -12,7 +12,7 @@ from PIL import Image
 
 from formnav import load_scenario, simulate
 from formnav.cli import main
-from formnav.log import RunLog
+from formnav.results.log import RunLog
 from formnav.viz.animate import (
     _canvas_rgba,
     _extent,

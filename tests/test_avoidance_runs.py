@@ -28,11 +28,11 @@ import pytest
 import shapely
 
 from formnav import load_scenario, simulate_batch
-from formnav.behaviour import ellipse_signed_distance
+from formnav.behaviour.rules import ellipse_signed_distance
 from formnav.config import ScenarioConfig
-from formnav.log import RunLog
-from formnav.state import build_setup
-from formnav.world import build_world, footprint_polygons, point_clearance_to_ellipses
+from formnav.results.log import RunLog
+from formnav.sensing.world import build_world, footprint_polygons, point_clearance_to_ellipses
+from formnav.sim.state import build_setup
 
 LIDAR_10HZ = ["perception.mode=lidar", "lidar.scan_every=10"]
 #: The single-vehicle scenario mirrored about the x axis: the obstacle on the other side

@@ -1,9 +1,9 @@
 """The leader's hierarchical action selection (SPEC §6.3, §6.6; check C11 direction rule).
 
-Kernels of :mod:`formnav.behaviour` on a table of hand-built situations (detection,
+Kernels of :mod:`formnav.behaviour.rules` on a table of hand-built situations (detection,
 hindering, the closest-boundary and tie rules, direction m, deactivation), the exact
 point–ellipse distance against a fine shapely polygon, and
-:func:`formnav.avoidance.select` stepped by hand on a batch of two fleets (activation,
+:func:`formnav.behaviour.selection.select` stepped by hand on a batch of two fleets (activation,
 frozen m, the F → Fn and Fn → F requests).
 """
 
@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 import shapely
 
-from formnav.avoidance import AvoidParams, AvoidState, cycle_setpoint, select
-from formnav.behaviour import (
+from formnav.behaviour.rules import (
     avoidance_direction,
     ellipse_signed_distance,
     enlarge,
@@ -26,7 +25,8 @@ from formnav.behaviour import (
     should_deactivate,
     to_normalised,
 )
-from formnav.limitcycle import (
+from formnav.behaviour.selection import AvoidParams, AvoidState, cycle_setpoint, select
+from formnav.model.limitcycle import (
     ellipse_coefficients,
     field_curvature,
     field_heading,

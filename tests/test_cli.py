@@ -16,9 +16,9 @@ from matplotlib import image as mpimg
 
 import formnav
 from formnav.cli import main
-from formnav.geometry import wrap_to_pi
+from formnav.model.geometry import wrap_to_pi
+from formnav.model.vehicle import integrate_arc
 from formnav.scenario import load_scenario, read_scenario_text
-from formnav.vehicle import integrate_arc
 
 REQUIRED_COLUMNS = (
     "t",

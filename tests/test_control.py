@@ -20,7 +20,7 @@ from tests import strategies
 from tests.tolerances import ORACLE, SAME_FORMULA
 
 from formnav.config import ControlConfig, VehicleConfig, control_params, vehicle_limits
-from formnav.control import (
+from formnav.model.control import (
     TrackingErrors,
     clamped_cos,
     feedback_curvature,
@@ -29,13 +29,13 @@ from formnav.control import (
     target_reaching_law,
     tracking_errors,
 )
-from formnav.params import (
+from formnav.model.params import (
     CURVATURE_APPLIED,
     CURVATURE_CC_ONLY,
     CURVATURE_IDEAL,
     ControlParams,
 )
-from formnav.vehicle import integrate_arc, postprocess_speed
+from formnav.model.vehicle import integrate_arc, postprocess_speed
 
 #: Paper gains, εs = cmin = 0.05, ξ = 1e-3, applied curvature (the schema defaults).
 PARAMS = control_params(ControlConfig())

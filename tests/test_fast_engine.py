@@ -1,7 +1,7 @@
 """The compiled engine (``engine="numba"``) against the readable numpy engine.
 
 Both engines call the same kernels (compiled on scalars in one, vectorised in the
-other); the compiled loop re-composes the stages of :func:`formnav.step.step`.
+other); the compiled loop re-composes the stages of :func:`formnav.sim.step.step`.
 These tests hold the two to the same runs: every recorded float field within
 ``RUN_ATOL`` over whole scenarios, every integer and boolean field (modes, shapes,
 stop flags, feasibility) exactly, and the loop forms of the reductions (selection,
@@ -16,15 +16,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from formnav import load_scenario, simulate, simulate_batch
-from formnav.avoidance import _boundary_distance
-from formnav.behaviour import ellipse_signed_distance, select_obstacle, way_blocked
-from formnav.log import RECORD_FIELDS, RunLog
-from formnav.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
-from formnav.penalty import inter_vehicle_penalty as np_penalty
-from formnav.run import EngineError, choose_engine
-from formnav.state import build_setup
+from formnav.behaviour.rules import ellipse_signed_distance, select_obstacle, way_blocked
+from formnav.behaviour.selection import _boundary_distance
+from formnav.model.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
+from formnav.model.penalty import inter_vehicle_penalty as np_penalty
+from formnav.results.log import RECORD_FIELDS, RunLog
+from formnav.sim.run import EngineError, choose_engine
+from formnav.sim.state import build_setup
 
-fk = pytest.importorskip("formnav.fast.kernels")
+fk = pytest.importorskip("formnav.model.reductions")
 
 #: Whole runs: largest difference of a recorded float between the engines.  The kernels
 #: agree to a few ulps per call (numba's and numpy's libm differ in the last bit); over a
@@ -72,7 +72,7 @@ def test_whole_runs_agree(name: str) -> None:
 
 
 def test_paper_metrics_identical_between_engines() -> None:
-    from formnav.metrics import compute_metrics
+    from formnav.results.metrics import compute_metrics
 
     cfg = load_scenario("paper")
     ma = compute_metrics(simulate(cfg, engine="numpy"))
@@ -172,8 +172,8 @@ def test_lidar_perception_corridor_and_paths_agree(name: str, overrides: list[st
 
 
 def test_full_track_store_reruns_with_more_room_and_matches_numpy() -> None:
-    from formnav.fast.run import simulate_compiled
-    from formnav.state import initial_state
+    from formnav.sim.engine import simulate_compiled
+    from formnav.sim.state import initial_state
 
     cfg = load_scenario("cluttered", ["perception.mode=lidar", "time.duration=60"])
     configs = (cfg,)

@@ -1,4 +1,4 @@
-"""The compiled LIDAR (formnav.fast.lidar) against the numpy reference (formnav.lidar).
+"""The compiled LIDAR (formnav.sensing.lidar) against the numpy reference (formnav.sensing.lidar_numpy).
 
 Every comparison is to the reference functions themselves (``scan``, ``fleet_scan``,
 ``add_noise``, ``hit_points``, ``leader_free_width``) on random worlds: rotated
@@ -17,9 +17,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from formnav.behaviour import free_width_ahead
+from formnav.behaviour.rules import free_width_ahead
 from formnav.config import LidarConfig, PerceptionConfig, VehicleConfig
-from formnav.fast.lidar import (
+from formnav.sensing.lidar import (
     add_noise_into,
     beam_grid,
     fleet_scan_into,
@@ -30,10 +30,10 @@ from formnav.fast.lidar import (
     scan_grid_into,
     scan_into,
 )
-from formnav.lidar import add_noise, beam_angles, hit_points, scan
-from formnav.sensing import LidarSetup, fleet_scan
-from formnav.sensing import leader_free_width as ref_leader_free_width
-from formnav.world import World, footprint_segments
+from formnav.sensing.lidar_numpy import add_noise, beam_angles, hit_points, scan
+from formnav.sensing.scan_numpy import LidarSetup, fleet_scan
+from formnav.sensing.scan_numpy import leader_free_width as ref_leader_free_width
+from formnav.sensing.world import World, footprint_segments
 
 TOL = 1e-12
 PENTAGON = np.array([(-1.5, -1.0), (1.5, -1.2), (1.8, 1.0), (0.0, 1.8), (-1.6, 0.9)])

@@ -1,6 +1,6 @@
 """Formation nodes, Eqs. (15)-(19) (SPEC §5, check C12), and the formation shapes.
 
-The fast curvature-form kernels of :mod:`formnav.formation` are checked three ways:
+The fast curvature-form kernels of :mod:`formnav.model.formation` are checked three ways:
 against finite differences of node trajectories of an integrated leader (C12),
 against the scalar radius-form reference :mod:`formnav.reference.formation`, and by
 rigid-motion equivariance (hypothesis).
@@ -17,7 +17,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from formnav.formation import (
+from formnav.model.formation import (
     node_beta,
     node_beta_rate,
     node_curvature,
@@ -25,10 +25,10 @@ from formnav.formation import (
     node_speed,
     virtual_targets,
 )
-from formnav.geometry import wrap_to_pi
+from formnav.model.geometry import wrap_to_pi
+from formnav.model.shapes import abreast, diamond, line, optimal_assignment, triangle, v_shape
+from formnav.model.vehicle import integrate_arc
 from formnav.reference import formation as ref
-from formnav.shapes import abreast, diamond, line, optimal_assignment, triangle, v_shape
-from formnav.vehicle import integrate_arc
 from tolerances import ORACLE, SAME_FORMULA
 
 LB = 2.6

@@ -1,10 +1,10 @@
 """Elliptic limit cycles, Eqs. (6)-(11) (SPEC §6.1, §6.4; checks C10, C11).
 
-Kernels of :mod:`formnav.limitcycle`: the coefficients A, B, C of the rotated ellipse,
+Kernels of :mod:`formnav.model.limitcycle`: the coefficients A, B, C of the rotated ellipse,
 the field F, its heading θd and the curvature κ of its integral curves, and the two
 scalings (literal ``k = μ = 1``; normalised ``k = a·b``, ``μ = μ0``).
 
-Sign convention of :func:`~formnav.limitcycle.field_curvature` (checked below): κ > 0
+Sign convention of :func:`~formnav.model.limitcycle.field_curvature` (checked below): κ > 0
 when the integral curve turns left (counter-clockwise), the convention of the vehicle's
 ``c = tan γ / lb``.  Hence on the cycle of a circle of radius R, κ = −m/R: ``m = +1`` is
 clockwise (a right turn, κ < 0).
@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from formnav.behaviour import avoidance_direction, obstacle_frame
-from formnav.limitcycle import (
+from formnav.behaviour.rules import avoidance_direction, obstacle_frame
+from formnav.model.limitcycle import (
     EllipseCoefficients,
     ellipse_coefficients,
     ellipse_value,

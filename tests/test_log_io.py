@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from formnav import load_scenario, simulate, simulate_batch
-from formnav.avoidance import AvoidState
-from formnav.io import LOG_NAME, write_run_dir
-from formnav.log import LOG_FORMAT, RECORD_FIELDS, LogError, RunLog
-from formnav.perception import Ellipse
-from formnav.state import FormationState
+from formnav.behaviour.selection import AvoidState
+from formnav.results.io import LOG_NAME, write_run_dir
+from formnav.results.log import LOG_FORMAT, RECORD_FIELDS, LogError, RunLog
+from formnav.sensing.perception_numpy import Ellipse
+from formnav.sim.state import FormationState
 
 
 @pytest.fixture(scope="module")

@@ -9,11 +9,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from formnav.log import RECORD_FIELDS, RunLog
-from formnav.metrics import compute_metrics, time_to_converge
-from formnav.run import simulate
+from formnav.results.log import RECORD_FIELDS, RunLog
+from formnav.results.metrics import compute_metrics, time_to_converge
 from formnav.scenario import load_scenario
-from formnav.state import initial_state
+from formnav.sim.run import simulate
+from formnav.sim.state import initial_state
 
 VEHICLE_KEYS = {
     "final_d_m",

@@ -1,7 +1,7 @@
 """Inter-vehicle penalty, Eqs. (22)-(23) (SPEC §7.3, check C14), and whole formation runs.
 
-Kernels: :func:`formnav.penalty.penalty_factor` and
-:func:`formnav.penalty.inter_vehicle_penalty` (dense and k-d tree paths) against the
+Kernels: :func:`formnav.model.penalty.penalty_factor` and
+:func:`formnav.model.penalty.inter_vehicle_penalty` (dense and k-d tree paths) against the
 O(N²) scalar reference.  Runs: ``formation-switch`` (and a variant that holds Fn),
 ``formation-straight``, a lone vehicle and a 100-vehicle fleet.
 """
@@ -16,10 +16,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import formnav
-from formnav import penalty
 from formnav.config import VehicleConfig, vehicle_limits
-from formnav.log import RunLog
-from formnav.penalty import (
+from formnav.model import penalty
+from formnav.model.penalty import (
     COMBINE_MIN,
     COMBINE_PRODUCT,
     SCOPE_ALL,
@@ -27,8 +26,9 @@ from formnav.penalty import (
     inter_vehicle_penalty,
     penalty_factor,
 )
+from formnav.model.vehicle import postprocess_speed
 from formnav.reference import formation as ref
-from formnav.vehicle import postprocess_speed
+from formnav.results.log import RunLog
 from tolerances import SAME_FORMULA
 
 R_EXT = 2.7

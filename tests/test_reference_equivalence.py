@@ -29,19 +29,19 @@ from formnav.config import (
     stop_rule,
     vehicle_limits,
 )
-from formnav.control import (
+from formnav.model.control import (
     TrackingErrors,
     lyapunov,
     stop_triggered,
     target_reaching_law,
     tracking_errors,
 )
-from formnav.geometry import wrap_to_pi
-from formnav.params import CURVATURE_CODES, StopRule
+from formnav.model.geometry import wrap_to_pi
+from formnav.model.params import CURVATURE_CODES, StopRule
+from formnav.model.targets import target_state, track_from_configs
+from formnav.model.vehicle import integrate_arc, postprocess_speed, saturate
 from formnav.reference import control as ref
 from formnav.reference import vehicle as ref_vehicle
-from formnav.targets import target_state, track_from_configs
-from formnav.vehicle import integrate_arc, postprocess_speed, saturate
 
 #: Yaw rate below which the reference integrates a straight segment [rad/s].
 STRAIGHT_YAW_RATE = 1e-9

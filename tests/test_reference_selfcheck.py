@@ -12,7 +12,7 @@ import itertools
 import math
 import random
 
-from formnav.params import (
+from formnav.model.params import (
     CURVATURE_APPLIED,
     CURVATURE_CC_ONLY,
     CURVATURE_IDEAL,

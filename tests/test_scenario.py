@@ -16,7 +16,6 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from formnav.config import ScenarioConfig, VehicleConfig
-from formnav.run import simulate
 from formnav.scenario import (
     ScenarioError,
     apply_overrides,
@@ -25,6 +24,7 @@ from formnav.scenario import (
     packaged_scenarios,
     read_scenario_text,
 )
+from formnav.sim.run import simulate
 
 #: Every packaged scenario, as the package itself lists them.
 PACKAGED = tuple(packaged_scenarios())

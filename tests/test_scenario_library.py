@@ -26,10 +26,10 @@ import numpy as np
 import pytest
 
 from formnav import compute_metrics, load_scenario, packaged_scenarios, simulate
-from formnav.behaviour import ellipse_signed_distance
+from formnav.behaviour.rules import ellipse_signed_distance
 from formnav.config import PathTarget, ScenarioConfig, StaticTarget
-from formnav.log import RunLog
-from formnav.world import build_world, point_clearance_to_ellipses
+from formnav.results.log import RunLog
+from formnav.sensing.world import build_world, point_clearance_to_ellipses
 
 GOLDEN = Path(__file__).parent / "golden" / "paper.metrics.json"
 UPDATE_GOLDEN = os.environ.get("FORMNAV_UPDATE_GOLDEN") == "1"

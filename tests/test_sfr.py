@@ -1,6 +1,6 @@
 """Strategy for Formation Reconfiguration, Eqs. (20)-(21) (SPEC §7.2, check C13).
 
-The kernel :func:`formnav.formation.sfr_longitudinal` is compared with the scalar
+The kernel :func:`formnav.model.formation.sfr_longitudinal` is compared with the scalar
 reference; then the ``formation-switch`` scenario (F → Fn at 20 s, Fn → F at 60 s) is
 run and its logged ``h``, ``l`` and ``shape`` are checked against Eq. (21).
 """
@@ -15,9 +15,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import formnav
-from formnav.formation import sfr_longitudinal
-from formnav.log import RunLog
+from formnav.model.formation import sfr_longitudinal
 from formnav.reference import formation as ref
+from formnav.results.log import RunLog
 from tolerances import SAME_FORMULA
 
 K_R = 0.2

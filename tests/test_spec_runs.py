@@ -15,8 +15,8 @@ import pytest
 
 from formnav import load_scenario, simulate_batch
 from formnav.config import ScenarioConfig
-from formnav.log import RunLog
-from formnav.metrics import compute_metrics
+from formnav.results.log import RunLog
+from formnav.results.metrics import compute_metrics
 
 #: SPEC C5 second case / §8.1 (c4): from (−3, 2, −30°) relative, vT = 0.75, v0 = 0.
 C4_LIKE = [

@@ -12,10 +12,10 @@ import pytest
 
 from formnav import load_scenario, simulate, simulate_batch
 from formnav.config import ScenarioConfig
-from formnav.log import RunLog
-from formnav.state import build_setup, initial_state
-from formnav.step import StepRecord, step
-from formnav.vehicle import integrate_arc
+from formnav.model.vehicle import integrate_arc
+from formnav.results.log import RunLog
+from formnav.sim.state import build_setup, initial_state
+from formnav.sim.step import StepRecord, step
 
 SHORT = ["time.duration=4"]
 #: Formation scenarios with their switches moved early so that short runs see them.

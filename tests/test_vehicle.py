@@ -13,8 +13,8 @@ from tests import strategies
 from tests.tolerances import INTEGRATOR, SAME_FORMULA
 
 from formnav.config import VehicleConfig, vehicle_limits
-from formnav.geometry import wrap_to_pi
-from formnav.vehicle import (
+from formnav.model.geometry import wrap_to_pi
+from formnav.model.vehicle import (
     car_rates,
     integrate_arc,
     postprocess_speed,

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from formnav.log import RunLog
-from formnav.run import simulate, simulate_batch
+from formnav.results.log import RunLog
 from formnav.scenario import load_scenario
+from formnav.sim.run import simulate, simulate_batch
 from formnav.viz.plots import (
     FIGURE_NAMES,
     PlotHandle,

@@ -2,7 +2,7 @@
 
 Implements the control architecture of Vilca, Adouane & Mezouar (tricycle
 model, Lyapunov target-reaching law, ...) as pure, batched kernels composed by
-one :func:`~formnav.step.step`, with scenario files, a CLI and run logs.
+one :func:`~formnav.sim.step.step`, with scenario files, a CLI and run logs.
 
 Examples
 --------
@@ -14,13 +14,12 @@ Examples
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
+from formnav._version import __version__
 from formnav.config import ScenarioConfig
-from formnav.log import RunLog
-from formnav.metrics import compute_metrics
-from formnav.run import EngineError, batch_metrics, simulate, simulate_batch
+from formnav.results.log import RunLog
+from formnav.results.metrics import compute_metrics
 from formnav.scenario import ScenarioError, load_scenario, packaged_scenarios
+from formnav.sim.run import EngineError, batch_metrics, simulate, simulate_batch
 
 __all__ = [
     "EngineError",

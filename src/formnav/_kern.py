@@ -9,8 +9,8 @@ array on scalars inside compiled code are spelled through this module instead:
 * :func:`wrap_angle` — angles into ``(-π, π]`` (``np.mod`` only where needed).
 
 :func:`kernel` only marks a function (no registry, nothing imported here).
-:func:`formnav.fast.jit.register_kernels` later registers the marked functions
-with numba, so that compiled code calls the very same source on scalars; plain
+Compiling a function that calls them (:func:`formnav._jit.jit`) registers the
+marked functions with numba, so that compiled code calls the very same source on scalars; plain
 Python callers are not affected and numba is never imported by the numpy path.
 """
 

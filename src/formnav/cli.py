@@ -13,17 +13,17 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from formnav import __version__
-from formnav.io import ANIMATION_NAME, LOG_NAME, OutputError, prepare_run_dir, write_run_dir
-from formnav.log import LogError, RunLog
-from formnav.report import summary_table
-from formnav.run import ENGINES, EngineError, simulate
+from formnav._version import __version__
+from formnav.results.io import ANIMATION_NAME, LOG_NAME, OutputError, prepare_run_dir, write_run_dir
+from formnav.results.log import LogError, RunLog
+from formnav.results.report import summary_table
 from formnav.scenario import (
     ScenarioError,
     dump_scenario,
     load_scenario,
     packaged_scenarios,
 )
+from formnav.sim.run import ENGINES, EngineError, simulate
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -9,7 +9,7 @@ the key path and the fix.
 
 The kernels never see these models: :func:`vehicle_limits`,
 :func:`control_params` and :func:`stop_rule` turn them into the small numeric
-records of :mod:`formnav.params`.
+records of :mod:`formnav.model.params`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Annotated, Any, ClassVar, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
-from formnav.params import CURVATURE_CODES, ControlParams, StopRule, VehicleLimits
+from formnav.model.params import CURVATURE_CODES, ControlParams, StopRule, VehicleLimits
 
 __all__ = [
     "AvoidanceConfig",
@@ -309,7 +309,7 @@ class PathTarget(_Model):
 
     @model_validator(mode="after")
     def _feasible(self) -> PathTarget:
-        from formnav.paths import PathError, fillet_path
+        from formnav.model.paths import PathError, fillet_path
 
         try:
             fillet_path(self.waypoints, self.turn_radius)
@@ -778,12 +778,12 @@ class ScenarioConfig(_Model):
 
 
 def vehicle_limits(cfg: VehicleConfig) -> VehicleLimits:
-    """Numeric :class:`~formnav.params.VehicleLimits` of a vehicle configuration."""
+    """Numeric :class:`~formnav.model.params.VehicleLimits` of a vehicle configuration."""
     return VehicleLimits(cfg.wheelbase, cfg.v_min, cfg.v_max, cfg.gamma_max, cfg.a_max)
 
 
 def control_params(cfg: ControlConfig) -> ControlParams:
-    """Numeric :class:`~formnav.params.ControlParams` of a control configuration."""
+    """Numeric :class:`~formnav.model.params.ControlParams` of a control configuration."""
     g = cfg.gains
     return ControlParams(
         g.kd,
@@ -800,5 +800,5 @@ def control_params(cfg: ControlConfig) -> ControlParams:
 
 
 def stop_rule(cfg: StopRuleConfig) -> StopRule:
-    """Numeric :class:`~formnav.params.StopRule` of a stop-rule configuration."""
+    """Numeric :class:`~formnav.model.params.StopRule` of a stop-rule configuration."""
     return StopRule(cfg.enabled, cfg.d_stop, cfg.d_pass)

@@ -301,7 +301,7 @@ def load_scenario(
         problems += [p for p in _format_errors(exc) if p.split(":", 1)[0] not in flagged]
     if problems:
         raise ScenarioError(problems, label)
-    from formnav.state import start_problems  # geometry needs the fleet layout
+    from formnav.sim.state import start_problems  # geometry needs the fleet layout
 
     problems = start_problems(cfg)
     if problems:

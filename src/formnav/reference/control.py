@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from formnav.params import (
+from formnav.model.params import (
     CURVATURE_APPLIED,
     CURVATURE_CC_ONLY,
     CURVATURE_IDEAL,

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from formnav.params import VehicleLimits
+from formnav.model.params import VehicleLimits
 
 __all__ = ["integrate_arc", "postprocess", "saturate", "wrap"]
 

@@ -1,4 +1,4 @@
-"""Animation of a :class:`~formnav.log.RunLog` as a GIF or an MP4 file.
+"""Animation of a :class:`~formnav.results.log.RunLog` as a GIF or an MP4 file.
 
 :func:`animate` draws one batch member frame by frame: obstacles and their
 enclosing ellipses (the helpers of :mod:`formnav.viz.plots`), each vehicle's
@@ -39,7 +39,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Polygon
 
 from formnav._typing import FloatArray, IntArray
-from formnav.log import RunLog
+from formnav.results.log import RunLog
 from formnav.viz.plots import PlotHandle, _draw_obstacles, _ellipse_xy, vehicle_colour
 
 __all__ = ["SUPPORTED_SUFFIXES", "animate", "frame_count", "frame_times"]
@@ -190,7 +190,7 @@ class _CanvasFFMpegWriter(FFMpegWriter):
 
 def _extent(log: RunLog, b: int) -> tuple[float, float, float, float]:
     """Axis limits covering every pose, target, obstacle and limit cycle of member ``b``."""
-    from formnav.world import build_world
+    from formnav.sensing.world import build_world
 
     cfg = log.configs[b]
     veh = cfg.vehicle
@@ -250,7 +250,7 @@ class _Scene:
     """The artists of one animation: a static background drawn once, moving artists blitted."""
 
     def __init__(self, log: RunLog, b: int, fig: Figure, lidar_rays: bool) -> None:
-        from formnav.world import footprint_corners
+        from formnav.sensing.world import footprint_corners
 
         self._footprint_corners = footprint_corners
         cfg = log.configs[b]
@@ -286,9 +286,9 @@ class _Scene:
         self.rays: LineCollection | None = None
         self.returns: Line2D | None = None
         if lidar_rays:
-            from formnav.lidar import beam_angles
-            from formnav.sensing import LidarSetup, fleet_scan
-            from formnav.world import build_world
+            from formnav.sensing.lidar_numpy import beam_angles
+            from formnav.sensing.scan_numpy import LidarSetup, fleet_scan
+            from formnav.sensing.world import build_world
 
             self._fleet_scan = fleet_scan
             self.world = build_world(cfg.obstacles)
@@ -439,7 +439,7 @@ def animate(
     lidar_rays : bool
         Draw the leader's LIDAR beams (at most 120 of them) and returns,
         recomputed noise-free from the logged poses with
-        :func:`formnav.sensing.fleet_scan` (slower).
+        :func:`formnav.sensing.scan_numpy.fleet_scan` (slower).
     progress : bool
         A progress bar on stderr.
     dpi : float

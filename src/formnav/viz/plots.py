@@ -1,4 +1,4 @@
-"""Figures of a :class:`~formnav.log.RunLog`.
+"""Figures of a :class:`~formnav.results.log.RunLog`.
 
 Each ``plot_*`` function draws into a new figure (or given axes) and returns a
 :class:`PlotHandle` whose ``lines`` map names to the artists drawn, so tests can
@@ -18,8 +18,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from formnav.log import RunLog
-from formnav.metrics import event_indices
+from formnav.results.log import RunLog
+from formnav.results.metrics import event_indices
 
 __all__ = [
     "PlotHandle",
@@ -65,7 +65,7 @@ def _draw_obstacles(ax: Axes, log: RunLog, b: int, handle: PlotHandle) -> None:
     """True obstacles (filled), their enclosing ellipses, and the limit cycles followed."""
     import shapely
 
-    from formnav.world import build_world
+    from formnav.sensing.world import build_world
 
     world = build_world(log.configs[b].obstacles)
     for k, geom in enumerate(world.geometries):
@@ -93,7 +93,7 @@ def _draw_obstacles(ax: Axes, log: RunLog, b: int, handle: PlotHandle) -> None:
 
 
 def _draw_footprints(ax: Axes, log: RunLog, b: int, every_s: float = 10.0) -> None:
-    from formnav.world import footprint_corners
+    from formnav.sensing.world import footprint_corners
 
     cfg = log.configs[b]
     step = max(1, round(every_s / (log.dt * cfg.time.log_every)))
@@ -282,9 +282,9 @@ def plot_lidar_scan(log: RunLog, b: int = 0, t: float | None = None) -> PlotHand
     avoidance: the true enclosing ellipses (``oracle``) or the fleet's tracks at
     the end of the run (``lidar``; they never shrink).
     """
-    from formnav.lidar import beam_angles, hit_points
-    from formnav.sensing import LidarSetup, fleet_scan, track_ellipses
-    from formnav.world import build_world, footprint_corners
+    from formnav.sensing.lidar_numpy import beam_angles, hit_points
+    from formnav.sensing.scan_numpy import LidarSetup, fleet_scan, track_ellipses
+    from formnav.sensing.world import build_world, footprint_corners
 
     cfg = log.configs[b]
     mode = log["mode"][:, b, 0]

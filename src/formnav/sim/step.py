@@ -28,8 +28,8 @@ from enum import IntEnum
 import numpy as np
 
 from formnav._typing import BoolArray, FloatArray, IntArray
-from formnav.avoidance import corridor_update, cycle_setpoint, select
-from formnav.control import (
+from formnav.behaviour.selection import corridor_update, cycle_setpoint, select
+from formnav.model.control import (
     LawOutput,
     TrackingErrors,
     lyapunov,
@@ -37,14 +37,14 @@ from formnav.control import (
     target_reaching_law,
     tracking_errors,
 )
-from formnav.formation import sfr_longitudinal, virtual_targets
-from formnav.penalty import inter_vehicle_penalty
-from formnav.perception import TrackedObstacle
-from formnav.sensing import leader_free_width, perceive, track_ellipses, world_scan
-from formnav.shapes import optimal_assignment
-from formnav.state import FleetState, FormationState, Part, Setup
-from formnav.targets import target_state
-from formnav.vehicle import integrate_arc, postprocess_speed
+from formnav.model.formation import sfr_longitudinal, virtual_targets
+from formnav.model.penalty import inter_vehicle_penalty
+from formnav.model.shapes import optimal_assignment
+from formnav.model.targets import target_state
+from formnav.model.vehicle import integrate_arc, postprocess_speed
+from formnav.sensing.perception_numpy import TrackedObstacle
+from formnav.sensing.scan_numpy import leader_free_width, perceive, track_ellipses, world_scan
+from formnav.sim.state import FleetState, FormationState, Part, Setup
 
 
 class Mode(IntEnum):

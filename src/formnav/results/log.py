@@ -17,7 +17,7 @@ provenance.  Nothing downstream reaches back into the simulation.
     ``(B,)`` strings: the resolved scenario of each member as YAML
     (:func:`~formnav.scenario.dump_scenario`).
 ``final/t``, ``final/k``, ``final/<field>``, ``final/formation/<field>``, ``final/avoid/<field>``
-    The final :class:`~formnav.state.FleetState` and its sub-states.
+    The final :class:`~formnav.sim.state.FleetState` and its sub-states.
 ``final/tracks/<b>/{ids,ellipses,last_seen,counts,points}``
     Member ``b``'s tracks: ``(K,)`` ids, ``(K, 5)`` ellipses, ``(K,)`` last-seen steps,
     ``(K,)`` point counts and the ``(sum(counts), 2)`` points of every track, concatenated
@@ -36,21 +36,21 @@ from typing import Any
 import numpy as np
 import yaml
 
-from formnav import __version__
 from formnav._typing import FloatArray
-from formnav.avoidance import AvoidState
+from formnav._version import __version__
+from formnav.behaviour.selection import AvoidState
 from formnav.config import ScenarioConfig
-from formnav.perception import Ellipse, TrackedObstacle
-from formnav.state import FleetState, FormationState
-from formnav.step import StepRecord
+from formnav.sensing.perception_numpy import Ellipse, TrackedObstacle
+from formnav.sim.state import FleetState, FormationState
+from formnav.sim.step import StepRecord
 
 __all__ = ["LOG_FORMAT", "RECORD_FIELDS", "LogError", "Recorder", "RunLog"]
 
-#: Recorded quantities, in the order of :class:`~formnav.step.StepRecord`.
+#: Recorded quantities, in the order of :class:`~formnav.sim.step.StepRecord`.
 RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(StepRecord))
 #: Layout version of the ``.npz`` files written by :meth:`RunLog.save`.
 LOG_FORMAT = 1
-#: ``(B, N)`` array fields of :class:`~formnav.state.FleetState` stored in a log file.
+#: ``(B, N)`` array fields of :class:`~formnav.sim.state.FleetState` stored in a log file.
 _FLEET_ARRAYS = ("x", "y", "theta", "v", "gamma", "stopped")
 _RERUN = "re-run the scenario with `formnav run SCENARIO -o DIR` to write DIR/log.npz again"
 
@@ -139,7 +139,7 @@ class RunLog:
     t : (T,) float array
         Sample times [s]: the start of each recorded step.
     data : dict of str to (T, B, ...) arrays
-        One entry per :class:`~formnav.step.StepRecord` field: ``(T, B, N)`` per
+        One entry per :class:`~formnav.sim.step.StepRecord` field: ``(T, B, N)`` per
         vehicle, ``(T, B, 5)`` for ``cycle`` and ``(T, B)`` for ``m``.
     final : FleetState
         State after the last step.
@@ -148,8 +148,8 @@ class RunLog:
     version : str
         formnav version that produced the log.
     engine : str
-        The time loop that produced it: ``numpy`` (:func:`formnav.step.step`) or
-        ``numba`` (:mod:`formnav.fast`).
+        The time loop that produced it: ``numpy`` (:func:`formnav.sim.step.step`) or
+        ``numba`` (:mod:`formnav.sim.loop`).
     """
 
     t: FloatArray

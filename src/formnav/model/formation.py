@@ -27,7 +27,7 @@ import numpy as np
 
 from formnav._kern import asf, kernel, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
-from formnav.geometry import wrap_to_pi
+from formnav.model.geometry import wrap_to_pi
 
 #: Leader speed below which node curvature drops the ``β̇/vL`` term [m/s] (SPEC §5).
 V_LEADER_STOPPED = 1e-3

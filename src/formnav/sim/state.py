@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from formnav._typing import BoolArray, FloatArray, IntArray
-from formnav.avoidance import AvoidParams, AvoidState
+from formnav.behaviour.selection import AvoidParams, AvoidState
 from formnav.config import (
     ScenarioConfig,
     ShapeConfig,
@@ -23,17 +23,17 @@ from formnav.config import (
     stop_rule,
     vehicle_limits,
 )
-from formnav.formation import node_position
-from formnav.geometry import wrap_to_pi
-from formnav.lidar import beam_angles
-from formnav.params import ControlParams, StopRule, VehicleLimits
-from formnav.paths import Path
-from formnav.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
-from formnav.perception import TrackedObstacle
-from formnav.sensing import LidarSetup
-from formnav.shapes import abreast, diamond, line, triangle, v_shape
-from formnav.targets import TargetTrack, paths_from_configs, track_from_configs
-from formnav.world import World, build_world, footprint_polygons
+from formnav.model.formation import node_position
+from formnav.model.geometry import wrap_to_pi
+from formnav.model.params import ControlParams, StopRule, VehicleLimits
+from formnav.model.paths import Path
+from formnav.model.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
+from formnav.model.shapes import abreast, diamond, line, triangle, v_shape
+from formnav.model.targets import TargetTrack, paths_from_configs, track_from_configs
+from formnav.sensing.lidar_numpy import beam_angles
+from formnav.sensing.perception_numpy import TrackedObstacle
+from formnav.sensing.scan_numpy import LidarSetup
+from formnav.sensing.world import World, build_world, footprint_polygons
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,7 +131,7 @@ def part(limits: VehicleLimits, control: ControlParams, stop: StopRule, cols: sl
 
 @dataclass(frozen=True, slots=True)
 class Setup:
-    """Constant inputs of :func:`formnav.step.step` for a batch.
+    """Constant inputs of :func:`formnav.sim.step.step` for a batch.
 
     Attributes
     ----------
@@ -160,7 +160,7 @@ class Setup:
         Penalty radii; ``r_ext`` is a float.
     penalty_enabled : bool
     combine, scope : int
-        Penalty options (``formnav.penalty`` codes).
+        Penalty options (``formnav.model.penalty`` codes).
     lead, foll : Part
         ``limits``, ``control`` and ``stop`` sliced to the leader / the followers.
     wheelbase : (B, N) float array

@@ -1,10 +1,10 @@
 """Compiled loop forms of the kernels that reduce over obstacles or vehicles.
 
-The per-vehicle equations are the dual-use kernels of :mod:`formnav.control`,
-:mod:`formnav.formation`, :mod:`formnav.limitcycle`, … compiled on scalars
-(:mod:`formnav.fast.jit`).  What remains here are the reductions that numpy
+The per-vehicle equations are the dual-use kernels of :mod:`formnav.model.control`,
+:mod:`formnav.model.formation`, :mod:`formnav.model.limitcycle`, … compiled on scalars
+(:mod:`formnav.sim.jit`).  What remains here are the reductions that numpy
 writes with fancy indexing: the exact ellipse distance and hindering tests of
-:mod:`formnav.behaviour` over one ellipse at a time, and the inter-vehicle
+:mod:`formnav.behaviour.rules` over one ellipse at a time, and the inter-vehicle
 penalty of Eq. (23) over neighbours (dense, or a sorted uniform grid above
 ``DENSE_MAX_N`` vehicles).  Each is tested against its numpy original.
 """
@@ -13,30 +13,28 @@ from __future__ import annotations
 
 import numpy as np
 
-from formnav.behaviour import HALF_PI, NEWTON_ITERATIONS
-from formnav.fast.jit import inline, njit, register_kernels
-from formnav.penalty import COMBINE_PRODUCT, DENSE_MAX_N, SCOPE_FRONT, penalty_factor
-
-register_kernels()
+from formnav._jit import jit
+from formnav.behaviour.rules import HALF_PI, NEWTON_ITERATIONS
+from formnav.model.penalty import COMBINE_PRODUCT, DENSE_MAX_N, SCOPE_FRONT, penalty_factor
 
 
-@inline
+@jit(inline=True)
 def row5(arr: np.ndarray, k: int) -> tuple[float, float, float, float, float]:
     """Row ``k`` of an ``(K, ≥5)`` ellipse array as a tuple ``(cx, cy, a, b, Ω)``."""
     return arr[k, 0], arr[k, 1], arr[k, 2], arr[k, 3], arr[k, 4]
 
 
-@inline
+@jit(inline=True)
 def to_normalised(
     px: float, py: float, cx: float, cy: float, a: float, b: float, om: float
 ) -> tuple[float, float]:
-    """:func:`formnav.behaviour.to_normalised` for one point and one ellipse."""
+    """:func:`formnav.behaviour.rules.to_normalised` for one point and one ellipse."""
     dx, dy = px - cx, py - cy
     c, s = np.cos(om), np.sin(om)
     return (c * dx + s * dy) / a, (-s * dx + c * dy) / b
 
 
-@inline
+@jit(inline=True)
 def segment_depths(
     x0: float,
     y0: float,
@@ -45,12 +43,12 @@ def segment_depths(
     e: tuple[float, float, float, float, float],
     grow: float,
 ) -> tuple[float, float]:
-    """:func:`formnav.behaviour._segment_depths` against ellipse ``e`` enlarged by ``grow``."""
+    """:func:`formnav.behaviour.rules._segment_depths` against ellipse ``e`` enlarged by ``grow``."""
     cx, cy, a, b, om = e
     return segment_depths_cs(x0, y0, x1, y1, cx, cy, a + grow, b + grow, np.cos(om), np.sin(om))
 
 
-@inline
+@jit(inline=True)
 def segment_depths_cs(
     x0: float, y0: float, x1: float, y1: float, cx: float, cy: float, a: float, b: float,
     c: float, s: float,
@@ -66,7 +64,7 @@ def segment_depths_cs(
     return u0 * u0 + w0 * w0, cu * cu + cw * cw
 
 
-@inline
+@jit(inline=True)
 def way_blocked(
     x0: float,
     y0: float,
@@ -75,14 +73,14 @@ def way_blocked(
     e: tuple[float, float, float, float, float],
     grow: float,
 ) -> bool:
-    """:func:`formnav.behaviour.way_blocked` for one ellipse ``(cx, cy, a, b, Ω)`` + ``grow``."""
+    """:func:`formnav.behaviour.rules.way_blocked` for one ellipse ``(cx, cy, a, b, Ω)`` + ``grow``."""
     start, deepest = segment_depths(x0, y0, x1, y1, e, grow)
     return blocked(start, deepest)
 
 
-@inline
+@jit(inline=True)
 def blocked(start: float, deepest: float) -> bool:
-    """The rule of :func:`formnav.behaviour.way_blocked` on the two squared normalised radii.
+    """The rule of :func:`formnav.behaviour.rules.way_blocked` on the two squared normalised radii.
 
     From outside the ellipse the segment meets it; from inside, it goes deeper.
     """
@@ -91,7 +89,7 @@ def blocked(start: float, deepest: float) -> bool:
     return deepest < start
 
 
-@inline
+@jit(inline=True)
 def _newton_distance(px: float, py: float, a: float, b: float, t: float) -> float:
     for _ in range(NEWTON_ITERATIONS):
         ct, st = np.cos(t), np.sin(t)
@@ -101,11 +99,11 @@ def _newton_distance(px: float, py: float, a: float, b: float, t: float) -> floa
     return float(np.hypot(px - a * np.cos(t), py - b * np.sin(t)))
 
 
-@inline
+@jit(inline=True)
 def ellipse_signed_distance(
     x: float, y: float, e: tuple[float, float, float, float, float], axis_starts: bool
 ) -> float:
-    """:func:`formnav.behaviour.ellipse_signed_distance` of one point to one ellipse.
+    """:func:`formnav.behaviour.rules.ellipse_signed_distance` of one point to one ellipse.
 
     ``axis_starts`` adds the two axis starts of the Newton search, as the numpy
     version does for every ellipse of a call as soon as one of them contains the point.
@@ -121,7 +119,7 @@ def ellipse_signed_distance(
     return -dist if inside else dist
 
 
-@inline
+@jit(inline=True)
 def select_obstacle(
     x: float,
     y: float,
@@ -134,9 +132,9 @@ def select_obstacle(
     near: np.ndarray,
     dist: np.ndarray,
 ) -> int:
-    """Obstacle to avoid, or −1: :func:`formnav.behaviour.select_obstacle`, less work.
+    """Obstacle to avoid, or −1: :func:`formnav.behaviour.rules.select_obstacle`, less work.
 
-    The same result as on the distances of :func:`formnav.avoidance._boundary_distance`.
+    The same result as on the distances of :func:`formnav.behaviour.selection._boundary_distance`.
 
     Among the obstacles whose boundary is within ``detect_range`` (``≤``) and whose
     ellipse enlarged by ``enlargement`` hinders [leader, goal], the closest (ties: the
@@ -187,7 +185,7 @@ def select_obstacle(
 SLACK = 1e-9
 
 
-@inline
+@jit(inline=True)
 def pair_factors(
     dx: float,
     dy: float,
@@ -215,7 +213,7 @@ def pair_factors(
     return f_i, f_j, d
 
 
-@njit
+@jit
 def inter_vehicle_penalty(
     x: np.ndarray,
     y: np.ndarray,
@@ -229,7 +227,7 @@ def inter_vehicle_penalty(
     keys: np.ndarray,
     order: np.ndarray,
 ) -> None:
-    """:func:`formnav.penalty.inter_vehicle_penalty` of one fleet ``(N,)`` into ``psi, nearest``.
+    """:func:`formnav.model.penalty.inter_vehicle_penalty` of one fleet ``(N,)`` into ``psi, nearest``.
 
     Up to ``DENSE_MAX_N`` vehicles every pair is visited; above, the vehicles are
     sorted by the key of their ``R_ext`` grid cell (``O(N log N)``) and each one

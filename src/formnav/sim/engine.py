@@ -2,7 +2,7 @@
 
 :func:`unsupported` says which features of a set-up the compiled engine does
 not run (the readable engine runs everything); :func:`simulate_compiled` runs
-a batch and returns the same :class:`~formnav.log.RunLog` as the numpy loop.
+a batch and returns the same :class:`~formnav.results.log.RunLog` as the numpy loop.
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ from typing import Any
 import numpy as np
 
 from formnav.config import ScenarioConfig
-from formnav.fast import engine as fe
-from formnav.fast import perception as fp
-from formnav.log import RECORD_FIELDS, RunLog
-from formnav.penalty import SCOPE_FRONT
-from formnav.state import FleetState, FormationState, Setup, build_setup, initial_state
-from formnav.targets import PATH, target_state
+from formnav.model.penalty import SCOPE_FRONT
+from formnav.model.targets import PATH, target_state
+from formnav.results.log import RECORD_FIELDS, RunLog
+from formnav.sensing import perception as fp
+from formnav.sim import loop as fe
+from formnav.sim.state import FleetState, FormationState, Setup, build_setup, initial_state
 
 #: Smallest batch run with members in parallel (below, thread start-up costs more).
 PARALLEL_MIN_BATCH = 8
@@ -145,7 +145,7 @@ def pack(setup: Setup, state: FleetState, max_tracks: int | None = None) -> dict
 def track_stores(
     state: FleetState, setup: Setup, max_tracks: int | None = None
 ) -> tuple[np.ndarray, ...]:
-    """The fleets' tracks as stacked :class:`~formnav.fast.perception.TrackStore` arrays.
+    """The fleets' tracks as stacked :class:`~formnav.sensing.perception.TrackStore` arrays.
 
     ``(B, K, …)`` for lidar perception (``K = max_tracks``, by default room for four
     tracks per obstacle and 8 more), zero-sized otherwise.
@@ -164,8 +164,8 @@ def track_stores(
 def table_references(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
     """The leaders' references ``(B, k1 − k0, 5)`` of steps ``[k0, k1)`` for path targets.
 
-    Rounded routes (:mod:`formnav.paths`) stay in Python: their poses are tabled per
-    chunk with :func:`formnav.targets.target_state`, the function the numpy engine calls.
+    Rounded routes (:mod:`formnav.model.paths`) stay in Python: their poses are tabled per
+    chunk with :func:`formnav.model.targets.target_state`, the function the numpy engine calls.
     """
     if not packed["gp"][fe.TABLED]:
         return
@@ -183,7 +183,7 @@ def draw_noise(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
 
     For every scan of every member, in order: standard normals ``(N, R)``, then
     uniforms ``(N, R)`` from the member's generator — the draws of
-    :func:`formnav.lidar.add_noise`, so both engines see the same noise.
+    :func:`formnav.sensing.lidar_numpy.add_noise`, so both engines see the same noise.
     """
     spec = setup.lidar.spec
     b_size, n = packed["st"][0].shape
@@ -273,7 +273,7 @@ def simulate_compiled(
     Parameters
     ----------
     configs, setup, state
-        The batch, as :func:`formnav.run.simulate_batch` builds it.
+        The batch, as :func:`formnav.sim.run.simulate_batch` builds it.
     keep : {"log", "none"}
         ``log``: record every ``time.log_every``-th step (the numpy engine's log);
         ``none``: record nothing (the log then holds no samples; final state only).

@@ -19,8 +19,8 @@ import numpy as np
 
 from formnav._kern import asf, kernel, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
-from formnav.geometry import wrap_to_pi
-from formnav.params import VehicleLimits
+from formnav.model.geometry import wrap_to_pi
+from formnav.model.params import VehicleLimits
 
 
 @kernel

@@ -28,8 +28,8 @@ import numpy as np
 
 from formnav._kern import asf, kernel, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
-from formnav.geometry import wrap_to_pi
-from formnav.params import (
+from formnav.model.geometry import wrap_to_pi
+from formnav.model.params import (
     CURVATURE_CC_ONLY,
     CURVATURE_IDEAL,
     ControlParams,
@@ -238,7 +238,7 @@ def target_reaching_law(
     --------
     A vehicle exactly on a straight target moving at 1 m/s keeps going straight at 1 m/s:
 
-    >>> from formnav.params import ControlParams, VehicleLimits
+    >>> from formnav.model.params import ControlParams, VehicleLimits
     >>> p = ControlParams(1, 2.2, 8, 0.1, 0.01, 0.6, 0.05, 0.05, 1e-3, 0)
     >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0)
     >>> out = target_reaching_law(tracking_errors(0, 0, 0, 0, 0, 0, 1e-3), 1.0, 0.0, p, lim)

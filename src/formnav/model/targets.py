@@ -15,8 +15,8 @@ import numpy as np
 from formnav._kern import kernel, where
 from formnav._typing import FloatArray, IntArray
 from formnav.config import CircleTarget, LineTarget, PathTarget, SineTarget, StaticTarget
-from formnav.geometry import wrap_to_pi
-from formnav.paths import Path, fillet_path, path_pose
+from formnav.model.geometry import wrap_to_pi
+from formnav.model.paths import Path, fillet_path, path_pose
 
 STATIC, LINE, CIRCLE, SINE, PATH = 0, 1, 2, 3, 4
 KIND_CODES = {"static": STATIC, "line": LINE, "circle": CIRCLE, "sine": SINE, "path": PATH}

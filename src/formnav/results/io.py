@@ -1,8 +1,8 @@
-"""Writers of a run directory.  They only read the :class:`~formnav.log.RunLog`.
+"""Writers of a run directory.  They only read the :class:`~formnav.results.log.RunLog`.
 
 A run directory holds ``trajectory.csv``, ``run.json``, ``metrics.json``,
-``scenario.resolved.yaml``, ``log.npz`` (the whole :class:`~formnav.log.RunLog`,
-read back with :meth:`~formnav.log.RunLog.load`), ``figures/`` and, on request,
+``scenario.resolved.yaml``, ``log.npz`` (the whole :class:`~formnav.results.log.RunLog`,
+read back with :meth:`~formnav.results.log.RunLog.load`), ``figures/`` and, on request,
 ``animation.gif``.  Writing never destroys what a
 user made: an existing directory is reused only if it is a formnav run
 directory (it has a ``run.json``), and only formnav's own files are replaced.
@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from formnav.log import RunLog
-from formnav.metrics import compute_metrics
+from formnav.results.log import RunLog
+from formnav.results.metrics import compute_metrics
 from formnav.scenario import dump_scenario
-from formnav.state import initial_poses
-from formnav.step import Mode
+from formnav.sim.state import initial_poses
+from formnav.sim.step import Mode
 
 __all__ = [
     "ANIMATION_NAME",
@@ -37,7 +37,7 @@ __all__ = [
     "write_trajectory_csv",
 ]
 
-#: File name of the saved :class:`~formnav.log.RunLog` in a run directory.
+#: File name of the saved :class:`~formnav.results.log.RunLog` in a run directory.
 LOG_NAME = "log.npz"
 #: Default animation of a run directory (``formnav run --animate``, ``formnav animate``).
 ANIMATION_NAME = "animation.gif"

@@ -1,12 +1,12 @@
-"""The compiled time loop: :func:`formnav.step.step` for B runs × N vehicles in machine code.
+"""The compiled time loop: :func:`formnav.sim.step.step` for B runs × N vehicles in machine code.
 
 Every batch member runs its whole time loop in one compiled call, members in
 parallel over the cores (``numba.prange``).  The stages are those of
-:mod:`formnav.step`, in the same order (SPEC §9), each calling the same kernels
-(compiled on scalars); :mod:`formnav.step` stays the readable reference and the
+:mod:`formnav.sim.step`, in the same order (SPEC §9), each calling the same kernels
+(compiled on scalars); :mod:`formnav.sim.step` stays the readable reference and the
 tests hold the two engines to the same results.
 
-The set-up and the state are packed into plain arrays by :mod:`formnav.fast.pack`;
+The set-up and the state are packed into plain arrays by :mod:`formnav.sim.engine`;
 this module only sees arrays and numbers.
 """
 
@@ -19,25 +19,23 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from formnav.behaviour import avoidance_direction, obstacle_frame
-from formnav.control import lyapunov, stop_triggered, target_reaching_law, tracking_errors
-from formnav.fast import kernels as fk
-from formnav.fast.jit import inline, njit, njit_parallel, register_kernels
-from formnav.fast.lidar import fleet_scan_into, leader_free_width, scan_into
-from formnav.fast.perception import perceive_into
-from formnav.formation import sfr_longitudinal, virtual_targets
-from formnav.limitcycle import (
+from formnav._jit import jit
+from formnav.behaviour.rules import avoidance_direction, obstacle_frame
+from formnav.model import reductions as fk
+from formnav.model.control import lyapunov, stop_triggered, target_reaching_law, tracking_errors
+from formnav.model.formation import sfr_longitudinal, virtual_targets
+from formnav.model.limitcycle import (
     ellipse_coefficients,
     field_curvature,
     field_heading,
     field_scales,
     limit_cycle_field,
 )
-from formnav.params import ControlParams, VehicleLimits
-from formnav.targets import TargetState, TargetTrack, motion_state
-from formnav.vehicle import integrate_arc, postprocess_speed
-
-register_kernels()
+from formnav.model.params import ControlParams, VehicleLimits
+from formnav.model.targets import TargetState, TargetTrack, motion_state
+from formnav.model.vehicle import integrate_arc, postprocess_speed
+from formnav.sensing.lidar import fleet_scan_into, leader_free_width, scan_into
+from formnav.sensing.perception import perceive_into
 
 #: The engine's tuples of state, parameter and work arrays.
 Arrays = tuple[np.ndarray, ...]
@@ -60,21 +58,21 @@ FLOAT_FIELDS = ("x", "y", "theta", "v", "gamma", "v_raw", "gamma_raw", "target_x
                 "target_theta", "target_v", "target_c", "ex", "ey", "etheta", "d", "lyapunov",
                 "psi", "nearest", "h", "l")  # fmt: skip
 INT_FIELDS = ("mode", "shape")
-#: Order of the packed arrays (:func:`formnav.fast.run.pack`) in the compiled loop's ``batch``.
+#: Order of the packed arrays (:func:`formnav.sim.engine.pack`) in the compiled loop's ``batch``.
 BATCH_FIELDS = ("st", "fs", "av", "vp", "mp", "gp", "tg", "shape_nodes", "switch_times",
                 "switch_to", "obstacles", "work", "lid", "sto", "noise", "cor", "refs")  # fmt: skip
 BOOL_FIELDS = ("stopped", "feasible")
 NRF = len(FLOAT_FIELDS)
 
 
-@inline
+@jit(inline=True)
 def _params(vp: np.ndarray, b: int, i: int, curv: int) -> tuple[ControlParams, VehicleLimits]:
     p = vp[b, i]
     ctrl = ControlParams(p[KD], p[KL], p[KO], p[KX], p[KRT], p[KTH], p[EPS], p[CMIN], p[XI], curv)
     return ctrl, VehicleLimits(p[WB], p[VMIN], p[VMAX], p[GMAX], p[AMAX])
 
 
-@inline
+@jit(inline=True)
 def _switch(b: int, to: int, t: float, shape_nodes: np.ndarray, mp: np.ndarray, fs: Arrays) -> None:
     """One reconfiguration of member ``b`` to shape ``to`` at ``t`` (SFR, Eqs. (20)-(21))."""
     h_new, l_cur, e_h, t_sw, shape, _, count = fs
@@ -89,7 +87,7 @@ def _switch(b: int, to: int, t: float, shape_nodes: np.ndarray, mp: np.ndarray, 
     count[b] += 1
 
 
-@inline
+@jit(inline=True)
 def _select(
     b: int,
     gx: float,
@@ -106,7 +104,7 @@ def _select(
     av: Arrays,
     dist: np.ndarray,
 ) -> int:
-    """:func:`formnav.avoidance.select` for member ``b``; returns its switch request or −1."""
+    """:func:`formnav.behaviour.selection.select` for member ``b``; returns its switch request or −1."""
     active, m, cycle, obstacle, alpha, pending, ident = av
     request = -1
     xl, yl = x[b, 0], y[b, 0]
@@ -170,11 +168,11 @@ def _select(
     return request
 
 
-@inline
+@jit(inline=True)
 def _corridor(
     b: int, width: float, x: np.ndarray, y: np.ndarray, th: np.ndarray, shape: int, cor: Arrays
 ) -> int:
-    """:func:`formnav.avoidance.corridor_update` for member ``b``; its switch request or −1."""
+    """:func:`formnav.behaviour.selection.corridor_update` for member ``b``; its switch request or −1."""
     free_width, inside, exit_pose, need, during_all, after_all = cor
     free_width[b] = width
     during, after = during_all[b], after_all[b]
@@ -205,7 +203,7 @@ def _corridor(
     return request
 
 
-@njit
+@jit
 def _sense(
     b: int, k: int, j_scan: int, x: np.ndarray, y: np.ndarray, th: np.ndarray, gp: np.ndarray,
     lid: Arrays, sto: Arrays, noise: np.ndarray, width: float,
@@ -214,7 +212,7 @@ def _sense(
 
     ``lidar`` perception: every vehicle scans (others' footprints seen), noise from the
     pre-drawn ``noise[b, j_scan]`` (normals, uniforms), the returns update the fleet's
-    tracks (:func:`formnav.fast.perception.perceive_into`).  The corridor trigger takes
+    tracks (:func:`formnav.sensing.perception.perceive_into`).  The corridor trigger takes
     the leader's scan (its noisy fleet scan, or a static-world scan in ``oracle`` mode).
     Returns the free width ahead of the leader (``width`` unchanged without corridor).
     """
@@ -263,9 +261,9 @@ def _sense(
     )
 
 
-@njit
+@jit
 def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arrays) -> None:
-    """Steps ``k0 … k1 − 1`` of batch member ``b`` (the stages of :func:`formnav.step.step`).
+    """Steps ``k0 … k1 − 1`` of batch member ``b`` (the stages of :func:`formnav.sim.step.step`).
 
     ``refs[b, k − k0]`` is the leader's reference ``(x, y, θ, v, c)`` when it is tabled
     (path targets, ``gp[TABLED]``); otherwise it comes from :func:`motion_state`.
@@ -421,9 +419,9 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
         v[b, 0], gam[b, 0], stopped[b, 0] = v_l, lead_gamma, stop
 
 
-@inline
+@jit(inline=True)
 def _record(rf: np.ndarray, s: int, b: int, i: int, vals: tuple[float, ...]) -> None:
-    """One vehicle's float fields of a :class:`~formnav.step.StepRecord` (``FLOAT_FIELDS``)."""
+    """One vehicle's float fields of a :class:`~formnav.sim.step.StepRecord` (``FLOAT_FIELDS``)."""
     (rf[0, s, b, i], rf[1, s, b, i], rf[2, s, b, i], rf[3, s, b, i], rf[4, s, b, i],
      rf[5, s, b, i], rf[6, s, b, i], rf[7, s, b, i], rf[8, s, b, i], rf[9, s, b, i],
      rf[10, s, b, i], rf[11, s, b, i], rf[12, s, b, i], rf[13, s, b, i], rf[14, s, b, i],
@@ -431,7 +429,7 @@ def _record(rf: np.ndarray, s: int, b: int, i: int, vals: tuple[float, ...]) -> 
      rf[20, s, b, i]) = vals  # fmt: skip
 
 
-@njit_parallel
+@jit(parallel=True)
 def run_chunk(k0: int, k1: int, every: int, batch: Arrays, rec: Arrays) -> None:
     """Steps ``k0 … k1 − 1`` of every batch member, members in parallel (``prange``).
 
@@ -447,7 +445,7 @@ def run_chunk(k0: int, k1: int, every: int, batch: Arrays, rec: Arrays) -> None:
                       switch_to, obstacles, work, lid, sto, noise, cor, refs), rec)  # fmt: skip
 
 
-@njit
+@jit
 def run_chunk_serial(k0: int, k1: int, every: int, batch: Arrays, rec: Arrays) -> None:
     """:func:`run_chunk` one member after the other (small batches: no thread start-up)."""
     for b in range(batch[0][0].shape[0]):

@@ -1,4 +1,4 @@
-"""Time loop: scenarios in, :class:`~formnav.log.RunLog` out.  No plotting, no files."""
+"""Time loop: scenarios in, :class:`~formnav.results.log.RunLog` out.  No plotting, no files."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from formnav.config import ScenarioConfig
-from formnav.log import Recorder, RunLog
+from formnav.results.log import Recorder, RunLog
 from formnav.scenario import load_scenario
-from formnav.state import Setup, build_setup, initial_state
-from formnav.step import step
+from formnav.sim.state import Setup, build_setup, initial_state
+from formnav.sim.step import step
 
 __all__ = ["ENGINES", "KEEP", "EngineError", "batch_metrics", "simulate", "simulate_batch"]
 
@@ -37,7 +37,7 @@ def choose_engine(engine: str, setup: Setup) -> str:
         raise EngineError(f"engine: unknown engine {engine!r}; use one of {', '.join(ENGINES)}")
     if engine == "numpy":
         return "numpy"
-    from formnav.fast.run import unsupported
+    from formnav.sim.engine import unsupported
 
     missing = unsupported(setup)
     if not missing:
@@ -71,10 +71,10 @@ def simulate_batch(
         Called as ``callback(k, steps)`` after each step (numpy engine) or after
         each chunk of steps (numba engine, ``k`` = last step done).
     engine : {"auto", "numba", "numpy"}
-        ``numpy``: the readable loop of :func:`formnav.step.step`; ``numba``: the
-        compiled loop of :mod:`formnav.fast` (members in parallel); ``auto``
+        ``numpy``: the readable loop of :func:`formnav.sim.step.step`; ``numba``: the
+        compiled loop of :mod:`formnav.sim.loop` (members in parallel); ``auto``
         (default): compiled unless the scenario uses a feature only the numpy
-        engine runs (:func:`formnav.fast.run.unsupported`).
+        engine runs (:func:`formnav.sim.engine.unsupported`).
     keep : {"log", "none"}
         ``log`` (default): record every ``time.log_every``-th step; ``none``: record
         nothing — the returned log has no samples, only the final state.
@@ -93,11 +93,14 @@ def simulate_batch(
     every = configs[0].time.log_every
     label = configs[0].name if len(configs) == 1 else f"batch of {len(configs)}"
     chosen = choose_engine(engine, setup)
+    from formnav._jit import ready
+
+    ready()  # the compile cache (both engines call compiled stages)
     with tqdm(
         total=steps, disable=not progress, desc=label, unit="step", unit_scale=True, leave=False
     ) as bar:
         if chosen == "numba":
-            from formnav.fast.run import simulate_compiled
+            from formnav.sim.engine import simulate_compiled
 
             def tick(k: int) -> None:
                 bar.n = k
@@ -163,7 +166,7 @@ def batch_metrics(
 
     The members run ``group`` at a time (one batch each, in parallel on the
     compiled engine); each group's log is reduced to
-    :func:`formnav.metrics.compute_metrics` and dropped, so memory follows the
+    :func:`formnav.results.metrics.compute_metrics` and dropped, so memory follows the
     group size and ``time.log_every``, not the number of runs.
 
     Parameters
@@ -181,7 +184,7 @@ def batch_metrics(
     list of dict
         One metrics dictionary per member, in order.
     """
-    from formnav.metrics import compute_metrics
+    from formnav.results.metrics import compute_metrics
 
     if group < 1:
         raise EngineError(f"group: must be at least 1, got {group}")

@@ -5,7 +5,7 @@ Obstacles come from the scenario as circles, ellipses, rectangles and polygons.
 
 * exact shapely geometries, for collisions and clearances (metrics, validation);
 * LIDAR primitives: analytic ellipses ``(Me, 5)`` (circles and ellipses) and
-  edges ``(Ms, 4)`` (rectangles and polygons), see :mod:`formnav.lidar`;
+  edges ``(Ms, 4)`` (rectangles and polygons), see :mod:`formnav.sensing.lidar_numpy`;
 * the enclosing ellipse ``(cx, cy, a, b, Ω)`` of each obstacle, ``a ≥ b`` — what
   ``oracle`` perception hands to the avoidance (SPEC §6.2, §6.7).
 
@@ -23,7 +23,7 @@ import numpy as np
 import shapely
 
 from formnav._typing import FloatArray, IntArray
-from formnav.behaviour import ellipse_signed_distance
+from formnav.behaviour.rules import ellipse_signed_distance
 from formnav.config import (
     CircleObstacle,
     EllipseObstacle,
@@ -31,7 +31,7 @@ from formnav.config import (
     RectangleObstacle,
     VehicleConfig,
 )
-from formnav.perception import enclosing_ellipse
+from formnav.sensing.perception_numpy import enclosing_ellipse
 
 ObstacleConfig = CircleObstacle | EllipseObstacle | RectangleObstacle | PolygonObstacle
 

@@ -1,7 +1,7 @@
 """Behaviour stage: the leader's action selection and the limit-cycle set-point.
 
-Composes the kernels of :mod:`formnav.behaviour` (detection, hindering,
-direction, deactivation) and :mod:`formnav.limitcycle` (Eqs. (6)-(11)) for a
+Composes the kernels of :mod:`formnav.behaviour.rules` (detection, hindering,
+direction, deactivation) and :mod:`formnav.model.limitcycle` (Eqs. (6)-(11)) for a
 batch, and raises the obstacle-driven formation switches of SPEC §6.6:
 ``F → Fn`` when the leader activates avoidance, ``Fn → F`` once it has
 deactivated it *and* the last follower has passed the obstacle
@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from formnav._typing import BoolArray, FloatArray, IntArray
-from formnav.behaviour import (
+from formnav.behaviour.rules import (
     avoidance_direction,
     ellipse_signed_distance,
     enlarge,
@@ -23,7 +23,7 @@ from formnav.behaviour import (
     select_obstacle,
     should_deactivate,
 )
-from formnav.limitcycle import (
+from formnav.model.limitcycle import (
     ellipse_coefficients,
     field_curvature,
     field_heading,

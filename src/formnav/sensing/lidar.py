@@ -1,21 +1,21 @@
-r"""Compiled LIDAR: the ray casting of :mod:`formnav.lidar` in machine code -- §6.7 in [SPEC].
+r"""Compiled LIDAR: the ray casting of :mod:`formnav.sensing.lidar_numpy` in machine code -- §6.7 in [SPEC].
 
 Every function here is a numba kernel (``@numba.njit(cache=True)``) on plain float64 /
 int64 arrays and floats, so that a compiled time loop can call it with no Python
 object in between; nothing compiles at import, each kernel compiles on its first call
 and is cached on disk. Results go into preallocated outputs.
 
-The numpy module :mod:`formnav.lidar` stays the reference: :func:`scan_into` runs the
+The numpy module :mod:`formnav.sensing.lidar_numpy` stays the reference: :func:`scan_into` runs the
 same per-(sensor, primitive, beam) arithmetic, operation for operation, as
-:func:`formnav.lidar.scan` (``_ray_ellipse``, ``_ray_segment``), so the ranges are
+:func:`formnav.sensing.lidar_numpy.scan` (``_ray_ellipse``, ``_ray_segment``), so the ranges are
 equal bit for bit whenever ``cos``/``sin``/``hypot`` agree with numpy's (they do on the
 platforms tested; the tests allow ``1e-12``). The tie rules (tangency, vertices,
 collinear edges, sensor inside an obstacle) are therefore those of
-:mod:`formnav.lidar`.
+:mod:`formnav.sensing.lidar_numpy`.
 
 Culling and cost
 ----------------
-The bounding circles of :mod:`formnav.lidar` (inflated by the same margins) cull each
+The bounding circles of :mod:`formnav.sensing.lidar_numpy` (inflated by the same margins) cull each
 (sensor, primitive) pair:
 
 1. by range: the pair is dropped when ``d - r > max_range`` (a squared-distance
@@ -30,7 +30,7 @@ an extra test cannot change a range: the results are those of ``cull=False`` too
 
 The beams are described by a *beam grid* (:func:`beam_grid`): their ascending order,
 their offsets from the smallest angle modulo 2π and, when the offsets are within
-``1e-9`` rad of ``j * step`` (as :func:`formnav.lidar.beam_angles` makes them), the
+``1e-9`` rad of ``j * step`` (as :func:`formnav.sensing.lidar_numpy.beam_angles` makes them), the
 step. A sector's index range is then computed in ``O(1)`` from the step (widened by
 ``1e-9`` rad); other beam sets fall back to binary search, and beams spanning 2π or
 more test every beam of a pair kept by range. ``cos``/``sin`` of a beam are computed
@@ -46,7 +46,7 @@ Randomness
 ----------
 :func:`add_noise_into` takes the scenario's :class:`numpy.random.Generator` itself
 (numba shares the bit generator's state with the Python object) and draws, like
-:func:`formnav.lidar.add_noise`, all normal draws first and then all uniform draws in
+:func:`formnav.sensing.lidar_numpy.add_noise`, all normal draws first and then all uniform draws in
 C order; numba's ``standard_normal``/``random`` reproduce numpy's streams, so the
 noisy ranges and the generator's final state are identical (checked by the tests).
 
@@ -58,11 +58,18 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
-from formnav.lidar import _ANGLE_MARGIN, _BOUND_ABS, _BOUND_REL, _PAR_TOL, _S_TOL, _TWO_PI
+from formnav.sensing.lidar_numpy import (
+    _ANGLE_MARGIN,
+    _BOUND_ABS,
+    _BOUND_REL,
+    _PAR_TOL,
+    _S_TOL,
+    _TWO_PI,
+)
 
 __all__ = [
     "add_noise_into",
@@ -84,7 +91,7 @@ _GRID_TOL = 1e-9
 _RANGE_SLACK = 1e-9
 
 
-@numba.njit(cache=True)
+@jit
 def _argsort_into(order: IntArray, values: FloatArray) -> None:
     """Indices sorting ``values`` ascending (heap sort: no numpy sort to compile)."""
     n = values.shape[0]
@@ -98,7 +105,7 @@ def _argsort_into(order: IntArray, values: FloatArray) -> None:
         _sift_down(order, values, 0, end)
 
 
-@numba.njit(cache=True)
+@jit
 def _sift_down(order: IntArray, values: FloatArray, root: int, size: int) -> None:
     """Restore the max-heap of ``values[order[:size]]`` below ``root``."""
     while True:
@@ -113,7 +120,7 @@ def _sift_down(order: IntArray, values: FloatArray, root: int, size: int) -> Non
         root = child
 
 
-@numba.njit(cache=True)
+@jit
 def beam_grid_into(order: IntArray, offsets: FloatArray, beams: FloatArray) -> float:
     """Beam grid of ``beams`` into ``order`` and ``offsets``; returns the step -- §6.7 in [SPEC].
 
@@ -170,7 +177,7 @@ def beam_grid(beams: FloatArray) -> tuple[IntArray, FloatArray, float]:
     Parameters
     ----------
     beams : (R,) float array
-        Beam angles relative to the heading [rad] (see :func:`formnav.lidar.beam_angles`).
+        Beam angles relative to the heading [rad] (see :func:`formnav.sensing.lidar_numpy.beam_angles`).
 
     Returns
     -------
@@ -183,7 +190,7 @@ def beam_grid(beams: FloatArray) -> tuple[IntArray, FloatArray, float]:
 
     Examples
     --------
-    >>> from formnav.lidar import beam_angles
+    >>> from formnav.sensing.lidar_numpy import beam_angles
     >>> order, offsets, step = beam_grid(beam_angles(np.pi, np.pi / 2))
     >>> order.tolist(), round(step, 12)
     ([0, 1, 2], 1.570796326795)
@@ -195,7 +202,7 @@ def beam_grid(beams: FloatArray) -> tuple[IntArray, FloatArray, float]:
     return order, offsets, step
 
 
-@numba.njit(cache=True)
+@jit
 def _search(offsets: FloatArray, value: float, right: bool) -> int:
     """``searchsorted(offsets, value, side)``: binary search, for non-uniform grids."""
     lo = 0
@@ -209,7 +216,7 @@ def _search(offsets: FloatArray, value: float, right: bool) -> int:
     return lo
 
 
-@numba.njit(cache=True)
+@jit
 def _grid_index(value: float, step: float, n: int, upper: bool) -> int:
     """Beam index bound on a uniform grid (offsets within ``_GRID_TOL`` of ``j * step``).
 
@@ -227,7 +234,7 @@ def _grid_index(value: float, step: float, n: int, upper: bool) -> int:
     return int(g)
 
 
-@numba.njit(cache=True)
+@jit
 def _half_angle(ratio: float) -> float:
     """An upper bound of ``asin(ratio)`` (``tan(asin r)`` for ``r <= 1/2``, no ``asin``)."""
     if ratio <= 0.5:
@@ -235,7 +242,7 @@ def _half_angle(ratio: float) -> float:
     return math.asin(ratio)
 
 
-@numba.njit(cache=True)
+@jit
 def _ray_ellipse_t(
     px: float,
     py: float,
@@ -247,7 +254,7 @@ def _ray_ellipse_t(
     ux: float,
     uy: float,
 ) -> float:
-    """First crossing ``t >= 0`` with an ellipse, else inf (``formnav.lidar._ray_ellipse``).
+    """First crossing ``t >= 0`` with an ellipse, else inf (``formnav.sensing.lidar_numpy._ray_ellipse``).
 
     ``(px, py)`` is the sensor in the ellipse frame scaled to the unit circle and
     ``qc = px² + py² - 1``; the arithmetic is the reference's, operation for operation.
@@ -272,7 +279,7 @@ def _ray_ellipse_t(
     return math.inf
 
 
-@numba.njit(cache=True)
+@jit
 def _ray_segment_t(
     wx: float,
     wy: float,
@@ -284,7 +291,7 @@ def _ray_segment_t(
     ux: float,
     uy: float,
 ) -> float:
-    """First contact ``t >= 0`` with a segment, else inf (``formnav.lidar._ray_segment``).
+    """First contact ``t >= 0`` with a segment, else inf (``formnav.sensing.lidar_numpy._ray_segment``).
 
     ``w`` is the first end point relative to the sensor, ``e`` the edge vector; the
     tolerances are the reference's ``_PAR_TOL * length`` and
@@ -312,7 +319,7 @@ def _ray_segment_t(
     return math.inf
 
 
-@numba.njit(cache=True)
+@jit
 def scan_grid_into(
     out: FloatArray,
     x: FloatArray,
@@ -334,7 +341,7 @@ def scan_grid_into(
               (x_p, y_p) + t(\cos(\theta_p + \beta_j), \sin(\theta_p + \beta_j))
               \in \partial O_m\}\bigr)
 
-    Same results as :func:`formnav.lidar.scan`; see :func:`scan_into` for the arguments.
+    Same results as :func:`formnav.sensing.lidar_numpy.scan`; see :func:`scan_into` for the arguments.
 
     Parameters
     ----------
@@ -481,7 +488,7 @@ def scan_grid_into(
     return tests
 
 
-@numba.njit(cache=True)
+@jit
 def scan_into(
     out: FloatArray,
     x: FloatArray,
@@ -500,7 +507,7 @@ def scan_into(
               (x_p, y_p) + t(\cos(\theta_p + \beta_j), \sin(\theta_p + \beta_j))
               \in \partial O_m\}\bigr)
 
-    Compiled :func:`formnav.lidar.scan` (``cull=True``, same results): range and sector
+    Compiled :func:`formnav.sensing.lidar_numpy.scan` (``cull=True``, same results): range and sector
     culling, the beam grid built here in ``O(R)`` (use :func:`scan_grid_into` to build
     it once).
 
@@ -549,7 +556,7 @@ def scan_into(
     )
 
 
-@numba.njit(cache=True)
+@jit
 def fleet_segments_into(
     seg_out: FloatArray,
     owner_out: IntArray,
@@ -563,8 +570,8 @@ def fleet_segments_into(
 ) -> None:
     """Static edges followed by every vehicle's 4 footprint edges -- §6.7 in [SPEC].
 
-    The segment list of :func:`formnav.sensing.fleet_scan`: the corners of
-    :func:`formnav.world.footprint_corners` (front-left, rear-left, rear-right,
+    The segment list of :func:`formnav.sensing.scan_numpy.fleet_scan`: the corners of
+    :func:`formnav.sensing.world.footprint_corners` (front-left, rear-left, rear-right,
     front-right of the rectangle ``length`` × ``width`` with ``rear_overhang`` behind
     the rear axle), edge ``k`` from corner ``k`` to corner ``k + 1`` (mod 4).
 
@@ -604,7 +611,7 @@ def fleet_segments_into(
             owner_out[k] = i
 
 
-@numba.njit(cache=True)
+@jit
 def fleet_scan_into(
     out: FloatArray,
     x: FloatArray,
@@ -622,7 +629,7 @@ def fleet_scan_into(
 ) -> int:
     """Noise-free ranges of every vehicle of one fleet -- §6.7 in [SPEC].
 
-    Compiled :func:`formnav.sensing.fleet_scan`: each vehicle scans the static world and
+    Compiled :func:`formnav.sensing.scan_numpy.fleet_scan`: each vehicle scans the static world and
     the other vehicles' footprints, never its own.
 
     Parameters
@@ -660,7 +667,7 @@ def fleet_scan_into(
     )
 
 
-@numba.njit(cache=True)
+@jit
 def add_noise_into(
     ranges: FloatArray, rng: np.random.Generator, sigma: float, dropout: float, max_range: float
 ) -> None:
@@ -670,7 +677,7 @@ def add_noise_into(
               or } \rho = D_{max}\\ \operatorname{clip}(\rho + \sigma\varepsilon, 0, D_{max})
               & \text{otherwise,}\quad \varepsilon \sim \mathcal N(0, 1)\end{cases}
 
-    Compiled :func:`formnav.lidar.add_noise` with the same draws: one normal per beam
+    Compiled :func:`formnav.sensing.lidar_numpy.add_noise` with the same draws: one normal per beam
     for all beams (C order), then one uniform per beam, so the values and the
     generator's state afterwards equal the numpy function's.
 
@@ -703,7 +710,7 @@ def add_noise_into(
             flat[i] = max_range
 
 
-@numba.njit(cache=True)
+@jit
 def hit_points_into(
     out: FloatArray,
     x: FloatArray,
@@ -717,7 +724,7 @@ def hit_points_into(
 
     .. math:: q_{pj} = (x_p, y_p) + \rho_{pj}(\cos(\theta_p + \beta_j), \sin(\theta_p + \beta_j))
 
-    Compiled :func:`formnav.lidar.hit_points`.
+    Compiled :func:`formnav.sensing.lidar_numpy.hit_points`.
 
     Parameters
     ----------
@@ -744,7 +751,7 @@ def hit_points_into(
                 out[p, j, 1] = np.nan
 
 
-@numba.njit(cache=True)
+@jit
 def leader_free_width(
     x: float,
     y: float,
@@ -757,8 +764,8 @@ def leader_free_width(
 ) -> float:
     """Free width ahead of one sensor from its scan -- §6.7 in [SPEC] (corridor trigger).
 
-    Compiled :func:`formnav.sensing.leader_free_width` (with
-    :func:`formnav.behaviour.free_width_ahead`): among the returns with
+    Compiled :func:`formnav.sensing.scan_numpy.leader_free_width` (with
+    :func:`formnav.behaviour.rules.free_width_ahead`): among the returns with
     ``0 <= x' <= lookahead`` and ``|y'| <= probe_width`` in the vehicle frame, the
     nearest on the left plus the nearest on the right; ``inf`` when a side is open.
 
@@ -802,7 +809,7 @@ def leader_free_width(
     return left + right
 
 
-@numba.njit(cache=True)
+@jit
 def free_width_into(
     out: FloatArray,
     x: FloatArray,

@@ -1,4 +1,4 @@
-"""Named, unit-suffixed figures computed from a :class:`~formnav.log.RunLog`.
+"""Named, unit-suffixed figures computed from a :class:`~formnav.results.log.RunLog`.
 
 Metrics only read the log.  Each key carries its unit (``_m``, ``_s``,
 ``_deg``, ``_mps``); fractions and counts have none.
@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from formnav.log import RunLog
+from formnav.results.log import RunLog
 
 #: Convergence band used by ``time_to_converge_s`` (SPEC §8.1): d < 0.1 m and |eθ| < 1°.
 CONVERGED_D_M = 0.1
@@ -249,7 +249,7 @@ def obstacle_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
     """
     import shapely
 
-    from formnav.world import build_world, footprint_polygons, point_clearance_to_ellipses
+    from formnav.sensing.world import build_world, footprint_polygons, point_clearance_to_ellipses
 
     cfg = log.configs[b]
     world = build_world(cfg.obstacles)

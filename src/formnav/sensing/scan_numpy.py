@@ -17,11 +17,11 @@ import numpy as np
 import shapely
 
 from formnav._typing import FloatArray
-from formnav.behaviour import free_width_ahead
+from formnav.behaviour.rules import free_width_ahead
 from formnav.config import LidarConfig, PerceptionConfig, VehicleConfig
-from formnav.lidar import add_noise, hit_points, scan
-from formnav.perception import TrackedObstacle, segment_scan, update_tracks
-from formnav.world import World, footprint_corners, footprint_segments
+from formnav.sensing.lidar_numpy import add_noise, hit_points, scan
+from formnav.sensing.perception_numpy import TrackedObstacle, segment_scan, update_tracks
+from formnav.sensing.world import World, footprint_corners, footprint_segments
 
 #: Returns closer than this to a fleet member's footprint are taken as that vehicle [m].
 FLEET_RETURN_MARGIN = 0.1

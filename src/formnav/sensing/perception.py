@@ -1,9 +1,9 @@
 r"""Compiled LIDAR perception of one fleet: returns, segmentation, ellipses, tracks -- SPEC §6.7.
 
-The same pipeline as :func:`formnav.sensing.perceive` after its scan (ranges given,
-possibly noisy): :func:`formnav.sensing.obstacle_returns`, then
-:func:`formnav.perception.segment_scan` per vehicle, then
-:func:`formnav.perception.update_tracks` with the defaults ``perceive`` uses
+The same pipeline as :func:`formnav.sensing.scan_numpy.perceive` after its scan (ranges given,
+possibly noisy): :func:`formnav.sensing.scan_numpy.obstacle_returns`, then
+:func:`formnav.sensing.perception_numpy.segment_scan` per vehicle, then
+:func:`formnav.sensing.perception_numpy.update_tracks` with the defaults ``perceive`` uses
 (``max_points = 2000``, ``dedup_dist = 0.01``, ``match_points``, no ``max_age``).
 Every kernel is a ``numba`` function of plain arrays (``@njit(cache=True)``), compiled
 on its first call, so a compiled time loop can call :func:`perceive_into` directly.
@@ -15,8 +15,8 @@ The tracks of one fleet live in fixed-capacity arrays (:class:`TrackStore`,
 
 ``ids`` ``(K,)``, ``ellipses`` ``(K, 5)``, ``last_seen`` ``(K,)``, ``n_points`` ``(K,)``
     Row ``i < count`` is one track (int64 except ``ellipses``); rows are sorted by
-    id (the order of the tuple :func:`~formnav.perception.update_tracks` returns), so
-    ``ellipses[:count]`` is :func:`formnav.sensing.track_ellipses` of the reference.
+    id (the order of the tuple :func:`~formnav.sensing.perception_numpy.update_tracks` returns), so
+    ``ellipses[:count]`` is :func:`formnav.sensing.scan_numpy.track_ellipses` of the reference.
 ``slot`` ``(K,) int64``
     Row ``i``'s points are ``points[slot[i], :n_points[i]]``; ``slot`` is always a
     permutation of ``0..K-1`` (rows ``≥ count`` hold the free slots), so reordering
@@ -48,14 +48,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any, NamedTuple, TypeVar, cast
+from typing import Any, NamedTuple, TypeVar
 
-import numba
 import numpy as np
 
+from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
-from formnav.perception import Ellipse, TrackedObstacle
-from formnav.sensing import LidarSetup
+from formnav.sensing.perception_numpy import Ellipse, TrackedObstacle
+from formnav.sensing.scan_numpy import LidarSetup
 
 __all__ = [
     "MAX_POINTS",
@@ -72,20 +72,16 @@ __all__ = [
     "update_tracks_into",
 ]
 
-#: Memory cap per track of :func:`formnav.perception.update_tracks` as ``perceive`` calls it.
+#: Memory cap per track of :func:`formnav.sensing.perception_numpy.update_tracks` as ``perceive`` calls it.
 MAX_POINTS = 2000
 #: Deduplication distance [m] of the same call.
 DEDUP_DIST = 0.01
 #: Returns closer than this to a fleet member's footprint are that vehicle [m]
-#: (:data:`formnav.sensing.FLEET_RETURN_MARGIN`).
+#: (:data:`formnav.sensing.scan_numpy.FLEET_RETURN_MARGIN`).
 FLEET_RETURN_MARGIN = 0.1
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 _GRID_SLACK = 1.0 + 2.0**-20  # grid cells a hair wider than the query radius
-
-
-def _njit(fn: _F) -> _F:
-    return cast(_F, numba.njit(cache=True)(fn))
 
 
 class TrackStore(NamedTuple):
@@ -103,14 +99,14 @@ class TrackStore(NamedTuple):
 # --------------------------------------------------------------------------- ellipse
 
 
-@_njit
+@jit
 def _wrap_half_pi(angle: float) -> float:
     return 0.5 * math.pi - (0.5 * math.pi - angle) % math.pi
 
 
-@_njit
+@jit
 def enclosing_ellipse_nb(pts: FloatArray, b_min: float) -> tuple[float, float, float, float, float]:
-    """:func:`formnav.perception.enclosing_ellipse` of finite ``pts`` ``(K, 2)``, ``K ≥ 1``.
+    """:func:`formnav.sensing.perception_numpy.enclosing_ellipse` of finite ``pts`` ``(K, 2)``, ``K ≥ 1``.
 
     SPEC §6.7 step 3: principal axes of the point covariance, bounding box in that
     frame, ellipse through the box corners, ``a ≥ b ≥ b_min``.
@@ -184,7 +180,7 @@ def enclosing_ellipse_nb(pts: FloatArray, b_min: float) -> tuple[float, float, f
 # ------------------------------------------------------------------ fleet returns
 
 
-@_njit
+@jit
 def obstacle_returns_into(
     ranges: FloatArray,
     x: FloatArray,
@@ -200,7 +196,7 @@ def obstacle_returns_into(
 ) -> None:
     r"""World points of the returns, NaN for no return or a fleet member (SPEC §6.7 step 1).
 
-    :func:`formnav.sensing.obstacle_returns`:
+    :func:`formnav.sensing.scan_numpy.obstacle_returns`:
     ``q = (x, y) + ρ (cos(θ + β), sin(θ + β))`` for ``ρ < max_range``; a return whose
     distance to any vehicle's footprint rectangle (``[-rear_overhang,
     length - rear_overhang] × [-width/2, width/2]`` in its frame) is ``≤ margin`` is
@@ -271,7 +267,7 @@ def obstacle_returns_into(
 # --------------------------------------------------------------------- segmentation
 
 
-@_njit
+@jit
 def segment_into(
     pts: FloatArray,
     gap: float,
@@ -283,7 +279,7 @@ def segment_into(
 ) -> int:
     """Append the clusters of one scan to a flat cluster buffer -- SPEC §6.7 step 2.
 
-    :func:`formnav.perception.segment_scan`: beams ``k - 1`` and ``k`` are linked when
+    :func:`formnav.sensing.perception_numpy.segment_scan`: beams ``k - 1`` and ``k`` are linked when
     both returned and ``|p_k - p_{k-1}| < gap``; with ``wrap`` the last and first
     clusters merge (the merged one last, end of the scan first); clusters with fewer
     than ``min_points`` points are dropped.
@@ -365,13 +361,13 @@ def segment_into(
 # --------------------------------------------------------------- nearest-point grid
 
 
-@_njit
+@jit
 def _zero() -> int:
     """``0`` typed ``int64``: a literal argument would compile the callee once more."""
     return np.int64(0)  # type: ignore[return-value]
 
 
-@_njit
+@jit
 def _copy_rows(dst: FloatArray, d0: int, src: FloatArray, s0: int, n: int) -> None:
     """``dst[d0:d0 + n] = src[s0:s0 + n]`` for ``(.., 2)`` arrays, as a loop.
 
@@ -382,7 +378,7 @@ def _copy_rows(dst: FloatArray, d0: int, src: FloatArray, s0: int, n: int) -> No
         dst[d0 + k, 1] = src[s0 + k, 1]
 
 
-@_njit
+@jit
 def _grid_build(pts: FloatArray, h: float) -> tuple[IntArray, IntArray, IntArray, IntArray]:
     """Hash grid of cell size ``h`` over ``pts``: chain heads, links and cell indices."""
     n = pts.shape[0]
@@ -404,7 +400,7 @@ def _grid_build(pts: FloatArray, h: float) -> tuple[IntArray, IntArray, IntArray
     return head, nxt, gx, gy
 
 
-@_njit
+@jit
 def _grid_near(
     pts: FloatArray,
     head: IntArray,
@@ -441,7 +437,7 @@ def _grid_near(
 # ------------------------------------------------------------------- point memory
 
 
-@_njit
+@jit
 def _lex_order(pts: FloatArray) -> IntArray:
     """Indices sorting the rows of ``pts`` by x, then y (stable bottom-up merge sort)."""
     n = pts.shape[0]
@@ -475,14 +471,14 @@ def _lex_order(pts: FloatArray) -> IntArray:
     return order
 
 
-@_njit
+@jit
 def _cross(o: FloatArray, p1: FloatArray, p: FloatArray) -> float:
     return float((p1[0] - o[0]) * (p[1] - o[1]) - (p1[1] - o[1]) * (p[0] - o[0]))
 
 
-@_njit
+@jit
 def _hull_keep(pts: FloatArray, max_points: int) -> tuple[int, IntArray]:
-    """Rows kept by :func:`formnav.perception.reduce_points` step 2 (hull + thinning).
+    """Rows kept by :func:`formnav.sensing.perception_numpy.reduce_points` step 2 (hull + thinning).
 
     Returns ``(-1, empty)`` when the hull has more than ``max_points`` vertices (the
     support polygon replaces everything), else ``(count, rows)``.
@@ -574,7 +570,7 @@ def _hull_keep(pts: FloatArray, max_points: int) -> tuple[int, IntArray]:
     return count, rows
 
 
-@_njit
+@jit
 def _support_polygon(pts: FloatArray, n_dirs: int, out: FloatArray) -> None:
     """Vertices of the polygon of support lines in ``n_dirs`` fixed directions."""
     ux = np.empty(n_dirs)
@@ -595,11 +591,11 @@ def _support_polygon(pts: FloatArray, n_dirs: int, out: FloatArray) -> None:
         out[j, 1] = (ux[j] * hh[jn] - ux[jn] * hh[j]) / det
 
 
-@_njit
+@jit
 def reduce_points_into(
     mem: FloatArray, n_old: int, new: FloatArray, dedup_dist: float, max_points: int
 ) -> int:
-    """:func:`formnav.perception.reduce_points` in place: ``mem[:n_old]`` plus ``new``.
+    """:func:`formnav.sensing.perception_numpy.reduce_points` in place: ``mem[:n_old]`` plus ``new``.
 
     Bounded point memory of SPEC §6.7 step 4 (the ellipse never shrinks): new points
     within ``dedup_dist`` of a kept point, or in a grid cell already used by an earlier
@@ -698,7 +694,7 @@ def reduce_points_into(
 # ------------------------------------------------------------------------ tracking
 
 
-@_njit
+@jit
 def _find(parent: IntArray, i: int) -> int:
     while parent[i] != i:
         parent[i] = parent[parent[i]]
@@ -706,7 +702,7 @@ def _find(parent: IntArray, i: int) -> int:
     return i
 
 
-@_njit
+@jit
 def update_tracks_into(
     ids: IntArray,
     ellipses: FloatArray,
@@ -726,7 +722,7 @@ def update_tracks_into(
     match_points: bool,
     max_age: int,
 ) -> int:
-    """:func:`formnav.perception.update_tracks` on a track store, in place -- SPEC §6.7 step 4.
+    """:func:`formnav.sensing.perception_numpy.update_tracks` on a track store, in place -- SPEC §6.7 step 4.
 
     A cluster matches a track when its own ellipse centre is within ``assoc_dist`` of
     the track's centre or (``match_points``) one of its points is within ``assoc_dist``
@@ -747,7 +743,7 @@ def update_tracks_into(
     step : int
         Current step index.
     assoc_dist, max_points, dedup_dist, b_min, match_points
-        As in :func:`formnav.perception.update_tracks`; ``max_points ≤ P``.
+        As in :func:`formnav.sensing.perception_numpy.update_tracks`; ``max_points ≤ P``.
     max_age : int
         Drop unmatched tracks not seen for more than this many steps; ``-1``: never.
 
@@ -944,7 +940,7 @@ def update_tracks_into(
 # ---------------------------------------------------------------------- perception
 
 
-@_njit
+@jit
 def perceive_into(
     ids: IntArray,
     ellipses: FloatArray,
@@ -971,7 +967,7 @@ def perceive_into(
 ) -> int:
     """One LIDAR perception update of one fleet, in place -- SPEC §6.7 steps 2-4.
 
-    :func:`formnav.sensing.perceive` after its scan: the fleet's returns
+    :func:`formnav.sensing.scan_numpy.perceive` after its scan: the fleet's returns
     (:func:`obstacle_returns_into`, margin :data:`FLEET_RETURN_MARGIN`), the clusters
     of every vehicle's scan in vehicle order (:func:`segment_into`), then
     :func:`update_tracks_into` with ``max_points = 2000``, ``dedup_dist = 0.01``,
@@ -1103,7 +1099,7 @@ def store_from_tracks(
 
 
 def tracks_from_store(store: TrackStore) -> tuple[TrackedObstacle, ...]:
-    """The store's tracks as reference :class:`~formnav.perception.TrackedObstacle` (by id)."""
+    """The store's tracks as reference :class:`~formnav.sensing.perception_numpy.TrackedObstacle` (by id)."""
     out = []
     for i in range(int(store.meta[0])):
         pts = np.array(store.points[store.slot[i], : store.n_points[i]], dtype=np.float64)
@@ -1129,7 +1125,7 @@ def perceive_store(
     step: int,
     lidar: LidarSetup,
 ) -> int:
-    """:func:`perceive_into` with the settings of a :class:`~formnav.sensing.LidarSetup`.
+    """:func:`perceive_into` with the settings of a :class:`~formnav.sensing.scan_numpy.LidarSetup`.
 
     Returns the number of tracks; ``store`` is updated in place.  A full store raises
     ``ValueError`` with the capacity and the number of tracks needed.

@@ -1,0 +1,182 @@
+"""The one entry point of formnav's compiled code (numba).
+
+Every compiled function of formnav is made by :func:`jit`, with the same
+options (:data:`JIT_OPTIONS`: ``error_model="numpy"`` everywhere, so a division
+by zero gives ``inf``/NaN in every stage, as in numpy).  Nothing compiles at
+import: a function compiles on its first call.
+
+* :func:`jit` — a loop-form function compiled as a numba dispatcher (callable
+  from Python and from other compiled functions); ``inline=True`` merges small
+  helpers into their callers, ``parallel=True`` runs ``numba.prange`` loops on
+  all cores.  The dual-use kernels its source refers to
+  (:func:`formnav._kern.kernel`) are registered with numba at that moment, so
+  compiled code calls the very same source on scalars.
+* :func:`ready` — called when an engine is first used: points numba's on-disk
+  cache at a folder named after a digest of formnav's sources and switches the
+  cache on for every compiled function of :data:`COMPILED_MODULES`.  Before
+  that (for example a test calling a compiled function directly) functions
+  compile in memory only.
+
+The cache folder is ``$NUMBA_CACHE_DIR`` or ``~/.cache/formnav/numba``, then
+``src-<digest>``: numba keys a cached function on its own file only, so a change
+in a kernel it calls (another file) would otherwise reuse stale machine code.
+Each source version gets its own folder; nothing is deleted and concurrent
+processes cannot race on a stale entry.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib
+import os
+from collections.abc import Callable
+from pathlib import Path
+from types import FunctionType
+from typing import Any, TypeVar, cast, overload
+
+import numba
+import numpy as np
+from numba import types
+from numba.core.registry import CPUDispatcher
+from numba.extending import overload as nb_overload
+from numba.extending import register_jitable
+
+from formnav import _kern
+
+#: Options of every compiled function (machine code cached on disk once :func:`ready` ran).
+JIT_OPTIONS: dict[str, Any] = {"nogil": True, "error_model": "numpy"}
+
+#: Modules holding compiled functions (the disk cache is switched on for each by :func:`ready`).
+COMPILED_MODULES = (
+    "formnav.sensing.lidar",
+    "formnav.sensing.perception",
+    "formnav.model.reductions",
+    "formnav.sim.loop",
+)
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _is_scalar(t: Any) -> bool:
+    return isinstance(t, types.Number | types.Boolean)
+
+
+@functools.cache
+def _register_spellings() -> None:
+    """Scalar forms of :func:`formnav._kern.asf`, ``where`` and ``wrap_angle`` in compiled code."""
+
+    @nb_overload(_kern.asf, jit_options=JIT_OPTIONS)  # type: ignore[untyped-decorator]
+    def _asf(x):  # type: ignore[no-untyped-def]  # numba needs the bare signature
+        if _is_scalar(x):
+            return lambda x: float(x)
+        return lambda x: np.asarray(x, dtype=np.float64)
+
+    @nb_overload(_kern.where, jit_options=JIT_OPTIONS)  # type: ignore[untyped-decorator]
+    def _where(cond, a, b):  # type: ignore[no-untyped-def]
+        if _is_scalar(cond) and _is_scalar(a) and _is_scalar(b):
+            return lambda cond, a, b: float(a) if cond else float(b)
+        return lambda cond, a, b: np.where(cond, a, b)
+
+    @nb_overload(_kern.wrap_angle, jit_options=JIT_OPTIONS)  # type: ignore[untyped-decorator]
+    def _wrap(angle):  # type: ignore[no-untyped-def]
+        if _is_scalar(angle):
+
+            def wrap_scalar(angle):  # type: ignore[no-untyped-def]
+                a = float(angle)
+                if a > -np.pi and a <= np.pi:
+                    return a
+                return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+            return wrap_scalar
+        return lambda angle: np.where(
+            (angle > -np.pi) & (angle <= np.pi), angle, np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
+        )
+
+
+_REGISTERED = "__formnav_registered__"
+
+
+def _register_kernels(globals_: dict[str, Any]) -> None:
+    """Register with numba every kernel reachable from a function's module globals."""
+    _register_spellings()
+    todo = [globals_]
+    seen: set[int] = set()
+    while todo:
+        space = todo.pop()
+        if id(space) in seen:
+            continue
+        seen.add(id(space))
+        for value in list(space.values()):
+            if not isinstance(value, FunctionType) or not getattr(value, _kern.KERNEL_MARK, False):
+                continue
+            if not getattr(value, _REGISTERED, False):
+                register_jitable(**JIT_OPTIONS)(value)
+                setattr(value, _REGISTERED, True)
+            todo.append(value.__globals__)
+
+
+@overload
+def jit(fn: F, /) -> F: ...
+@overload
+def jit(*, inline: bool = False, parallel: bool = False) -> Callable[[F], F]: ...
+def jit(
+    fn: F | None = None, /, *, inline: bool = False, parallel: bool = False
+) -> F | Callable[[F], F]:
+    """Compile ``fn`` with numba (lazily, on its first call) with :data:`JIT_OPTIONS`.
+
+    Parameters
+    ----------
+    fn : callable
+        A loop-form function on arrays and scalars.
+    inline : bool
+        Merge into compiled callers at numba IR level (small helpers taking arrays:
+        a compiled call passing arrays pays reference counting per array).
+    parallel : bool
+        Run ``numba.prange`` loops on all cores.
+    """
+
+    def wrap(f: F) -> F:
+        _register_kernels(f.__globals__)
+        opts = dict(JIT_OPTIONS)
+        if inline:
+            opts["inline"] = "always"
+        if parallel:
+            opts["parallel"] = True
+        return cast(F, numba.njit(**opts)(f))
+
+    return wrap(fn) if fn is not None else wrap
+
+
+def source_digest() -> str:
+    """SHA-256 (16 hex digits) of every Python source file of the installed package."""
+    package = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted(package.rglob("*.py")):
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    """The on-disk cache folder of this source version."""
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache", "formnav", "numba"
+    )
+    return Path(base) / f"src-{source_digest()}"
+
+
+@functools.cache
+def ready() -> Path:
+    """Switch the on-disk cache on for every compiled function; returns the cache folder.
+
+    Runs once per process, when an engine is first used (not at import).
+    """
+    folder = cache_dir()
+    numba.config.CACHE_DIR = str(folder)  # type: ignore[attr-defined]
+    for name in COMPILED_MODULES:
+        module = importlib.import_module(name)
+        for value in vars(module).values():
+            if isinstance(value, CPUDispatcher) and value.py_func.__module__ == name:
+                value.enable_caching()
+    return folder

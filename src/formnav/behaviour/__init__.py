@@ -1,0 +1,1 @@
+"""Behaviour layer: the leader's hierarchical action selection and the formation triggers."""
