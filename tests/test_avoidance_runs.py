@@ -28,8 +28,8 @@ import pytest
 import shapely
 
 from formnav import load_scenario, simulate_batch
-from formnav.behaviour.rules import ellipse_signed_distance
 from formnav.config import ScenarioConfig
+from formnav.model.geometry import ellipse_signed_distance
 from formnav.results.log import RunLog
 from formnav.sensing.world import build_world, footprint_polygons, point_clearance_to_ellipses
 from formnav.sim.state import build_setup

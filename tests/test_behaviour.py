@@ -17,21 +17,22 @@ import shapely
 
 from formnav.behaviour.rules import (
     avoidance_direction,
-    ellipse_signed_distance,
-    enlarge,
     obstacle_frame,
-    segment_hits_ellipse,
-    select_obstacle,
-    should_deactivate,
-    to_normalised,
 )
 from formnav.behaviour.selection import AvoidParams, AvoidState, cycle_setpoint, select
+from formnav.model.geometry import ellipse_signed_distance, to_normalised
 from formnav.model.limitcycle import (
     ellipse_coefficients,
     field_curvature,
     field_heading,
     field_scales,
     limit_cycle_field,
+)
+from formnav.reference.behaviour import (
+    enlarge,
+    segment_hits_ellipse,
+    select_obstacle,
+    should_deactivate,
 )
 from tolerances import SAME_FORMULA
 
@@ -337,10 +338,9 @@ def _params(**kw: object) -> AvoidParams:
         "corridor": False,
         "corridor_lookahead": 10.0,
         "corridor_probe": 10.0,
-        "corridor_margin": 0.5,
         "corridor_during": np.array([-1, -1]),
         "corridor_after": np.array([-1, -1]),
-        "vehicle_width": 0.8,
+        "corridor_need": np.zeros((2, 2)),
     }
     base.update(kw)
     return AvoidParams(**base)  # type: ignore[arg-type]

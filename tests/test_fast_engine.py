@@ -16,15 +16,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from formnav import load_scenario, simulate, simulate_batch
-from formnav.behaviour.rules import ellipse_signed_distance, select_obstacle, way_blocked
-from formnav.behaviour.selection import _boundary_distance
+from formnav.model.geometry import ellipse_signed_distance
 from formnav.model.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
-from formnav.model.penalty import inter_vehicle_penalty as np_penalty
+from formnav.reference.behaviour import boundary_distance, select_obstacle, way_blocked
+from formnav.reference.penalty import inter_vehicle_penalty as np_penalty
 from formnav.results.log import RECORD_FIELDS, RunLog
 from formnav.sim.run import EngineError, choose_engine
 from formnav.sim.state import build_setup
 
-fk = pytest.importorskip("formnav.model.reductions")
+fk = pytest.importorskip("formnav.model.penalty")
+fe = pytest.importorskip("formnav.behaviour.ellipse")
 
 #: Whole runs: largest difference of a recorded float between the engines.  The kernels
 #: agree to a few ulps per call (numba's and numpy's libm differ in the last bit); over a
@@ -210,7 +211,7 @@ point = st.tuples(st.floats(-30, 30), st.floats(-30, 30))
 def test_way_blocked_matches_numpy(p, q, e, grow) -> None:
     grown = np.array([e[0], e[1], e[2] + grow, e[3] + grow, e[4]])
     expected = bool(way_blocked(p[0], p[1], q[0], q[1], grown))
-    assert fk.way_blocked(p[0], p[1], q[0], q[1], e, grow) == expected
+    assert fe.way_blocked(p[0], p[1], q[0], q[1], e, grow) == expected
 
 
 @settings(max_examples=300, deadline=None)
@@ -218,7 +219,7 @@ def test_way_blocked_matches_numpy(p, q, e, grow) -> None:
 def test_ellipse_distance_matches_numpy(p, e, axis) -> None:
     arr = np.array([e])
     ref = float(ellipse_signed_distance(p[0], p[1], arr)[0])
-    got = fk.ellipse_signed_distance(p[0], p[1], e, axis)
+    got = fe.ellipse_signed_distance(p[0], p[1], e, axis)
     # the numpy call adds the axis starts only when the point is inside one of the
     # ellipses of the call; with a single ellipse that is exactly "inside this one"
     inside = ref < 0.0
@@ -241,10 +242,10 @@ def test_ellipse_distance_matches_numpy(p, e, axis) -> None:
 )
 def test_select_obstacle_matches_numpy(p, goal, obstacles, detect, grow) -> None:
     obs = np.array(obstacles, dtype=np.float64).reshape(-1, 5)
-    dist = _boundary_distance(p[0], p[1], obs, detect)
+    dist = boundary_distance(p[0], p[1], obs, detect)
     expected = select_obstacle(p[0], p[1], goal[0], goal[1], obs, dist, detect, grow)
     work = np.zeros((2, max(len(obstacles), 1)))
-    got = fk.select_obstacle(
+    got = fe.select_obstacle(
         p[0], p[1], goal[0], goal[1], obs, obs.shape[0], detect, grow, work[0], work[1]
     )
     assert got == expected
@@ -265,7 +266,7 @@ def test_penalty_matches_numpy_dense_and_grid(n: int, combine: int, scope: int) 
     psi, near = np.ones(n), np.ones(n)
     keys, order = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     for _ in range(2):  # second call: insertion sort from the previous order
-        fk.inter_vehicle_penalty(
+        fk.fleet_penalty_into(
             x[0], y[0], theta[0], r_int[0], 1.5, combine, scope, psi, near, keys, order
         )
         np.testing.assert_allclose(psi, psi_ref[0], rtol=1e-14, atol=1e-15)

@@ -1,4 +1,5 @@
-"""The compiled LIDAR (formnav.sensing.lidar) against the numpy reference (formnav.sensing.lidar_numpy).
+"""The compiled LIDAR (formnav.sensing.lidar) against the numpy reference
+(formnav.sensing.lidar_numpy).
 
 Every comparison is to the reference functions themselves (``scan``, ``fleet_scan``,
 ``add_noise``, ``hit_points``, ``leader_free_width``) on random worlds: rotated

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import zipfile
-from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -12,10 +11,10 @@ import pytest
 
 from formnav import load_scenario, simulate, simulate_batch
 from formnav.behaviour.selection import AvoidState
+from formnav.behaviour.switching import FormationState
 from formnav.results.io import LOG_NAME, write_run_dir
 from formnav.results.log import LOG_FORMAT, RECORD_FIELDS, LogError, RunLog
 from formnav.sensing.perception_numpy import Ellipse
-from formnav.sim.state import FormationState
 
 
 @pytest.fixture(scope="module")
@@ -61,11 +60,11 @@ def assert_logs_equal(a: RunLog, b: RunLog) -> None:
     for name in ("x", "y", "theta", "v", "gamma", "stopped"):
         _same_array(getattr(fa, name), getattr(fb, name))
     assert isinstance(fb.formation, FormationState)
-    for f in fields(FormationState):
-        _same_array(getattr(fa.formation, f.name), getattr(fb.formation, f.name))
+    for name in FormationState._fields:
+        _same_array(getattr(fa.formation, name), getattr(fb.formation, name))
     assert isinstance(fb.avoid, AvoidState)
-    for f in fields(AvoidState):
-        _same_array(getattr(fa.avoid, f.name), getattr(fb.avoid, f.name))
+    for name in AvoidState._fields:
+        _same_array(getattr(fa.avoid, name), getattr(fb.avoid, name))
     assert len(fa.tracks) == len(fb.tracks)
     for ta, tb in zip(fa.tracks, fb.tracks, strict=True):
         assert isinstance(tb, tuple)

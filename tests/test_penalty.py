@@ -28,6 +28,7 @@ from formnav.model.penalty import (
 )
 from formnav.model.vehicle import postprocess_speed
 from formnav.reference import formation as ref
+from formnav.reference import penalty as ref_penalty
 from formnav.results.log import RunLog
 from tolerances import SAME_FORMULA
 
@@ -186,10 +187,11 @@ def test_dense_and_tree_paths_agree(
 ) -> None:
     x, y, theta, r_int = _fleet(rng, n, 3)
     args = (x, y, theta, r_int, R_EXT, COMBINE[combine], SCOPE[scope])
-    monkeypatch.setattr(penalty, "DENSE_MAX_N", 10**9)
-    dense = inter_vehicle_penalty(*args)
-    monkeypatch.setattr(penalty, "DENSE_MAX_N", 0)
-    tree = inter_vehicle_penalty(*args)
+    monkeypatch.setattr(ref_penalty, "DENSE_MAX_N", 10**9)
+    dense = ref_penalty.inter_vehicle_penalty(*args)
+    monkeypatch.setattr(ref_penalty, "DENSE_MAX_N", 0)
+    tree = ref_penalty.inter_vehicle_penalty(*args)
+    np.testing.assert_allclose(inter_vehicle_penalty(*args)[0], dense[0], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(dense[1], tree[1])
     if combine == "min":
         np.testing.assert_array_equal(dense[0], tree[0])

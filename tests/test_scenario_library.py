@@ -26,8 +26,8 @@ import numpy as np
 import pytest
 
 from formnav import compute_metrics, load_scenario, packaged_scenarios, simulate
-from formnav.behaviour.rules import ellipse_signed_distance
 from formnav.config import PathTarget, ScenarioConfig, StaticTarget
+from formnav.model.geometry import ellipse_signed_distance
 from formnav.results.log import RunLog
 from formnav.sensing.world import build_world, point_clearance_to_ellipses
 

@@ -8,7 +8,8 @@ Run with formnav's venv (the peers run in their own venv, made by ``setup.sh``):
     .venv/bin/python benchmarks/peers/run.py --only irsim --check-only
 
 1. Scan agreement, before any timing: every car's LIDAR at the initial poses, per beam,
-   against formnav's (``formnav.sensing.scan_numpy.fleet_scan`` on ``build_setup([...]).worlds[0]``),
+   against formnav's (``formnav.sensing.scan_numpy.fleet_scan`` on
+   ``build_setup([...]).worlds[0]``),
    tolerance 0.02 m; other cars must be visible. A peer whose check fails is not timed
    (``--force`` times it anyway, flagged).
 2. Timing: median steps/s of the whole world for the matched rows, the peers open loop (in

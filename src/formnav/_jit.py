@@ -51,7 +51,10 @@ JIT_OPTIONS: dict[str, Any] = {"nogil": True, "error_model": "numpy"}
 COMPILED_MODULES = (
     "formnav.sensing.lidar",
     "formnav.sensing.perception",
-    "formnav.model.reductions",
+    "formnav.behaviour.ellipse",
+    "formnav.behaviour.selection",
+    "formnav.behaviour.switching",
+    "formnav.model.penalty",
     "formnav.sim.loop",
 )
 
@@ -66,19 +69,19 @@ def _is_scalar(t: Any) -> bool:
 def _register_spellings() -> None:
     """Scalar forms of :func:`formnav._kern.asf`, ``where`` and ``wrap_angle`` in compiled code."""
 
-    @nb_overload(_kern.asf, jit_options=JIT_OPTIONS)  # type: ignore[untyped-decorator]
+    @nb_overload(_kern.asf, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
     def _asf(x):  # type: ignore[no-untyped-def]  # numba needs the bare signature
         if _is_scalar(x):
             return lambda x: float(x)
         return lambda x: np.asarray(x, dtype=np.float64)
 
-    @nb_overload(_kern.where, jit_options=JIT_OPTIONS)  # type: ignore[untyped-decorator]
+    @nb_overload(_kern.where, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
     def _where(cond, a, b):  # type: ignore[no-untyped-def]
         if _is_scalar(cond) and _is_scalar(a) and _is_scalar(b):
             return lambda cond, a, b: float(a) if cond else float(b)
         return lambda cond, a, b: np.where(cond, a, b)
 
-    @nb_overload(_kern.wrap_angle, jit_options=JIT_OPTIONS)  # type: ignore[untyped-decorator]
+    @nb_overload(_kern.wrap_angle, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
     def _wrap(angle):  # type: ignore[no-untyped-def]
         if _is_scalar(angle):
 

@@ -10,19 +10,14 @@ deactivated it *and* the last follower has passed the obstacle
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
+from formnav._jit import jit
 from formnav._typing import BoolArray, FloatArray, IntArray
-from formnav.behaviour.rules import (
-    avoidance_direction,
-    ellipse_signed_distance,
-    enlarge,
-    obstacle_frame,
-    select_obstacle,
-    should_deactivate,
-)
+from formnav.behaviour.ellipse import row5, select_obstacle, way_blocked
+from formnav.behaviour.rules import avoidance_direction, obstacle_frame
 from formnav.model.limitcycle import (
     ellipse_coefficients,
     field_curvature,
@@ -32,9 +27,11 @@ from formnav.model.limitcycle import (
 )
 
 
-@dataclass(frozen=True, slots=True)
-class AvoidState:
+class AvoidState(NamedTuple):
     """Avoidance state of each batch member's leader, ``(B,)``-shaped arrays.
+
+    A named record of arrays: the numpy engine and the compiled loop pass it as it
+    is; the per-member stages below update member ``b`` in place.
 
     Attributes
     ----------
@@ -88,13 +85,18 @@ class AvoidState:
             corridor_exit=np.full((b_size, 3), np.nan),
         )
 
+    def copy(self) -> AvoidState:
+        """A copy of every array (the numpy engine's states are never updated in place)."""
+        return self._replace(**{k: np.array(v, copy=True) for k, v in self._asdict().items()})
 
-@dataclass(frozen=True, slots=True)
-class AvoidParams:
-    """Constant avoidance inputs of a batch.
+
+class AvoidParams(NamedTuple):
+    """Constant avoidance inputs of a batch (``avoidance.*`` of the scenario).
 
     ``during``/``after`` are shape indices per member (−1: no switch);
-    ``formation_margin`` is NaN where R_f follows the shape in force.
+    ``formation_margin`` is NaN where R_f follows the shape in force;
+    ``corridor_need`` ``(B, S)`` is the free width each shape needs (its lateral
+    span + the vehicle width + twice ``avoidance.corridor.margin``).
     """
 
     enabled: bool
@@ -110,10 +112,149 @@ class AvoidParams:
     corridor: bool
     corridor_lookahead: float
     corridor_probe: float
-    corridor_margin: float
+    corridor_need: FloatArray
     corridor_during: IntArray
     corridor_after: IntArray
-    vehicle_width: float
+
+
+@jit(inline=True)
+def select_member(
+    b: int,
+    gx: float,
+    gy: float,
+    x: FloatArray,
+    y: FloatArray,
+    obs: FloatArray,
+    obs_ids: IntArray,
+    n_obs: int,
+    l_cur: FloatArray,
+    shape: int,
+    avoid: AvoidState,
+    params: AvoidParams,
+    near: FloatArray,
+    dist: FloatArray,
+) -> int:
+    """The leader's action selection for member ``b`` (SPEC §6.3, §6.6); its switch request or −1.
+
+    ``x, y`` ``(B, N)`` poses at ``t`` (leader in column 0), ``(gx, gy)`` the leader's
+    goal at ``t``; ``obs[:n_obs]`` the perceived ellipses with their stable ids
+    ``obs_ids``; ``l_cur`` ``(B, N)`` the lateral coordinates in force (for R_f);
+    ``near``/``dist`` ``(≥ n_obs,)`` work arrays.  Updates ``avoid`` at ``b``.
+    """
+    request = -1
+    xl, yl = x[b, 0], y[b, 0]
+    during, after = params.during[b], params.after[b]
+    cycle, obstacle = avoid.cycle, avoid.obstacle
+    if avoid.active[b]:
+        # A perceived obstacle grows as more of it is seen (lidar): follow its latest
+        # ellipse, with the enlargement and direction frozen at activation.
+        same = -1
+        for q in range(n_obs):
+            if obs_ids[q] == avoid.obstacle_id[b]:
+                same = q
+                break
+        if same >= 0:
+            growth = cycle[b, 2] - obstacle[b, 2]
+            for j in range(5):
+                obstacle[b, j] = obs[same, j]
+                cycle[b, j] = obs[same, j]
+            cycle[b, 2] += growth
+            cycle[b, 3] += growth
+        # deactivation: x' > 0 (past the obstacle) and [leader, goal] clear of the cycle
+        xp, _ = obstacle_frame(xl, yl, cycle[b, 0], cycle[b, 1], avoid.alpha[b])
+        if xp > 0.0 and not way_blocked(xl, yl, gx, gy, row5(cycle, b), 0.0):
+            avoid.active[b] = False
+            avoid.return_pending[b] = after >= 0
+    else:
+        r_f = params.formation_margin
+        if np.isnan(r_f):
+            r_f = 0.0
+            if l_cur.shape[1] > 1:
+                for i in range(l_cur.shape[1]):
+                    r_f = max(r_f, abs(l_cur[b, i]))
+        enlargement = params.margin + r_f
+        k = select_obstacle(
+            xl, yl, gx, gy, obs, n_obs, params.detect_range, enlargement, near, dist
+        )
+        if k >= 0:
+            again = obs_ids[k] == avoid.obstacle_id[b]
+            avoid.active[b] = True
+            for j in range(5):
+                obstacle[b, j] = obs[k, j]
+                cycle[b, j] = obs[k, j]
+            cycle[b, 2] += enlargement
+            cycle[b, 3] += enlargement
+            if not again:
+                # direction and frame are chosen once per obstacle: re-activating on the
+                # same obstacle (its ellipse grew) keeps going round the same way
+                avoid.alpha[b] = np.arctan2(gy - obs[k, 1], gx - obs[k, 0])
+                _, yp = obstacle_frame(xl, yl, obs[k, 0], obs[k, 1], avoid.alpha[b])
+                avoid.m[b] = avoidance_direction(yp)
+            avoid.obstacle_id[b] = obs_ids[k]
+            avoid.return_pending[b] = False
+            if during >= 0 and shape != during:
+                request = during
+    if avoid.return_pending[b] and not avoid.active[b]:
+        # back to the wide shape once the last follower has passed the obstacle
+        n = x.shape[1]
+        x_min = np.inf
+        for i in range(1, n):
+            xp, _ = obstacle_frame(x[b, i], y[b, i], cycle[b, 0], cycle[b, 1], avoid.alpha[b])
+            x_min = min(x_min, float(xp))
+        if n == 1 or x_min > max(cycle[b, 2], cycle[b, 3]):
+            avoid.return_pending[b] = False
+            if shape != after:
+                request = after
+    return request
+
+
+@jit(inline=True)
+def corridor_member(
+    b: int,
+    width: float,
+    x: FloatArray,
+    y: FloatArray,
+    theta: FloatArray,
+    shape: int,
+    avoid: AvoidState,
+    params: AvoidParams,
+) -> int:
+    """The corridor trigger (:class:`formnav.config.CorridorConfig`) for member ``b``.
+
+    ``width`` is the free width ahead of the leader [m]; returns the shape to switch
+    to, or −1.  Enters the corridor shape when the width is below what the shape in
+    force needs; leaves it once the width fits the wide shape again *and* every
+    follower has passed the leader's pose where it first did.
+    """
+    avoid.free_width[b] = width
+    during, after = params.corridor_during[b], params.corridor_after[b]
+    request = -1
+    if not params.corridor or during < 0:
+        return request
+    need = params.corridor_need
+    exit_pose = avoid.corridor_exit
+    if not avoid.corridor[b]:
+        if width < need[b, shape]:
+            avoid.corridor[b] = True
+            exit_pose[b, 0] = exit_pose[b, 1] = exit_pose[b, 2] = np.nan
+            if shape != during:
+                request = during
+    elif np.isnan(exit_pose[b, 0]):
+        if width >= need[b, after]:
+            exit_pose[b, 0], exit_pose[b, 1], exit_pose[b, 2] = x[b, 0], y[b, 0], theta[b, 0]
+    elif width < need[b, after]:
+        exit_pose[b, 0] = exit_pose[b, 1] = exit_pose[b, 2] = np.nan  # narrow again
+    else:
+        ex, ey, eth = exit_pose[b, 0], exit_pose[b, 1], exit_pose[b, 2]
+        along = np.inf
+        for i in range(1, x.shape[1]):
+            along = min(along, float((x[b, i] - ex) * np.cos(eth) + (y[b, i] - ey) * np.sin(eth)))
+        if x.shape[1] == 1 or along > 0.0:
+            avoid.corridor[b] = False
+            exit_pose[b, 0] = exit_pose[b, 1] = exit_pose[b, 2] = np.nan
+            if shape != after:
+                request = after
+    return request
 
 
 def select(
@@ -128,7 +269,7 @@ def select(
     shape: IntArray,
     params: AvoidParams,
 ) -> tuple[AvoidState, IntArray]:
-    """Update every leader's behaviour; return the new state and formation switch requests.
+    """:func:`select_member` for every batch member; returns the new state and the requests.
 
     Parameters
     ----------
@@ -153,65 +294,20 @@ def select(
         ``(AvoidState, requests)`` where ``requests[b]`` is the shape to switch to, or −1.
     """
     b_size = x.shape[0]
-    active, m = avoid.active.copy(), avoid.m.copy()
-    cycle, obstacle = avoid.cycle.copy(), avoid.obstacle.copy()
-    alpha, pending = avoid.alpha.copy(), avoid.return_pending.copy()
-    ident = avoid.obstacle_id.copy()
     requests = np.full(b_size, -1, dtype=np.int64)
     if not params.enabled:
         return avoid, requests
+    new = avoid.copy()
+    x, y = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
+    l_nominal = np.ascontiguousarray(l_nominal, dtype=np.float64)
     for b in range(b_size):
-        xl, yl, gx, gy = float(x[b, 0]), float(y[b, 0]), float(goal_x[b]), float(goal_y[b])
-        obs, ids = obstacles[b], obstacle_ids[b]
-        if active[b]:
-            # A perceived obstacle grows as more of it is seen (lidar): follow its latest
-            # ellipse, with the enlargement and direction frozen at activation.
-            same = np.flatnonzero(ids == ident[b])
-            if same.size:
-                growth = cycle[b, 2] - obstacle[b, 2]
-                obstacle[b] = obs[same[0]]
-                cycle[b] = enlarge(obs[same[0]], growth)
-            if should_deactivate(xl, yl, gx, gy, cycle[b], float(alpha[b])):
-                active[b] = False
-                pending[b] = params.after[b] >= 0
-        else:
-            r_f = params.formation_margin
-            if np.isnan(r_f):
-                r_f = float(np.abs(l_nominal[b]).max()) if l_nominal.shape[1] > 1 else 0.0
-            enlargement = params.margin + r_f
-            dist = _boundary_distance(xl, yl, obs, params.detect_range)
-            k = select_obstacle(xl, yl, gx, gy, obs, dist, params.detect_range, enlargement)
-            if k >= 0:
-                again = ids[k] == ident[b]
-                active[b] = True
-                obstacle[b] = obs[k]
-                cycle[b] = enlarge(obs[k], enlargement)
-                if not again:
-                    # direction and frame are chosen once per obstacle: re-activating on
-                    # the same obstacle (its ellipse grew) keeps going round the same way
-                    alpha[b] = np.arctan2(gy - obs[k, 1], gx - obs[k, 0])
-                    _, yp = obstacle_frame(xl, yl, obs[k, 0], obs[k, 1], alpha[b])
-                    m[b] = float(avoidance_direction(yp))
-                ident[b] = ids[k]
-                pending[b] = False
-                if params.during[b] >= 0 and shape[b] != params.during[b]:
-                    requests[b] = params.during[b]
-        if pending[b] and not active[b]:
-            xp, _ = obstacle_frame(x[b, 1:], y[b, 1:], cycle[b, 0], cycle[b, 1], alpha[b])
-            if xp.size == 0 or float(xp.min()) > max(cycle[b, 2], cycle[b, 3]):
-                pending[b] = False
-                if shape[b] != params.after[b]:
-                    requests[b] = params.after[b]
-    new = replace(
-        avoid,
-        active=active,
-        m=m,
-        cycle=cycle,
-        obstacle=obstacle,
-        alpha=alpha,
-        return_pending=pending,
-        obstacle_id=ident,
-    )
+        obs = np.ascontiguousarray(obstacles[b], dtype=np.float64).reshape(-1, 5)
+        ids = np.ascontiguousarray(obstacle_ids[b], dtype=np.int64)
+        work = np.zeros(obs.shape[0])
+        requests[b] = select_member(
+            b, float(goal_x[b]), float(goal_y[b]), x, y, obs, ids, obs.shape[0], l_nominal,
+            int(shape[b]), new, params, work, work.copy(),
+        )  # fmt: skip
     return new, requests
 
 
@@ -221,11 +317,10 @@ def corridor_update(
     y: FloatArray,
     theta: FloatArray,
     width: FloatArray,
-    shape_l: FloatArray,
     shape: IntArray,
     params: AvoidParams,
 ) -> tuple[AvoidState, IntArray]:
-    """The corridor trigger (see :class:`formnav.config.CorridorConfig`) for every member.
+    """:func:`corridor_member` for every batch member.
 
     Parameters
     ----------
@@ -233,8 +328,6 @@ def corridor_update(
     x, y, theta : (B, N) float arrays
     width : (B,) float array
         Free width ahead of each leader [m].
-    shape_l : (B, S, N) float array
-        Lateral node coordinates of every shape (for the width each shape needs).
     shape : (B,) int array
         Shape in force.
     params : AvoidParams
@@ -244,54 +337,13 @@ def corridor_update(
     tuple
         ``(AvoidState, requests)``: requests[b] is a shape index or −1.
     """
-    b_size = x.shape[0]
-    requests = np.full(b_size, -1, dtype=np.int64)
-    if not params.corridor:
-        return replace(avoid, free_width=width), requests
-    inside, exit_pose = avoid.corridor.copy(), avoid.corridor_exit.copy()
-    for b in range(b_size):
-        during, after = int(params.corridor_during[b]), int(params.corridor_after[b])
-        if during < 0:
-            continue
-        spans = shape_l[b].max(axis=-1) - shape_l[b].min(axis=-1)
-        need = spans + params.vehicle_width + 2.0 * params.corridor_margin  # (S,)
-        if not inside[b]:
-            if width[b] < need[shape[b]]:
-                inside[b] = True
-                exit_pose[b] = np.nan
-                if shape[b] != during:
-                    requests[b] = during
-        else:
-            if np.isnan(exit_pose[b, 0]):
-                if width[b] >= need[after]:
-                    exit_pose[b] = (x[b, 0], y[b, 0], theta[b, 0])
-            elif width[b] < need[after]:
-                exit_pose[b] = np.nan  # narrow again before the fleet got out
-            else:
-                ex, ey, eth = exit_pose[b]
-                along = (x[b, 1:] - ex) * np.cos(eth) + (y[b, 1:] - ey) * np.sin(eth)
-                if along.size == 0 or float(along.min()) > 0.0:
-                    inside[b] = False
-                    exit_pose[b] = np.nan
-                    if shape[b] != after:
-                        requests[b] = after
-    return replace(avoid, free_width=width, corridor=inside, corridor_exit=exit_pose), requests
-
-
-def _boundary_distance(x: float, y: float, obs: FloatArray, detect_range: float) -> FloatArray:
-    """Distance to each obstacle boundary (0 inside); ``inf`` when surely beyond range.
-
-    ``|p − c| − a_max`` bounds the distance from below, so the exact (Newton)
-    distance is only computed for obstacles that may be within ``detect_range``.
-    """
-    out = np.full(obs.shape[0], np.inf)
-    if obs.shape[0] == 0:
-        return out
-    lower = np.hypot(x - obs[:, 0], y - obs[:, 1]) - np.maximum(obs[:, 2], obs[:, 3])
-    near = lower <= detect_range
-    if near.any():
-        out[near] = np.maximum(ellipse_signed_distance(x, y, obs[near]), 0.0)
-    return out
+    new = avoid.copy()
+    requests = np.full(x.shape[0], -1, dtype=np.int64)
+    x, y = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
+    theta = np.ascontiguousarray(theta, dtype=np.float64)
+    for b in range(x.shape[0]):
+        requests[b] = corridor_member(b, float(width[b]), x, y, theta, int(shape[b]), new, params)
+    return new, requests
 
 
 def cycle_setpoint(

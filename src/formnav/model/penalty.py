@@ -3,17 +3,20 @@ r"""Inter-vehicle penalty on velocities -- Eqs. (22)-(23) in [P1] (SPEC §7.3).
 Each vehicle i scales its speed by ``ψ_i = min_j ψ_i^j`` (or the product, an
 option), where ``ψ_i^j`` uses vehicle i's own ``R_int,i`` and the common
 ``R_ext``.  Distances are between rear-axle reference points.  Only pairs
-closer than ``R_ext`` matter (ψ = 1 beyond), so the neighbour search uses a
-k-d tree (:class:`scipy.spatial.cKDTree`) for large fleets: its cost grows as
-``O(N log N)``, not ``O(N²)``.  Small fleets use a dense distance matrix, which
-is faster there; both give identical values.
+closer than ``R_ext`` matter (ψ = 1 beyond): up to ``DENSE_MAX_N`` vehicles
+every pair is visited, above that the vehicles are sorted by their ``R_ext``
+grid cell and only neighbouring cells are searched (``O(N log N)``).
+
+The reduction is written once, in loop form (:func:`fleet_penalty_into`, one
+fleet); the compiled loop calls it per member and :func:`inter_vehicle_penalty`
+runs it over a batch for the numpy engine.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from formnav._jit import jit
 from formnav._kern import asf, kernel
 from formnav._typing import ArrayOrFloat, FloatArray
 
@@ -45,24 +48,138 @@ def penalty_factor(d: ArrayOrFloat, r_int: ArrayOrFloat, r_ext: ArrayOrFloat) ->
     return asf(np.minimum(np.maximum(ratio, 0.0), 1.0))
 
 
-def _pair_factors(
-    x: FloatArray,
-    y: FloatArray,
-    theta: FloatArray,
-    i: np.ndarray,
-    j: np.ndarray,
-    r_int: FloatArray,
+#: Relative slack of the squared-distance pre-tests: a pair within it of the threshold
+#: takes the exact test, so the shortcut never changes a result.
+SLACK = 1e-9
+
+
+@jit(inline=True)
+def pair_factors(
+    dx: float,
+    dy: float,
+    th_i: float,
+    th_j: float,
+    r_i: float,
+    r_j: float,
     r_ext: float,
-    scope: int,
-) -> tuple[FloatArray, FloatArray]:
-    """ψ_i^j for directed pairs (i, j) of one batch member, and d_ij."""
-    dx, dy = x[j] - x[i], y[j] - y[i]
+    front: bool,
+) -> tuple[float, float, float]:
+    """``(ψ_i^j, ψ_j^i, d_ij)`` of one pair (Eq. (22)); ``(1, 1, inf)`` beyond ``R_ext``.
+
+    ``(dx, dy) = p_j − p_i``.  The squared pre-test skips the square root for far pairs.
+    """
+    if dx * dx + dy * dy > r_ext * r_ext * (1.0 + SLACK):
+        return 1.0, 1.0, np.inf
     d = np.hypot(dx, dy)
-    psi = penalty_factor(d, r_int[i], r_ext)
-    if scope == SCOPE_FRONT:
-        ahead = dx * np.cos(theta[i]) + dy * np.sin(theta[i]) > 0.0
-        psi = np.where(ahead, psi, 1.0)
-    return psi, d
+    f_i = float(penalty_factor(d, r_i, r_ext))
+    f_j = float(penalty_factor(d, r_j, r_ext))
+    if front:
+        if not dx * np.cos(th_i) + dy * np.sin(th_i) > 0.0:
+            f_i = 1.0
+        if not -dx * np.cos(th_j) - dy * np.sin(th_j) > 0.0:
+            f_j = 1.0
+    return f_i, f_j, d
+
+
+@jit
+def fleet_penalty_into(
+    x: np.ndarray,
+    y: np.ndarray,
+    theta: np.ndarray,
+    r_int: np.ndarray,
+    r_ext: float,
+    combine: int,
+    scope: int,
+    psi: np.ndarray,
+    nearest: np.ndarray,
+    keys: np.ndarray,
+    order: np.ndarray,
+) -> None:
+    """Eq. (23) for one fleet ``(N,)``: ψ and the nearest neighbour into ``psi, nearest``.
+
+    Up to ``DENSE_MAX_N`` vehicles every pair is visited; above, the vehicles are
+    sorted by the key of their ``R_ext`` grid cell (``O(N log N)``) and each one
+    visits the 3 × 3 cells around its own, so only pairs closer than ``R_ext``
+    (whose factor may differ from 1) are formed.  ``keys``/``order`` are ``(N,)``
+    work arrays.
+    """
+    n = x.shape[0]
+    product = combine == COMBINE_PRODUCT
+    front = scope == SCOPE_FRONT
+    for i in range(n):
+        psi[i] = 1.0
+        nearest[i] = np.inf
+    if n < 2:
+        return
+    if n <= DENSE_MAX_N:
+        for i in range(n):
+            for j in range(i + 1, n):
+                f_i, f_j, d = pair_factors(
+                    x[j] - x[i], y[j] - y[i], theta[i], theta[j], r_int[i], r_int[j], r_ext, front
+                )
+                if d < np.inf:
+                    if d < r_ext:
+                        nearest[i] = min(nearest[i], d)
+                        nearest[j] = min(nearest[j], d)
+                    if product:
+                        psi[i] *= f_i
+                        psi[j] *= f_j
+                    else:
+                        psi[i] = min(psi[i], f_i)
+                        psi[j] = min(psi[j], f_j)
+        return
+    # Grid of R_ext cells: keys of the vehicles' cells, sorted by an insertion sort of the
+    # previous step's order (vehicles move little per step, so the order is nearly sorted and
+    # the sort O(N) in practice; O(N log N) for the searches below).
+    x_min, y_min, y_max = x.min(), y.min(), y.max()
+    rows = int((y_max - y_min) / r_ext) + 3
+    for i in range(n):
+        keys[i] = (int((x[i] - x_min) / r_ext) + 1) * rows + int((y[i] - y_min) / r_ext) + 1
+    valid = True  # the work array holds the previous order (a permutation), or is reset
+    total = 0
+    for p in range(n):
+        valid = valid and 0 <= order[p] < n
+        total += order[p] - p
+    if not valid or total != 0:
+        for i in range(n):
+            order[i] = i
+    for p in range(1, n):
+        o = order[p]
+        key = keys[o]
+        q = p - 1
+        while q >= 0 and keys[order[q]] > key:
+            order[q + 1] = order[q]
+            q -= 1
+        order[q + 1] = o
+    for i in range(n):
+        for ddx in range(-1, 2):
+            first = keys[i] + ddx * rows - 1
+            lo, hi = 0, n  # binary search: first position whose key is >= first
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if keys[order[mid]] < first:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            p = lo
+            while p < n and keys[order[p]] <= first + 2:
+                j = order[p]
+                if j > i:
+                    f_i, f_j, d = pair_factors(
+                        x[j] - x[i], y[j] - y[i], theta[i], theta[j], r_int[i], r_int[j], r_ext,
+                        front,
+                    )  # fmt: skip
+                    if d < np.inf:
+                        if d < r_ext:
+                            nearest[i] = min(nearest[i], d)
+                            nearest[j] = min(nearest[j], d)
+                        if product:
+                            psi[i] *= f_i
+                            psi[j] *= f_j
+                        else:
+                            psi[i] = min(psi[i], f_i)
+                            psi[j] = min(psi[j], f_j)
+                p += 1
 
 
 def inter_vehicle_penalty(
@@ -79,7 +196,7 @@ def inter_vehicle_penalty(
     .. math:: \psi_i = \min_{j \ne i} \psi_i^j \quad(\text{or } \prod_{j\ne i}\psi_i^j)
 
     ``scope = SCOPE_FRONT`` counts only vehicles ahead of i
-    (``(p_j − p_i)·(cos θ_i, sin θ_i) > 0``).
+    (``(p_j − p_i)·(cos θ_i, sin θ_i) > 0``).  :func:`fleet_penalty_into` per member.
 
     Parameters
     ----------
@@ -107,23 +224,15 @@ def inter_vehicle_penalty(
     >>> psi.round(6).tolist(), near.round(6).tolist()
     ([[0.0, 0.142857]], [[2.1, 2.1]])
     """
+    x, y = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
+    theta = np.ascontiguousarray(np.broadcast_to(theta, x.shape), dtype=np.float64)
+    r_int = np.ascontiguousarray(np.broadcast_to(r_int, x.shape), dtype=np.float64)
     b_size, n = x.shape
-    psi = np.ones((b_size, n))
-    nearest = np.full((b_size, n), np.inf)
-    if n < 2:
-        return psi, nearest
+    psi, nearest = np.ones((b_size, n)), np.full((b_size, n), np.inf)
+    keys, order = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     for b in range(b_size):
-        if n <= DENSE_MAX_N:
-            ii, jj = np.nonzero(~np.eye(n, dtype=bool))
-        else:
-            pairs = cKDTree(np.column_stack((x[b], y[b]))).query_pairs(r_ext, output_type="ndarray")
-            ii = np.concatenate((pairs[:, 0], pairs[:, 1]))
-            jj = np.concatenate((pairs[:, 1], pairs[:, 0]))
-        f, d = _pair_factors(x[b], y[b], theta[b], ii, jj, r_int[b], r_ext, scope)
-        close = d < r_ext
-        np.minimum.at(nearest[b], ii[close], d[close])
-        if combine == COMBINE_PRODUCT:
-            np.multiply.at(psi[b], ii, f)
-        else:
-            np.minimum.at(psi[b], ii, f)
+        fleet_penalty_into(
+            x[b], y[b], theta[b], r_int[b], float(r_ext), int(combine), int(scope), psi[b],
+            nearest[b], keys, order,
+        )  # fmt: skip
     return psi, nearest

@@ -39,9 +39,10 @@ import yaml
 from formnav._typing import FloatArray
 from formnav._version import __version__
 from formnav.behaviour.selection import AvoidState
+from formnav.behaviour.switching import FormationState
 from formnav.config import ScenarioConfig
 from formnav.sensing.perception_numpy import Ellipse, TrackedObstacle
-from formnav.sim.state import FleetState, FormationState
+from formnav.sim.state import FleetState
 from formnav.sim.step import StepRecord
 
 __all__ = ["LOG_FORMAT", "RECORD_FIELDS", "LogError", "Recorder", "RunLog"]
@@ -66,10 +67,10 @@ def _final_arrays(final: FleetState) -> dict[str, np.ndarray]:
     }
     for name in _FLEET_ARRAYS:
         out[f"final/{name}"] = np.asarray(getattr(final, name))
-    for f in fields(FormationState):
-        out[f"final/formation/{f.name}"] = np.asarray(getattr(final.formation, f.name))
-    for f in fields(AvoidState):
-        out[f"final/avoid/{f.name}"] = np.asarray(getattr(final.avoid, f.name))
+    for name, value in final.formation._asdict().items():
+        out[f"final/formation/{name}"] = np.asarray(value)
+    for name, value in final.avoid._asdict().items():
+        out[f"final/avoid/{name}"] = np.asarray(value)
     for b, tracks in enumerate(final.tracks):
         key = f"final/tracks/{b}"
         out[f"{key}/ids"] = np.asarray([trk.id for trk in tracks], dtype=np.int64)
@@ -116,10 +117,8 @@ def _load_tracks(z: Any, b: int) -> tuple[TrackedObstacle, ...]:
 
 
 def _load_final(z: Any, b_size: int) -> FleetState:
-    formation = FormationState(
-        **{f.name: z[f"final/formation/{f.name}"] for f in fields(FormationState)}
-    )
-    avoid = AvoidState(**{f.name: z[f"final/avoid/{f.name}"] for f in fields(AvoidState)})
+    formation = FormationState(*(z[f"final/formation/{name}"] for name in FormationState._fields))
+    avoid = AvoidState(*(z[f"final/avoid/{name}"] for name in AvoidState._fields))
     return FleetState(
         t=float(z["final/t"]),
         k=int(z["final/k"]),

@@ -1,4 +1,4 @@
-r"""Compiled LIDAR: the ray casting of :mod:`formnav.sensing.lidar_numpy` in machine code -- §6.7 in [SPEC].
+r"""The simulated LIDAR in loop form (both engines) -- SPEC §6.7.
 
 Every function here is a numba kernel (``@numba.njit(cache=True)``) on plain float64 /
 int64 arrays and floats, so that a compiled time loop can call it with no Python
@@ -177,7 +177,8 @@ def beam_grid(beams: FloatArray) -> tuple[IntArray, FloatArray, float]:
     Parameters
     ----------
     beams : (R,) float array
-        Beam angles relative to the heading [rad] (see :func:`formnav.sensing.lidar_numpy.beam_angles`).
+        Beam angles relative to the heading [rad] (see
+        :func:`formnav.sensing.lidar_numpy.beam_angles`).
 
     Returns
     -------
@@ -254,7 +255,7 @@ def _ray_ellipse_t(
     ux: float,
     uy: float,
 ) -> float:
-    """First crossing ``t >= 0`` with an ellipse, else inf (``formnav.sensing.lidar_numpy._ray_ellipse``).
+    """First crossing ``t >= 0`` of a ray with an ellipse, else inf.
 
     ``(px, py)`` is the sensor in the ellipse frame scaled to the unit circle and
     ``qc = px² + py² - 1``; the arithmetic is the reference's, operation for operation.
@@ -291,7 +292,7 @@ def _ray_segment_t(
     ux: float,
     uy: float,
 ) -> float:
-    """First contact ``t >= 0`` with a segment, else inf (``formnav.sensing.lidar_numpy._ray_segment``).
+    """First contact ``t >= 0`` of a ray with a segment, else inf.
 
     ``w`` is the first end point relative to the sensor, ``e`` the edge vector; the
     tolerances are the reference's ``_PAR_TOL * length`` and
@@ -341,7 +342,8 @@ def scan_grid_into(
               (x_p, y_p) + t(\cos(\theta_p + \beta_j), \sin(\theta_p + \beta_j))
               \in \partial O_m\}\bigr)
 
-    Same results as :func:`formnav.sensing.lidar_numpy.scan`; see :func:`scan_into` for the arguments.
+    Same results as :func:`formnav.sensing.lidar_numpy.scan`; see :func:`scan_into` for the
+    arguments.
 
     Parameters
     ----------
@@ -507,7 +509,8 @@ def scan_into(
               (x_p, y_p) + t(\cos(\theta_p + \beta_j), \sin(\theta_p + \beta_j))
               \in \partial O_m\}\bigr)
 
-    Compiled :func:`formnav.sensing.lidar_numpy.scan` (``cull=True``, same results): range and sector
+    Compiled :func:`formnav.sensing.lidar_numpy.scan` (``cull=True``, same results): range and
+    sector
     culling, the beam grid built here in ``O(R)`` (use :func:`scan_grid_into` to build
     it once).
 

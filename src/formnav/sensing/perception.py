@@ -72,7 +72,8 @@ __all__ = [
     "update_tracks_into",
 ]
 
-#: Memory cap per track of :func:`formnav.sensing.perception_numpy.update_tracks` as ``perceive`` calls it.
+#: Memory cap per track of :func:`formnav.sensing.perception_numpy.update_tracks` as ``perceive``
+#: calls it.
 MAX_POINTS = 2000
 #: Deduplication distance [m] of the same call.
 DEDUP_DIST = 0.01
@@ -106,7 +107,7 @@ def _wrap_half_pi(angle: float) -> float:
 
 @jit
 def enclosing_ellipse_nb(pts: FloatArray, b_min: float) -> tuple[float, float, float, float, float]:
-    """:func:`formnav.sensing.perception_numpy.enclosing_ellipse` of finite ``pts`` ``(K, 2)``, ``K ≥ 1``.
+    """Enclosing ellipse of finite points ``pts`` ``(K, 2)``, ``K ≥ 1``.
 
     SPEC §6.7 step 3: principal axes of the point covariance, bounding box in that
     frame, ellipse through the box corners, ``a ≥ b ≥ b_min``.
@@ -595,7 +596,7 @@ def _support_polygon(pts: FloatArray, n_dirs: int, out: FloatArray) -> None:
 def reduce_points_into(
     mem: FloatArray, n_old: int, new: FloatArray, dedup_dist: float, max_points: int
 ) -> int:
-    """:func:`formnav.sensing.perception_numpy.reduce_points` in place: ``mem[:n_old]`` plus ``new``.
+    """A track's point memory reduced in place: ``mem[:n_old]`` plus ``new``.
 
     Bounded point memory of SPEC §6.7 step 4 (the ellipse never shrinks): new points
     within ``dedup_dist`` of a kept point, or in a grid cell already used by an earlier
@@ -722,7 +723,7 @@ def update_tracks_into(
     match_points: bool,
     max_age: int,
 ) -> int:
-    """:func:`formnav.sensing.perception_numpy.update_tracks` on a track store, in place -- SPEC §6.7 step 4.
+    """Tracks of a track store updated in place -- SPEC §6.7 step 4.
 
     A cluster matches a track when its own ellipse centre is within ``assoc_dist`` of
     the track's centre or (``match_points``) one of its points is within ``assoc_dist``
@@ -1099,7 +1100,7 @@ def store_from_tracks(
 
 
 def tracks_from_store(store: TrackStore) -> tuple[TrackedObstacle, ...]:
-    """The store's tracks as reference :class:`~formnav.sensing.perception_numpy.TrackedObstacle` (by id)."""
+    """The store's tracks as :class:`TrackedObstacle` records (by id)."""
     out = []
     for i in range(int(store.meta[0])):
         pts = np.array(store.points[store.slot[i], : store.n_points[i]], dtype=np.float64)

@@ -23,7 +23,6 @@ import numpy as np
 import shapely
 
 from formnav._typing import FloatArray, IntArray
-from formnav.behaviour.rules import ellipse_signed_distance
 from formnav.config import (
     CircleObstacle,
     EllipseObstacle,
@@ -31,6 +30,7 @@ from formnav.config import (
     RectangleObstacle,
     VehicleConfig,
 )
+from formnav.model.geometry import ellipse_signed_distance
 from formnav.sensing.perception_numpy import enclosing_ellipse
 
 ObstacleConfig = CircleObstacle | EllipseObstacle | RectangleObstacle | PolygonObstacle

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from typing import Any
 
+import numba
 import numpy as np
 
 from formnav.config import ScenarioConfig
@@ -20,7 +22,7 @@ from formnav.model.targets import PATH, target_state
 from formnav.results.log import RECORD_FIELDS, RunLog
 from formnav.sensing import perception as fp
 from formnav.sim import loop as fe
-from formnav.sim.state import FleetState, FormationState, Setup, build_setup, initial_state
+from formnav.sim.state import FleetState, Setup, build_setup, initial_state
 
 #: Smallest batch run with members in parallel (below, thread start-up costs more).
 PARALLEL_MIN_BATCH = 8
@@ -115,18 +117,10 @@ def pack(setup: Setup, state: FleetState, max_tracks: int | None = None) -> dict
         np.full((b_size, s_max), -1, dtype=np.int64),
         np.zeros(b_size, dtype=np.int64),
     )  # fmt: skip
-    shape_l = setup.shape_nodes[..., 1]
-    need = shape_l.max(axis=-1) - shape_l.min(axis=-1) + av.vehicle_width + 2 * av.corridor_margin
-    cor = (avs.free_width.copy(), avs.corridor.copy(), avs.corridor_exit.copy(),
-           np.ascontiguousarray(need), np.asarray(av.corridor_during, dtype=np.int64),
-           np.asarray(av.corridor_after, dtype=np.int64))  # fmt: skip
     return {
         "st": (state.x.copy(), state.y.copy(), state.theta.copy(), state.v.copy(),
                state.gamma.copy(), state.stopped.copy()),
-        "fs": (fst.h_new.copy(), fst.l.copy(), fst.e_h.copy(), fst.t_switch.reshape(b_size).copy(),
-               fst.shape.copy(), fst.next_switch.copy(), fst.switches.copy()),
-        "av": (avs.active.copy(), avs.m.copy(), avs.cycle.copy(), avs.obstacle.copy(),
-               avs.alpha.copy(), avs.return_pending.copy(), avs.obstacle_id.copy()),
+        "fs": fst.copy(), "avoid": avs.copy(), "aparams": setup.avoid,
         "vp": vp, "mp": mp, "gp": gp, "tg": tg,
         "shape_nodes": np.ascontiguousarray(setup.shape_nodes, dtype=np.float64),
         "switch_times": np.ascontiguousarray(setup.switch_times, dtype=np.float64),
@@ -135,7 +129,7 @@ def pack(setup: Setup, state: FleetState, max_tracks: int | None = None) -> dict
         "work": (np.ones(shape), np.full(shape, np.inf), np.zeros(shape, dtype=np.int64),
                  np.zeros(shape, dtype=np.int64),
                  np.zeros((2, b_size, max(k_max, stores[0].shape[1])))),
-        "lid": lid, "cor": cor,
+        "lid": lid,
         "sto": stores,
         "noise": np.zeros((b_size, 0, 2, rows, n_beams)),
         "refs": np.zeros((b_size, 0, 5)),
@@ -213,9 +207,6 @@ def record_buffers(samples: int, b_size: int, n: int) -> tuple[np.ndarray, ...]:
 
 def _unpack(packed: dict[str, Any], state: FleetState, k: int, dt: float) -> FleetState:
     x, y, th, v, gam, stopped = packed["st"]
-    h_new, l_cur, e_h, t_sw, shape, next_sw, count = packed["fs"]
-    active, m, cycle, obstacle, alpha, pending, ident = packed["av"]
-    free_width, inside, exit_pose = packed["cor"][:3]
     b_size = x.shape[0]
     tracks = state.tracks
     if packed["sto"][0].shape[1]:
@@ -225,12 +216,7 @@ def _unpack(packed: dict[str, Any], state: FleetState, k: int, dt: float) -> Fle
         )
     return replace(
         state, t=k * dt, k=k, x=x, y=y, theta=th, v=v, gamma=gam, stopped=stopped,
-        formation=FormationState(h_new, l_cur, e_h, t_sw.reshape(b_size, 1), shape, next_sw,
-                                 count),
-        avoid=replace(state.avoid, active=active, m=m, cycle=cycle, obstacle=obstacle,
-                      alpha=alpha, return_pending=pending, obstacle_id=ident,
-                      free_width=free_width, corridor=inside, corridor_exit=exit_pose),
-        tracks=tracks,
+        formation=packed["fs"], avoid=packed["avoid"], tracks=tracks,
     )  # fmt: skip
 
 
@@ -241,10 +227,24 @@ def run_steps(
     every: int,
     rec: tuple[np.ndarray, ...],
 ) -> None:
-    """Advance the packed batch from step ``k0`` to ``k1`` (the compiled loop)."""
+    """Advance the packed batch from step ``k0`` to ``k1`` (the compiled loop).
+
+    From :data:`PARALLEL_MIN_BATCH` members on, one compiled call per core runs
+    every ``cores``-th member in a thread (the compiled loop releases the GIL).
+    """
     b_size = packed["st"][0].shape[0]
-    run = fe.run_chunk if b_size >= PARALLEL_MIN_BATCH else fe.run_chunk_serial
-    run(k0, k1, every, tuple(packed[name] for name in fe.BATCH_FIELDS), rec)
+    batch = tuple(packed[name] for name in fe.BATCH_FIELDS)
+    threads = min(numba.get_num_threads(), b_size) if b_size >= PARALLEL_MIN_BATCH else 1
+    if threads == 1:
+        fe.run_members(0, 1, k0, k1, every, batch, rec)
+        return
+    with ThreadPoolExecutor(threads) as pool:
+        done = [
+            pool.submit(fe.run_members, j, threads, k0, k1, every, batch, rec)
+            for j in range(threads)
+        ]
+        for future in done:
+            future.result()
 
 
 def compile_seconds(setup: Setup, state: FleetState) -> float:

@@ -16,12 +16,13 @@ this module only sees arrays and numbers.
 
 from __future__ import annotations
 
-import numba
+from typing import Any
+
 import numpy as np
 
 from formnav._jit import jit
-from formnav.behaviour.rules import avoidance_direction, obstacle_frame
-from formnav.model import reductions as fk
+from formnav.behaviour.selection import corridor_member, select_member
+from formnav.behaviour.switching import apply_switch, scheduled_member
 from formnav.model.control import lyapunov, stop_triggered, target_reaching_law, tracking_errors
 from formnav.model.formation import sfr_longitudinal, virtual_targets
 from formnav.model.limitcycle import (
@@ -32,13 +33,14 @@ from formnav.model.limitcycle import (
     limit_cycle_field,
 )
 from formnav.model.params import ControlParams, VehicleLimits
+from formnav.model.penalty import fleet_penalty_into
 from formnav.model.targets import TargetState, TargetTrack, motion_state
 from formnav.model.vehicle import integrate_arc, postprocess_speed
 from formnav.sensing.lidar import fleet_scan_into, leader_free_width, scan_into
 from formnav.sensing.perception import perceive_into
 
 #: The engine's tuples of state, parameter and work arrays.
-Arrays = tuple[np.ndarray, ...]
+Arrays = tuple[Any, ...]
 
 # Columns of the per-vehicle parameter array ``vp`` (B, N, NVP).
 WB, VMIN, VMAX, GMAX, AMAX, KD, KL, KO, KX, KRT, KTH, EPS, CMIN, XI, DSTOP, DPASS, RINT = range(17)
@@ -59,8 +61,9 @@ FLOAT_FIELDS = ("x", "y", "theta", "v", "gamma", "v_raw", "gamma_raw", "target_x
                 "psi", "nearest", "h", "l")  # fmt: skip
 INT_FIELDS = ("mode", "shape")
 #: Order of the packed arrays (:func:`formnav.sim.engine.pack`) in the compiled loop's ``batch``.
-BATCH_FIELDS = ("st", "fs", "av", "vp", "mp", "gp", "tg", "shape_nodes", "switch_times",
-                "switch_to", "obstacles", "work", "lid", "sto", "noise", "cor", "refs")  # fmt: skip
+BATCH_FIELDS = ("st", "fs", "avoid", "aparams", "vp", "mp", "gp", "tg", "shape_nodes",
+                "switch_times", "switch_to", "obstacles", "work", "lid", "sto", "noise",
+                "refs")  # fmt: skip
 BOOL_FIELDS = ("stopped", "feasible")
 NRF = len(FLOAT_FIELDS)
 
@@ -70,137 +73,6 @@ def _params(vp: np.ndarray, b: int, i: int, curv: int) -> tuple[ControlParams, V
     p = vp[b, i]
     ctrl = ControlParams(p[KD], p[KL], p[KO], p[KX], p[KRT], p[KTH], p[EPS], p[CMIN], p[XI], curv)
     return ctrl, VehicleLimits(p[WB], p[VMIN], p[VMAX], p[GMAX], p[AMAX])
-
-
-@jit(inline=True)
-def _switch(b: int, to: int, t: float, shape_nodes: np.ndarray, mp: np.ndarray, fs: Arrays) -> None:
-    """One reconfiguration of member ``b`` to shape ``to`` at ``t`` (SFR, Eqs. (20)-(21))."""
-    h_new, l_cur, e_h, t_sw, shape, _, count = fs
-    n = h_new.shape[1]
-    for i in range(n):
-        h_now, _ = sfr_longitudinal(h_new[b, i], e_h[b, i], mp[b, KR], t - t_sw[b])
-        h_new[b, i] = shape_nodes[b, to, i, 0]
-        l_cur[b, i] = shape_nodes[b, to, i, 1]
-        e_h[b, i] = h_new[b, i] - h_now
-    t_sw[b] = t
-    shape[b] = to
-    count[b] += 1
-
-
-@jit(inline=True)
-def _select(
-    b: int,
-    gx: float,
-    gy: float,
-    x: np.ndarray,
-    y: np.ndarray,
-    obs: np.ndarray,
-    obs_ids: np.ndarray,
-    n_obs: int,
-    l_cur: np.ndarray,
-    shape: int,
-    mp: np.ndarray,
-    gp: np.ndarray,
-    av: Arrays,
-    dist: np.ndarray,
-) -> int:
-    """:func:`formnav.behaviour.selection.select` for member ``b``; returns its switch request or −1."""
-    active, m, cycle, obstacle, alpha, pending, ident = av
-    request = -1
-    xl, yl = x[b, 0], y[b, 0]
-    during, after = int(mp[b, DURING]), int(mp[b, AFTER])
-    if active[b]:
-        # a perceived obstacle grows as more of it is seen: follow its latest ellipse, with
-        # the enlargement and direction frozen at activation
-        same = -1
-        for q in range(n_obs):
-            if obs_ids[q] == ident[b]:
-                same = q
-                break
-        if same >= 0:
-            growth = cycle[b, 2] - obstacle[b, 2]
-            for j in range(5):
-                obstacle[b, j] = obs[same, j]
-                cycle[b, j] = obs[same, j]
-            cycle[b, 2] += growth
-            cycle[b, 3] += growth
-        xp, _ = obstacle_frame(xl, yl, cycle[b, 0], cycle[b, 1], alpha[b])
-        if xp > 0.0 and not fk.way_blocked(xl, yl, gx, gy, fk.row5(cycle, b), 0.0):
-            active[b] = False
-            pending[b] = after >= 0
-    else:
-        r_f = gp[FMARGIN]
-        if np.isnan(r_f):
-            r_f = 0.0
-            if l_cur.shape[1] > 1:
-                for i in range(l_cur.shape[1]):
-                    r_f = max(r_f, abs(l_cur[b, i]))
-        enlargement = gp[MARGIN] + r_f
-        k = fk.select_obstacle(
-            xl, yl, gx, gy, obs, n_obs, gp[DETECT], enlargement, dist[0], dist[1]
-        )
-        if k >= 0:
-            again = obs_ids[k] == ident[b]
-            active[b] = True
-            for j in range(5):
-                obstacle[b, j] = obs[k, j]
-                cycle[b, j] = obs[k, j]
-            cycle[b, 2] += enlargement
-            cycle[b, 3] += enlargement
-            if not again:
-                alpha[b] = np.arctan2(gy - obs[k, 1], gx - obs[k, 0])
-                _, yp = obstacle_frame(xl, yl, obs[k, 0], obs[k, 1], alpha[b])
-                m[b] = avoidance_direction(yp)
-            ident[b] = obs_ids[k]
-            pending[b] = False
-            if during >= 0 and shape != during:
-                request = during
-    if pending[b] and not active[b]:
-        n = x.shape[1]
-        x_min = np.inf
-        for i in range(1, n):
-            xp, _ = obstacle_frame(x[b, i], y[b, i], cycle[b, 0], cycle[b, 1], alpha[b])
-            x_min = min(x_min, xp)
-        if n == 1 or x_min > max(cycle[b, 2], cycle[b, 3]):
-            pending[b] = False
-            if shape != after:
-                request = after
-    return request
-
-
-@jit(inline=True)
-def _corridor(
-    b: int, width: float, x: np.ndarray, y: np.ndarray, th: np.ndarray, shape: int, cor: Arrays
-) -> int:
-    """:func:`formnav.behaviour.selection.corridor_update` for member ``b``; its switch request or −1."""
-    free_width, inside, exit_pose, need, during_all, after_all = cor
-    free_width[b] = width
-    during, after = during_all[b], after_all[b]
-    request = -1
-    if during < 0:
-        return request
-    if not inside[b]:
-        if width < need[b, shape]:
-            inside[b] = True
-            exit_pose[b, 0] = exit_pose[b, 1] = exit_pose[b, 2] = np.nan
-            if shape != during:
-                request = during
-    elif np.isnan(exit_pose[b, 0]):
-        if width >= need[b, after]:
-            exit_pose[b, 0], exit_pose[b, 1], exit_pose[b, 2] = x[b, 0], y[b, 0], th[b, 0]
-    elif width < need[b, after]:
-        exit_pose[b, 0] = exit_pose[b, 1] = exit_pose[b, 2] = np.nan
-    else:
-        ex, ey, eth = exit_pose[b, 0], exit_pose[b, 1], exit_pose[b, 2]
-        along = np.inf
-        for i in range(1, x.shape[1]):
-            along = min(along, (x[b, i] - ex) * np.cos(eth) + (y[b, i] - ey) * np.sin(eth))
-        if x.shape[1] == 1 or along > 0.0:
-            inside[b] = False
-            exit_pose[b, 0] = exit_pose[b, 1] = exit_pose[b, 2] = np.nan
-            if shape != after:
-                request = after
-    return request
 
 
 @jit
@@ -269,11 +141,10 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
     (path targets, ``gp[TABLED]``); otherwise it comes from :func:`motion_state`.
     ``batch`` holds the packed arrays in the order of :data:`BATCH_FIELDS`.
     """
-    (st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times, switch_to, obstacles, work, lid,
-     sto, noise, cor, refs) = batch  # fmt: skip
+    (st, fs, avoid, aparams, vp, mp, gp, tg, shape_nodes, switch_times, switch_to, obstacles,
+     work, lid, sto, noise, refs) = batch  # fmt: skip
     x, y, th, v, gam, stopped = st
-    h_new, l_cur, e_h, t_sw, shape, next_sw, _ = fs
-    active, m, cycle, obstacle, alpha, pending, ident = av
+    cycle = avoid.cycle
     rf, ri, rb, rcyc, rm = rec
     psi_all, near_all, keys, order, dist_all = work
     n = x.shape[1]
@@ -303,11 +174,10 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
     lims = [cl[1] for cl in params]
     xb, yb, thb = x[b], y[b], th[b]
     keys_b, order_b = keys[b], order[b]
-    w_max = switch_times.shape[1]
     for k in range(k0, k1):
         t = k * dt
         # 1 sense: oracle ellipses (ids = indices), or the tracks of the fleet's scans
-        width = cor[0][b]
+        width = avoid.free_width[b]
         if scanning and k % scan_every == 0:
             width = _sense(b, k, j_scan, x, y, th, gp, lid, sto, noise, width)
             if lid[-1][b] != 0:
@@ -320,41 +190,40 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
         if gp[TABLED] != 0.0:
             r = refs[b, k - k0]
             ref = TargetState(r[0], r[1], r[2], r[3], r[4])
+        k_r = mp[b, KR]
         narrow = -1
-        if gp[CORRIDOR_ON] != 0.0:
-            narrow = _corridor(b, width, x, y, th, shape[b], cor)
-        while next_sw[b] < w_max and switch_times[b, next_sw[b]] <= t + 1e-9:
-            _switch(b, switch_to[b, next_sw[b]], t, shape_nodes, mp, fs)
-            next_sw[b] += 1
+        if aparams.corridor:
+            narrow = corridor_member(b, width, x, y, th, fs.shape[b], avoid, aparams)
+        scheduled_member(b, t, switch_times, switch_to, shape_nodes, k_r, fs)
         if narrow >= 0:
-            _switch(b, narrow, t, shape_nodes, mp, fs)
-        if gp[AV_ON] != 0.0:
-            req = _select(
-                b, ref.x, ref.y, x, y, obs, obs_ids, n_obs, l_cur, shape[b], mp, gp,
-                (active, m, cycle, obstacle, alpha, pending, ident), dist,
+            apply_switch(b, narrow, t, shape_nodes, k_r, fs)
+        if aparams.enabled:
+            req = select_member(
+                b, ref.x, ref.y, x, y, obs, obs_ids, n_obs, fs.l, fs.shape[b], avoid, aparams,
+                dist[0], dist[1],
             )  # fmt: skip
             if req >= 0:
-                _switch(b, req, t, shape_nodes, mp, fs)
+                apply_switch(b, req, t, shape_nodes, k_r, fs)
         # 3 leader set-point
-        on = active[b]
+        on = avoid.active[b]
         tx, ty, tth, tv, tc = ref.x, ref.y, ref.theta, ref.v, ref.c
         if on:
             cx, cy, ca, cb, com = cycle[b, 0], cycle[b, 1], cycle[b, 2], cycle[b, 3], cycle[b, 4]
             coef = ellipse_coefficients(ca, cb, com)
             k_tan, mu = field_scales(ca, cb, gp[MU0], gp[LITERAL] != 0.0)
             xs, ys = x[b, 0] - cx, y[b, 0] - cy
-            fx, fy = limit_cycle_field(xs, ys, coef, m[b], k_tan, mu)
+            fx, fy = limit_cycle_field(xs, ys, coef, avoid.m[b], k_tan, mu)
             tx, ty = x[b, 0], y[b, 0]
             tth = field_heading(fx, fy)
             tv = gp[SPEED_F] * mp[b, VMAXV]
-            tc = field_curvature(xs, ys, coef, m[b], k_tan, mu) if gp[CURV_FF] != 0.0 else 0.0
+            tc = field_curvature(xs, ys, coef, avoid.m[b], k_tan, mu) if gp[CURV_FF] != 0.0 else 0.0
         # 4 leader law
         ctrl, lim = ctrls[0], lims[0]
         err = tracking_errors(x[b, 0], y[b, 0], th[b, 0], tx, ty, tth, ctrl.xi)
         law = target_reaching_law(err, tv, tc, ctrl, lim)
         # 5 penalty from the positions at t; leader's final command
         if gp[PEN_ON] != 0.0:
-            fk.inter_vehicle_penalty(
+            fleet_penalty_into(
                 xb, yb, thb, r_int, gp[REXT], int(gp[COMBINE]), int(gp[SCOPE]), psi, nearest,
                 keys_b, order_b,
             )  # fmt: skip
@@ -375,20 +244,20 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
         if rec_now:
             _record(rf, s, b, 0, (x[b, 0], y[b, 0], th[b, 0], v_l, law.gamma, law.v_raw,
                     law.gamma_raw, tx, ty, tth, tv, tc, err.ex, err.ey, err.etheta, err.d,
-                    lyapunov(err, ctrl), psi[0], nearest[0], 0.0, l_cur[b, 0]))  # fmt: skip
+                    lyapunov(err, ctrl), psi[0], nearest[0], 0.0, fs.l[b, 0]))  # fmt: skip
             ri[0, s, b, 0] = 1 if on else 0
             rb[0, s, b, 0] = stop
             rb[1, s, b, 0] = True
             for j in range(5):
                 rcyc[s, b, j] = cycle[b, j]
-            rm[s, b] = m[b]
+            rm[s, b] = avoid.m[b]
             for i in range(n):
-                ri[1, s, b, i] = shape[b]
+                ri[1, s, b, i] = fs.shape[b]
         # 6-7 followers: SFR coordinates, virtual targets, laws, limits
         xl, yl, thl = x[b, 0], y[b, 0], th[b, 0]
         for i in range(1, n):
-            h, h_dot = sfr_longitudinal(h_new[b, i], e_h[b, i], mp[b, KR], t - t_sw[b])
-            li = l_cur[b, i]
+            h, h_dot = sfr_longitudinal(fs.h_new[b, i], fs.e_h[b, i], k_r, t - fs.t_switch[b, 0])
+            li = fs.l[b, i]
             node = virtual_targets(xl, yl, thl, v_l, c_l, c_l_rate, h, li)
             node_v = node.v
             if gp[HDOT] != 0.0:
@@ -429,24 +298,16 @@ def _record(rf: np.ndarray, s: int, b: int, i: int, vals: tuple[float, ...]) -> 
      rf[20, s, b, i]) = vals  # fmt: skip
 
 
-@jit(parallel=True)
-def run_chunk(k0: int, k1: int, every: int, batch: Arrays, rec: Arrays) -> None:
-    """Steps ``k0 … k1 − 1`` of every batch member, members in parallel (``prange``).
-
-    ``batch``: the packed arrays in the order of :data:`BATCH_FIELDS`.  ``every = 0``
-    records nothing; otherwise step ``k`` is recorded at sample ``k // every`` when
-    ``k % every == 0``.
-    """
-    # a tuple of tuples cannot enter numba's parallel region: pass the members instead
-    (st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times, switch_to, obstacles, work, lid,
-     sto, noise, cor, refs) = batch  # fmt: skip
-    for b in numba.prange(st[0].shape[0]):
-        _member_steps(b, k0, k1, every, (st, fs, av, vp, mp, gp, tg, shape_nodes, switch_times,
-                      switch_to, obstacles, work, lid, sto, noise, cor, refs), rec)  # fmt: skip
-
-
 @jit
-def run_chunk_serial(k0: int, k1: int, every: int, batch: Arrays, rec: Arrays) -> None:
-    """:func:`run_chunk` one member after the other (small batches: no thread start-up)."""
-    for b in range(batch[0][0].shape[0]):
+def run_members(
+    first: int, stride: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arrays
+) -> None:
+    """Steps ``k0 … k1 − 1`` of members ``first, first + stride, …`` (one after the other).
+
+    ``batch``: the packed arrays and records in the order of :data:`BATCH_FIELDS`.
+    ``every = 0`` records nothing; otherwise step ``k`` is recorded at sample
+    ``k // every`` when ``k % every == 0``.  Compiled without the GIL: the driver
+    (:func:`formnav.sim.engine.run_steps`) runs one call per core in threads.
+    """
+    for b in range(first, batch[0][0].shape[0], stride):
         _member_steps(b, k0, k1, every, batch, rec)

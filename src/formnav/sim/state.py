@@ -16,6 +16,7 @@ import numpy as np
 
 from formnav._typing import BoolArray, FloatArray, IntArray
 from formnav.behaviour.selection import AvoidParams, AvoidState
+from formnav.behaviour.switching import FormationState
 from formnav.config import (
     ScenarioConfig,
     ShapeConfig,
@@ -34,35 +35,6 @@ from formnav.sensing.lidar_numpy import beam_angles
 from formnav.sensing.perception_numpy import TrackedObstacle
 from formnav.sensing.scan_numpy import LidarSetup
 from formnav.sensing.world import World, build_world, footprint_polygons
-
-
-@dataclass(frozen=True, slots=True)
-class FormationState:
-    """Formation coordinates of each vehicle during SFR (Eqs. (20)-(21)).
-
-    Attributes
-    ----------
-    h_new, l : (B, N) float arrays
-        Nominal coordinates of the shape in force (the leader's are 0) [m].
-    e_h : (B, N) float array
-        ``e_h = h_new − h_former`` of the last switch (0 before any) [m].
-    t_switch : (B, 1) float array
-        Time of the last switch ``t_r`` [s].
-    shape : (B,) int array
-        Index of the shape in force.
-    next_switch : (B,) int array
-        Index of the next scheduled switch.
-    switches : (B,) int array
-        Number of reconfigurations applied so far.
-    """
-
-    h_new: FloatArray
-    l: FloatArray
-    e_h: FloatArray
-    t_switch: FloatArray
-    shape: IntArray
-    next_switch: IntArray
-    switches: IntArray
 
 
 @dataclass(frozen=True, slots=True)
@@ -347,6 +319,9 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         for r, c in zip(rec, configs, strict=True)
     ]
     av = first.avoidance
+    shape_l = nodes[..., 1]  # the free width each shape needs (corridor trigger)
+    span = shape_l.max(axis=-1) - shape_l.min(axis=-1)
+    corridor_need = span + first.vehicle.width + 2.0 * av.corridor.margin
     avoid = AvoidParams(
         enabled=av.enabled and any(c.obstacles for c in configs),
         margin=av.margin,
@@ -359,7 +334,6 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         corridor=av.corridor.enabled and first.fleet.followers.n > 0,
         corridor_lookahead=av.corridor.lookahead,
         corridor_probe=av.corridor.probe_width,
-        corridor_margin=av.corridor.margin,
         corridor_during=np.asarray(
             [shape_index(b, c.avoidance.corridor.during, c.avoidance.corridor.during)
              if c.avoidance.corridor.enabled and c.fleet.followers.n else -1
@@ -368,7 +342,7 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
             [shape_index(b, c.avoidance.corridor.after, c.formation.initial)
              if c.avoidance.corridor.enabled and c.fleet.followers.n else -1
              for b, c in enumerate(configs)], dtype=np.int64),
-        vehicle_width=first.vehicle.width,
+        corridor_need=corridor_need,
         during=np.asarray(
             [shape_index(b, r.during, r.during) if sw else -1 for b, (r, sw) in
              enumerate(zip(rec, switching, strict=True))], dtype=np.int64),

@@ -29,6 +29,12 @@ import numpy as np
 
 from formnav._typing import BoolArray, FloatArray, IntArray
 from formnav.behaviour.selection import corridor_update, cycle_setpoint, select
+from formnav.behaviour.switching import (
+    FormationState,
+    apply_switch,
+    scheduled_member,
+    switch_due,
+)
 from formnav.model.control import (
     LawOutput,
     TrackingErrors,
@@ -44,7 +50,7 @@ from formnav.model.targets import target_state
 from formnav.model.vehicle import integrate_arc, postprocess_speed
 from formnav.sensing.perception_numpy import TrackedObstacle
 from formnav.sensing.scan_numpy import leader_free_width, perceive, track_ellipses, world_scan
-from formnav.sim.state import FleetState, FormationState, Part, Setup
+from formnav.sim.state import FleetState, Part, Setup
 
 
 class Mode(IntEnum):
@@ -106,47 +112,45 @@ def reconfigure(
 ) -> FormationState:
     """Apply the switches due at ``state.t`` (SFR, Eqs. (20)-(21)).
 
-    Scheduled switches (``formation.switches``) come first, then the requests of
-    the behaviour stage (``requests[b]``: shape index, or −1); ``scheduled=False``
-    applies the requests only.  At a switch time
-    ``t_r`` the former coordinates are the *current* ones ``h_i(t_r)`` (SPEC
-    §7.2), the new ones the nominal nodes of the new shape; ``e_h = h^n − h^f``
-    and ``l`` steps to ``l^n``.  Node labels are kept unless
-    ``formation.assignment`` is ``optimal`` (minimum total squared distance
-    between the followers, in the leader frame, and the new nodes).
+    Scheduled switches (``formation.switches``, :func:`scheduled_member`) come
+    first, then the requests of the behaviour stage (``requests[b]``: shape index,
+    or −1); ``scheduled=False`` applies the requests only.  Node labels are kept
+    unless ``formation.assignment`` is ``optimal``: then every shape's followers
+    are relabelled for minimum total squared distance between the followers, in
+    the leader frame, and the new nodes (numpy engine only).
     """
     t = state.t
-    b_size, w_max = setup.switch_times.shape
-    todo: list[list[int]] = [[] for _ in range(b_size)]
-    next_sw = fstate.next_switch.copy()
-    if w_max and scheduled:
-        for b in range(b_size):
-            while next_sw[b] < w_max and setup.switch_times[b, next_sw[b]] <= t + 1e-9:
-                todo[b].append(int(setup.switch_to[b, next_sw[b]]))
-                next_sw[b] += 1
-    if requests is not None:
-        for b_req in np.flatnonzero(requests >= 0):
-            todo[int(b_req)].append(int(requests[b_req]))
-    if not any(todo):
+    b_size = fstate.shape.shape[0]
+    wanted = requests if requests is not None else np.full(b_size, -1)
+    due = [
+        (scheduled and switch_due(b, t, setup.switch_times, fstate)) or wanted[b] >= 0
+        for b in range(b_size)
+    ]
+    if not any(due):
         return fstate
-    h_new, l_new = fstate.h_new.copy(), fstate.l.copy()
-    e_h, t_sw = fstate.e_h.copy(), fstate.t_switch.copy()
-    shape, count = fstate.shape.copy(), fstate.switches.copy()
-    for b, targets in enumerate(todo):
-        for to in targets:
-            h_now, _ = sfr_longitudinal(h_new[b], e_h[b], setup.k_r[b], t - t_sw[b])
-            nodes = setup.shape_nodes[b, to].copy()
-            if setup.optimal_assignment and nodes.shape[0] > 2:
-                c, s = np.cos(state.theta[b, 0]), np.sin(state.theta[b, 0])
-                dx, dy = state.x[b, 1:] - state.x[b, 0], state.y[b, 1:] - state.y[b, 0]
-                local = np.column_stack((c * dx + s * dy, -s * dx + c * dy))
-                nodes[1:] = nodes[1:][optimal_assignment(local, nodes[1:])]
-            h_new[b], l_new[b] = nodes[:, 0], nodes[:, 1]
-            e_h[b] = h_new[b] - h_now
-            t_sw[b] = t
-            shape[b] = to
-            count[b] += 1
-    return FormationState(h_new, l_new, e_h, t_sw, shape, next_sw, count)
+    fs = fstate.copy()
+    for b in map(int, np.flatnonzero(due)):
+        nodes = _assigned_nodes(b, state, setup) if setup.optimal_assignment else setup.shape_nodes
+        k_r = float(setup.k_r[b, 0])
+        if scheduled:
+            scheduled_member(b, t, setup.switch_times, setup.switch_to, nodes, k_r, fs)
+        if wanted[b] >= 0:
+            apply_switch(b, int(wanted[b]), t, nodes, k_r, fs)
+    return fs
+
+
+def _assigned_nodes(b: int, state: FleetState, setup: Setup) -> FloatArray:
+    """``setup.shape_nodes`` with member ``b``'s followers optimally assigned in every shape."""
+    nodes = setup.shape_nodes.copy()
+    if nodes.shape[2] <= 2:
+        return nodes
+    c, s = np.cos(state.theta[b, 0]), np.sin(state.theta[b, 0])
+    dx, dy = state.x[b, 1:] - state.x[b, 0], state.y[b, 1:] - state.y[b, 0]
+    local = np.column_stack((c * dx + s * dy, -s * dx + c * dy))
+    for to in range(nodes.shape[1]):
+        followers = nodes[b, to, 1:]
+        nodes[b, to, 1:] = followers[optimal_assignment(local, followers)]
+    return nodes
 
 
 def _law(
@@ -210,7 +214,6 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
         state.y,
         state.theta,
         width,
-        setup.shape_nodes[..., 1],
         state.formation.shape,
         setup.avoid,
     )

@@ -1,12 +1,10 @@
-"""Compiled loop forms of the kernels that reduce over obstacles or vehicles.
+"""Loop forms of the ellipse tests of the action selection (one point, one ellipse at a time).
 
-The per-vehicle equations are the dual-use kernels of :mod:`formnav.model.control`,
-:mod:`formnav.model.formation`, :mod:`formnav.model.limitcycle`, … compiled on scalars
-(:mod:`formnav.sim.jit`).  What remains here are the reductions that numpy
-writes with fancy indexing: the exact ellipse distance and hindering tests of
-:mod:`formnav.behaviour.rules` over one ellipse at a time, and the inter-vehicle
-penalty of Eq. (23) over neighbours (dense, or a sorted uniform grid above
-``DENSE_MAX_N`` vehicles).  Each is tested against its numpy original.
+The exact ellipse distance (Newton), the hindering test of a segment against an
+enlarged ellipse, and the choice of the obstacle to avoid (SPEC §6.3 items 1-3),
+written once for both engines: the compiled loop inlines them, the numpy engine
+calls them per batch member through :func:`formnav.behaviour.selection.select`.
+The vectorised forms in :mod:`formnav.reference.behaviour` check them in the tests.
 """
 
 from __future__ import annotations
@@ -14,8 +12,11 @@ from __future__ import annotations
 import numpy as np
 
 from formnav._jit import jit
-from formnav.behaviour.rules import HALF_PI, NEWTON_ITERATIONS
-from formnav.model.penalty import COMBINE_PRODUCT, DENSE_MAX_N, SCOPE_FRONT, penalty_factor
+from formnav.model.geometry import HALF_PI, NEWTON_ITERATIONS
+
+#: Relative slack of the squared-distance pre-tests: a pair within it of the threshold
+#: takes the exact test, so the shortcut never changes a result.
+SLACK = 1e-9
 
 
 @jit(inline=True)
@@ -43,7 +44,7 @@ def segment_depths(
     e: tuple[float, float, float, float, float],
     grow: float,
 ) -> tuple[float, float]:
-    """:func:`formnav.behaviour.rules._segment_depths` against ellipse ``e`` enlarged by ``grow``."""
+    """Squared normalised radii of the segment's start and nearest point (``e`` + ``grow``)."""
     cx, cy, a, b, om = e
     return segment_depths_cs(x0, y0, x1, y1, cx, cy, a + grow, b + grow, np.cos(om), np.sin(om))
 
@@ -73,7 +74,7 @@ def way_blocked(
     e: tuple[float, float, float, float, float],
     grow: float,
 ) -> bool:
-    """:func:`formnav.behaviour.rules.way_blocked` for one ellipse ``(cx, cy, a, b, Ω)`` + ``grow``."""
+    """Whether ellipse ``(cx, cy, a, b, Ω)`` enlarged by ``grow`` hinders the way."""
     start, deepest = segment_depths(x0, y0, x1, y1, e, grow)
     return blocked(start, deepest)
 
@@ -178,137 +179,3 @@ def select_obstacle(
             best, best_d = k, d
         dist[c] = d
     return best
-
-
-#: Relative slack of the squared-distance pre-tests: a pair within it of the threshold
-#: takes the exact test, so the shortcut never changes a result.
-SLACK = 1e-9
-
-
-@jit(inline=True)
-def pair_factors(
-    dx: float,
-    dy: float,
-    th_i: float,
-    th_j: float,
-    r_i: float,
-    r_j: float,
-    r_ext: float,
-    front: bool,
-) -> tuple[float, float, float]:
-    """``(ψ_i^j, ψ_j^i, d_ij)`` of one pair (Eq. (22)); ``(1, 1, inf)`` beyond ``R_ext``.
-
-    ``(dx, dy) = p_j − p_i``.  The squared pre-test skips the square root for far pairs.
-    """
-    if dx * dx + dy * dy > r_ext * r_ext * (1.0 + SLACK):
-        return 1.0, 1.0, np.inf
-    d = np.hypot(dx, dy)
-    f_i = float(penalty_factor(d, r_i, r_ext))
-    f_j = float(penalty_factor(d, r_j, r_ext))
-    if front:
-        if not dx * np.cos(th_i) + dy * np.sin(th_i) > 0.0:
-            f_i = 1.0
-        if not -dx * np.cos(th_j) - dy * np.sin(th_j) > 0.0:
-            f_j = 1.0
-    return f_i, f_j, d
-
-
-@jit
-def inter_vehicle_penalty(
-    x: np.ndarray,
-    y: np.ndarray,
-    theta: np.ndarray,
-    r_int: np.ndarray,
-    r_ext: float,
-    combine: int,
-    scope: int,
-    psi: np.ndarray,
-    nearest: np.ndarray,
-    keys: np.ndarray,
-    order: np.ndarray,
-) -> None:
-    """:func:`formnav.model.penalty.inter_vehicle_penalty` of one fleet ``(N,)`` into ``psi, nearest``.
-
-    Up to ``DENSE_MAX_N`` vehicles every pair is visited; above, the vehicles are
-    sorted by the key of their ``R_ext`` grid cell (``O(N log N)``) and each one
-    visits the 3 × 3 cells around its own, so only pairs closer than ``R_ext``
-    (whose factor may differ from 1) are formed.  ``keys``/``order`` are ``(N,)``
-    work arrays.
-    """
-    n = x.shape[0]
-    product = combine == COMBINE_PRODUCT
-    front = scope == SCOPE_FRONT
-    for i in range(n):
-        psi[i] = 1.0
-        nearest[i] = np.inf
-    if n < 2:
-        return
-    if n <= DENSE_MAX_N:
-        for i in range(n):
-            for j in range(i + 1, n):
-                f_i, f_j, d = pair_factors(
-                    x[j] - x[i], y[j] - y[i], theta[i], theta[j], r_int[i], r_int[j], r_ext, front
-                )
-                if d < np.inf:
-                    if d < r_ext:
-                        nearest[i] = min(nearest[i], d)
-                        nearest[j] = min(nearest[j], d)
-                    if product:
-                        psi[i] *= f_i
-                        psi[j] *= f_j
-                    else:
-                        psi[i] = min(psi[i], f_i)
-                        psi[j] = min(psi[j], f_j)
-        return
-    # Grid of R_ext cells: keys of the vehicles' cells, sorted by an insertion sort of the
-    # previous step's order (vehicles move little per step, so the order is nearly sorted and
-    # the sort O(N) in practice; O(N log N) for the searches below).
-    x_min, y_min, y_max = x.min(), y.min(), y.max()
-    rows = int((y_max - y_min) / r_ext) + 3
-    for i in range(n):
-        keys[i] = (int((x[i] - x_min) / r_ext) + 1) * rows + int((y[i] - y_min) / r_ext) + 1
-    valid = True  # the work array holds the previous order (a permutation), or is reset
-    total = 0
-    for p in range(n):
-        valid = valid and 0 <= order[p] < n
-        total += order[p] - p
-    if not valid or total != 0:
-        for i in range(n):
-            order[i] = i
-    for p in range(1, n):
-        o = order[p]
-        key = keys[o]
-        q = p - 1
-        while q >= 0 and keys[order[q]] > key:
-            order[q + 1] = order[q]
-            q -= 1
-        order[q + 1] = o
-    for i in range(n):
-        for ddx in range(-1, 2):
-            first = keys[i] + ddx * rows - 1
-            lo, hi = 0, n  # binary search: first position whose key is >= first
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if keys[order[mid]] < first:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            p = lo
-            while p < n and keys[order[p]] <= first + 2:
-                j = order[p]
-                if j > i:
-                    f_i, f_j, d = pair_factors(
-                        x[j] - x[i], y[j] - y[i], theta[i], theta[j], r_int[i], r_int[j], r_ext,
-                        front,
-                    )  # fmt: skip
-                    if d < np.inf:
-                        if d < r_ext:
-                            nearest[i] = min(nearest[i], d)
-                            nearest[j] = min(nearest[j], d)
-                        if product:
-                            psi[i] *= f_i
-                            psi[j] *= f_j
-                        else:
-                            psi[i] = min(psi[i], f_i)
-                            psi[j] = min(psi[j], f_j)
-                p += 1

@@ -1,0 +1,104 @@
+"""Formation switches (SFR, Eqs. (20)-(21)): scheduled, behaviour-requested, applied once.
+
+:func:`switch_member` applies one reconfiguration of one batch member and
+:func:`scheduled_member` the scheduled ones due at ``t``; the compiled loop calls
+them per member and the numpy engine's :func:`formnav.sim.step.reconfigure` for
+each member of its batch.  At a switch time ``t_r`` the former coordinates are the
+*current* ones ``h_i(t_r)`` (SPEC §7.2), the new ones the nominal nodes of the new
+shape; ``e_h = h^n − h^f`` and ``l`` steps to ``l^n``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from formnav._jit import jit
+from formnav._typing import FloatArray, IntArray
+from formnav.model.formation import sfr_longitudinal
+
+
+class FormationState(NamedTuple):
+    """Formation coordinates of each vehicle during SFR (Eqs. (20)-(21)).
+
+    A named record of arrays, passed as it is to both engines.
+
+    Attributes
+    ----------
+    h_new, l : (B, N) float arrays
+        Nominal coordinates of the shape in force (the leader's are 0) [m].
+    e_h : (B, N) float array
+        ``e_h = h_new − h_former`` of the last switch (0 before any) [m].
+    t_switch : (B, 1) float array
+        Time of the last switch ``t_r`` [s].
+    shape : (B,) int array
+        Index of the shape in force.
+    next_switch : (B,) int array
+        Index of the next scheduled switch.
+    switches : (B,) int array
+        Number of reconfigurations applied so far.
+    """
+
+    h_new: FloatArray
+    l: FloatArray
+    e_h: FloatArray
+    t_switch: FloatArray
+    shape: IntArray
+    next_switch: IntArray
+    switches: IntArray
+
+    def copy(self) -> FormationState:
+        """A copy of every array (the numpy engine's states are never updated in place)."""
+        return self._replace(**{k: v.copy() for k, v in self._asdict().items()})
+
+
+@jit(inline=True)
+def switch_member(b: int, nodes: FloatArray, t: float, k_r: float, fs: FormationState) -> None:
+    """Reconfigure member ``b`` at ``t`` to the nodes ``(N, 2)`` of its new shape (SFR).
+
+    The shape index is set by the caller (:func:`apply_switch`).
+    """
+    for i in range(fs.h_new.shape[1]):
+        h_now, _ = sfr_longitudinal(fs.h_new[b, i], fs.e_h[b, i], k_r, t - fs.t_switch[b, 0])
+        fs.h_new[b, i] = nodes[i, 0]
+        fs.l[b, i] = nodes[i, 1]
+        fs.e_h[b, i] = fs.h_new[b, i] - h_now
+    fs.t_switch[b, 0] = t
+    fs.switches[b] += 1
+
+
+@jit(inline=True)
+def apply_switch(
+    b: int, to: int, t: float, shape_nodes: FloatArray, k_r: float, fs: FormationState
+) -> None:
+    """Switch member ``b`` to shape ``to`` (nodes in their label order) at ``t``."""
+    switch_member(b, shape_nodes[b, to], t, k_r, fs)
+    fs.shape[b] = to
+
+
+@jit(inline=True)
+def scheduled_member(
+    b: int,
+    t: float,
+    switch_times: FloatArray,
+    switch_to: IntArray,
+    shape_nodes: FloatArray,
+    k_r: float,
+    fs: FormationState,
+) -> None:
+    """The scheduled switches (``formation.switches``) of member ``b`` due at ``t``."""
+    while switch_due(b, t, switch_times, fs):
+        apply_switch(b, switch_to[b, fs.next_switch[b]], t, shape_nodes, k_r, fs)
+        fs.next_switch[b] += 1
+
+
+@jit(inline=True)
+def switch_due(b: int, t: float, switch_times: FloatArray, fs: FormationState) -> bool:
+    """Whether member ``b`` has a scheduled switch due at ``t``."""
+    return bool(
+        fs.next_switch[b] < switch_times.shape[1]
+        and switch_times[b, fs.next_switch[b]] <= t + SWITCH_TIME_TOL
+    )
+
+
+#: A scheduled switch is due when its time is within this of the step's time [s].
+SWITCH_TIME_TOL = 1e-9
