@@ -87,7 +87,7 @@ class AvoidState(NamedTuple):
 
     def copy(self) -> AvoidState:
         """A copy of every array (the numpy engine's states are never updated in place)."""
-        return self._replace(**{k: np.array(v, copy=True) for k, v in self._asdict().items()})
+        return self._replace(**{k: v.copy() for k, v in self._asdict().items()})
 
 
 class AvoidParams(NamedTuple):

@@ -81,6 +81,36 @@ def pair_factors(
     return f_i, f_j, d
 
 
+@jit(inline=True)
+def add_pair(
+    i: int,
+    j: int,
+    x: FloatArray,
+    y: FloatArray,
+    theta: FloatArray,
+    r_int: FloatArray,
+    r_ext: float,
+    product: bool,
+    front: bool,
+    psi: FloatArray,
+    nearest: FloatArray,
+) -> None:
+    """Fold the pair ``(i, j)`` into ``psi`` (product or minimum) and ``nearest``."""
+    f_i, f_j, d = pair_factors(
+        x[j] - x[i], y[j] - y[i], theta[i], theta[j], r_int[i], r_int[j], r_ext, front
+    )
+    if d < np.inf:
+        if d < r_ext:
+            nearest[i] = min(nearest[i], d)
+            nearest[j] = min(nearest[j], d)
+        if product:
+            psi[i] *= f_i
+            psi[j] *= f_j
+        else:
+            psi[i] = min(psi[i], f_i)
+            psi[j] = min(psi[j], f_j)
+
+
 @jit
 def fleet_penalty_into(
     x: np.ndarray,
@@ -114,19 +144,7 @@ def fleet_penalty_into(
     if n <= DENSE_MAX_N:
         for i in range(n):
             for j in range(i + 1, n):
-                f_i, f_j, d = pair_factors(
-                    x[j] - x[i], y[j] - y[i], theta[i], theta[j], r_int[i], r_int[j], r_ext, front
-                )
-                if d < np.inf:
-                    if d < r_ext:
-                        nearest[i] = min(nearest[i], d)
-                        nearest[j] = min(nearest[j], d)
-                    if product:
-                        psi[i] *= f_i
-                        psi[j] *= f_j
-                    else:
-                        psi[i] = min(psi[i], f_i)
-                        psi[j] = min(psi[j], f_j)
+                add_pair(i, j, x, y, theta, r_int, r_ext, product, front, psi, nearest)
         return
     # Grid of R_ext cells: keys of the vehicles' cells, sorted by an insertion sort of the
     # previous step's order (vehicles move little per step, so the order is nearly sorted and
@@ -165,20 +183,7 @@ def fleet_penalty_into(
             while p < n and keys[order[p]] <= first + 2:
                 j = order[p]
                 if j > i:
-                    f_i, f_j, d = pair_factors(
-                        x[j] - x[i], y[j] - y[i], theta[i], theta[j], r_int[i], r_int[j], r_ext,
-                        front,
-                    )  # fmt: skip
-                    if d < np.inf:
-                        if d < r_ext:
-                            nearest[i] = min(nearest[i], d)
-                            nearest[j] = min(nearest[j], d)
-                        if product:
-                            psi[i] *= f_i
-                            psi[j] *= f_j
-                        else:
-                            psi[i] = min(psi[i], f_i)
-                            psi[j] = min(psi[j], f_j)
+                    add_pair(i, j, x, y, theta, r_int, r_ext, product, front, psi, nearest)
                 p += 1
 
 
