@@ -57,6 +57,7 @@ vehicles.
 from __future__ import annotations
 
 import math
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -83,6 +84,48 @@ __all__ = [
     "scan_grid_into",
     "scan_into",
 ]
+
+
+class ScanParams(NamedTuple):
+    """The sensing settings the loop forms read, named as in the scenario.
+
+    ``lidar.*`` (``max_range``, ``scan_every``, ``noise_sigma``, ``dropout``; ``full_circle``
+    when ``lidar.fov`` is 2π), ``lidar.perception.*`` (``gap``, ``min_points``,
+    ``assoc_dist``, ``b_min``) and the footprint of ``vehicle.*`` (``length``, ``width``,
+    ``rear_overhang``) seen in other vehicles' scans.
+    """
+
+    max_range: float
+    scan_every: int
+    noise_sigma: float
+    dropout: float
+    full_circle: bool
+    gap: float
+    min_points: int
+    assoc_dist: float
+    b_min: float
+    length: float
+    width: float
+    rear_overhang: float
+
+    @staticmethod
+    def of(spec: Any, perception: Any, vehicle: Any) -> ScanParams:
+        """From the scenario's ``lidar``, ``lidar.perception`` and ``vehicle`` sections."""
+        return ScanParams(
+            max_range=float(spec.max_range),
+            scan_every=int(spec.scan_every),
+            noise_sigma=float(spec.noise_sigma),
+            dropout=float(spec.dropout),
+            full_circle=bool(spec.fov >= 2 * np.pi - 1e-9),
+            gap=float(perception.gap),
+            min_points=int(perception.min_points),
+            assoc_dist=float(perception.assoc_dist),
+            b_min=float(perception.b_min),
+            length=float(vehicle.length),
+            width=float(vehicle.width),
+            rear_overhang=float(vehicle.rear_overhang),
+        )
+
 
 #: A grid whose offsets are within this angle [rad] of ``j * step`` is *uniform*: a
 #: sector's beam index range is then computed in O(1), widened by this angle.

@@ -17,10 +17,11 @@ import numba
 import numpy as np
 
 from formnav.config import ScenarioConfig
-from formnav.model.penalty import SCOPE_FRONT
-from formnav.model.targets import PATH, target_state
+from formnav.model.params import ControlParams, StopRule, VehicleLimits
+from formnav.model.targets import PATH, TargetTrack, target_state
 from formnav.results.log import RECORD_FIELDS, RunLog
 from formnav.sensing import perception as fp
+from formnav.sensing.lidar import ScanParams
 from formnav.sim import loop as fe
 from formnav.sim.state import FleetState, Setup, build_setup, initial_state
 
@@ -40,10 +41,6 @@ def unsupported(setup: Setup) -> list[str]:
     return out
 
 
-def _full(value: Any, shape: tuple[int, int]) -> np.ndarray:
-    return np.broadcast_to(np.asarray(value, dtype=np.float64), shape).astype(np.float64)
-
-
 def pack(setup: Setup, state: FleetState, max_tracks: int | None = None) -> dict[str, Any]:
     """Plain arrays of a set-up and a state (copies: the engine mutates the state arrays).
 
@@ -53,46 +50,36 @@ def pack(setup: Setup, state: FleetState, max_tracks: int | None = None) -> dict
     b_size, n = state.shape
     shape = (b_size, n)
     lim, ctrl, stop = setup.limits, setup.control, setup.stop
-    cols: list[Any] = [None] * fe.NVP
-    cols[fe.WB], cols[fe.VMIN], cols[fe.VMAX] = lim.wheelbase, lim.v_min, lim.v_max
-    cols[fe.GMAX], cols[fe.AMAX] = lim.gamma_max, lim.a_max
-    cols[fe.KD], cols[fe.KL], cols[fe.KO], cols[fe.KX] = ctrl.kd, ctrl.kl, ctrl.ko, ctrl.kx
-    cols[fe.KRT], cols[fe.KTH], cols[fe.EPS] = ctrl.krt, ctrl.ktheta, ctrl.eps_s
-    cols[fe.CMIN], cols[fe.XI] = ctrl.c_min, ctrl.xi
-    cols[fe.DSTOP], cols[fe.DPASS], cols[fe.RINT] = stop.d_stop, stop.d_pass, setup.r_int
-    vp = np.ascontiguousarray(np.stack([_full(c, shape) for c in cols], axis=-1))
+
+    def full(value: Any) -> np.ndarray:  # a (B, N) float array of its own
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=np.float64), shape))
+
+    gains = {name: full(getattr(ctrl, name)) for name in ControlParams._fields[:-1]}
     k_max = max([w.enclosing.shape[0] for w in setup.worlds] + [1])
     obstacles = np.zeros((b_size, k_max, 5))
-    mp = np.zeros((b_size, fe.NMP))
-    mp[:, fe.KR] = np.asarray(setup.k_r).reshape(b_size)
-    mp[:, fe.VMAXV] = np.asarray(setup.v_max_vehicle).reshape(b_size)
-    mp[:, fe.DURING] = setup.avoid.during
-    mp[:, fe.AFTER] = setup.avoid.after
     for b, world in enumerate(setup.worlds):
         obstacles[b, : world.enclosing.shape[0]] = world.enclosing
-        mp[b, fe.NOBS] = world.enclosing.shape[0]
     av = setup.avoid
-    gp = np.zeros(fe.NGP)
-    gp[fe.DT], gp[fe.CURV], gp[fe.STOP_ON] = setup.dt, ctrl.curvature_in_v, stop.enabled
-    gp[fe.PEN_ON], gp[fe.COMBINE] = setup.penalty_enabled, setup.combine
-    gp[fe.SCOPE], gp[fe.REXT] = setup.scope == SCOPE_FRONT, setup.r_ext
-    gp[fe.HDOT], gp[fe.BRATE] = setup.h_dot_in_speed, setup.beta_rate
-    gp[fe.AV_ON], gp[fe.MARGIN], gp[fe.FMARGIN] = av.enabled, av.margin, av.formation_margin
-    gp[fe.LITERAL], gp[fe.MU0], gp[fe.SPEED_F] = av.literal, av.mu0, av.speed_factor
-    gp[fe.CURV_FF], gp[fe.DETECT] = av.curvature_feedforward, av.detect_range
-    spec, perc, veh = setup.lidar.spec, setup.lidar.perception, setup.lidar.vehicle
-    gp[fe.LIDAR_ON], gp[fe.CORRIDOR_ON] = setup.perception_lidar, av.corridor
-    gp[fe.SCAN_EVERY], gp[fe.MAX_RANGE] = spec.scan_every, spec.max_range
-    gp[fe.FOOT_L], gp[fe.FOOT_W], gp[fe.FOOT_R] = veh.length, veh.width, veh.rear_overhang
-    gp[fe.SIGMA], gp[fe.DROPOUT] = spec.noise_sigma, spec.dropout
-    gp[fe.GAP], gp[fe.MIN_PTS], gp[fe.ASSOC] = perc.gap, perc.min_points, perc.assoc_dist
-    gp[fe.WRAP], gp[fe.B_MIN] = spec.fov >= 2 * np.pi - 1e-9, perc.b_min
-    gp[fe.LOOKAHEAD], gp[fe.PROBE] = av.corridor_lookahead, av.corridor_probe
     tr = setup.tracks
-    gp[fe.TABLED] = bool(np.any(np.asarray(tr.kind) == PATH))
-    tg = np.stack(
-        [np.asarray(f, dtype=np.float64).reshape(b_size) for f in tr], axis=-1
-    )  # TargetTrack field order
+    params = fe.LoopParams(
+        dt=float(setup.dt),
+        penalty_enabled=bool(setup.penalty_enabled),
+        combine=int(setup.combine),
+        scope=int(setup.scope),
+        r_ext=float(setup.r_ext),
+        h_dot_in_speed=bool(setup.h_dot_in_speed),
+        beta_rate=bool(setup.beta_rate),
+        perception_lidar=bool(setup.perception_lidar),
+        path_target=bool(np.any(np.asarray(tr.kind) == PATH)),
+        k_r=np.asarray(setup.k_r, dtype=np.float64).reshape(b_size).copy(),
+        v_max_vehicle=np.asarray(setup.v_max_vehicle, dtype=np.float64).reshape(b_size).copy(),
+        r_int=full(setup.r_int),
+        n_obstacles=np.asarray([w.enclosing.shape[0] for w in setup.worlds], dtype=np.int64),
+    )
+    track = TargetTrack(
+        np.asarray(tr.kind, dtype=np.int64).reshape(b_size).copy(),
+        *(np.asarray(f, dtype=np.float64).reshape(b_size).copy() for f in tr[1:]),
+    )
     fst, avs = state.formation, state.avoid
     stores = track_stores(state, setup, max_tracks)
     beams = np.ascontiguousarray(setup.lidar.beams, dtype=np.float64)
@@ -121,7 +108,11 @@ def pack(setup: Setup, state: FleetState, max_tracks: int | None = None) -> dict
         "st": (state.x.copy(), state.y.copy(), state.theta.copy(), state.v.copy(),
                state.gamma.copy(), state.stopped.copy()),
         "fs": fst.copy(), "avoid": avs.copy(), "aparams": setup.avoid,
-        "vp": vp, "mp": mp, "gp": gp, "tg": tg,
+        "params": params, "track": track,
+        "scan": ScanParams.of(setup.lidar.spec, setup.lidar.perception, setup.lidar.vehicle),
+        "lim": VehicleLimits(*(full(f) for f in lim)),
+        "ctrl": ControlParams(**gains, curvature_in_v=int(ctrl.curvature_in_v)),
+        "stop": StopRule(bool(stop.enabled), full(stop.d_stop), full(stop.d_pass)),
         "shape_nodes": np.ascontiguousarray(setup.shape_nodes, dtype=np.float64),
         "switch_times": np.ascontiguousarray(setup.switch_times, dtype=np.float64),
         "switch_to": np.ascontiguousarray(setup.switch_to, dtype=np.int64),
@@ -136,9 +127,7 @@ def pack(setup: Setup, state: FleetState, max_tracks: int | None = None) -> dict
     }  # fmt: skip
 
 
-def track_stores(
-    state: FleetState, setup: Setup, max_tracks: int | None = None
-) -> tuple[np.ndarray, ...]:
+def track_stores(state: FleetState, setup: Setup, max_tracks: int | None = None) -> fp.TrackStore:
     """The fleets' tracks as stacked :class:`~formnav.sensing.perception.TrackStore` arrays.
 
     ``(B, K, …)`` for lidar perception (``K = max_tracks``, by default room for four
@@ -146,13 +135,18 @@ def track_stores(
     """
     b_size = state.shape[0]
     if not setup.perception_lidar:
-        return tuple(np.zeros((b_size, 0, *a.shape[1:]), dtype=a.dtype)
-                     for a in fp.new_track_store(1, 8))  # fmt: skip
+        empty = fp.new_track_store(1, 8)._asdict().items()
+        return fp.TrackStore(
+            **{k: np.zeros((b_size, 0, *a.shape[1:]), dtype=a.dtype) for k, a in empty}
+        )
     if max_tracks is None:
         max_tracks = 4 * max(w.enclosing.shape[0] for w in setup.worlds) + 8
         max_tracks = max(max_tracks, max(len(t) for t in state.tracks))
     stores = [fp.store_from_tracks(t, max_tracks) for t in state.tracks]
-    return tuple(np.stack([st[j] for st in stores]) for j in range(len(stores[0])))
+    stacked = {
+        name: np.stack([getattr(st, name) for st in stores]) for name in fp.TrackStore._fields
+    }
+    return fp.TrackStore(**stacked)
 
 
 def table_references(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
@@ -161,7 +155,7 @@ def table_references(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> 
     Rounded routes (:mod:`formnav.model.paths`) stay in Python: their poses are tabled per
     chunk with :func:`formnav.model.targets.target_state`, the function the numpy engine calls.
     """
-    if not packed["gp"][fe.TABLED]:
+    if not packed["params"].path_target:
         return
     b_size = packed["st"][0].shape[0]
     refs = np.empty((b_size, k1 - k0, 5))

@@ -1,27 +1,31 @@
 """The compiled time loop: :func:`formnav.sim.step.step` for B runs × N vehicles in machine code.
 
 Every batch member runs its whole time loop in one compiled call, members in
-parallel over the cores (``numba.prange``).  The stages are those of
+in threads, one per core (the compiled loop releases the GIL).  The stages are those of
 :mod:`formnav.sim.step`, in the same order (SPEC §9), each calling the same kernels
 (compiled on scalars); :mod:`formnav.sim.step` stays the readable reference and the
 tests hold the two engines to the same results.
 
-The set-up and the state are packed into plain arrays by :mod:`formnav.sim.engine`;
-this module only sees arrays and numbers.
+The set-up and the state cross as named records (:class:`LoopParams`,
+:class:`~formnav.sensing.lidar.ScanParams`, the model's ``VehicleLimits`` /
+``ControlParams`` / ``StopRule`` and ``TargetTrack`` with ``(B, N)`` or ``(B,)``
+arrays, ``AvoidParams``, ``AvoidState``, ``FormationState``), packed by
+:mod:`formnav.sim.engine`.
 """
 
 # The kernels are annotated for their numpy use (arrays in, arrays out); this module
 # calls them on scalars inside compiled code, which mypy cannot see.
-# mypy: disable-error-code="arg-type,assignment"
+# mypy: disable-error-code="arg-type,assignment,index"
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from formnav._jit import jit
-from formnav.behaviour.selection import corridor_member, select_member
+from formnav._typing import FloatArray, IntArray
+from formnav.behaviour.selection import AvoidParams, corridor_member, select_member
 from formnav.behaviour.switching import apply_switch, scheduled_member
 from formnav.model.control import lyapunov, stop_triggered, target_reaching_law, tracking_errors
 from formnav.model.formation import sfr_longitudinal, virtual_targets
@@ -36,49 +40,72 @@ from formnav.model.params import ControlParams, VehicleLimits
 from formnav.model.penalty import fleet_penalty_into
 from formnav.model.targets import TargetState, TargetTrack, motion_state
 from formnav.model.vehicle import integrate_arc, postprocess_speed
-from formnav.sensing.lidar import fleet_scan_into, leader_free_width, scan_into
-from formnav.sensing.perception import perceive_into
+from formnav.sensing.lidar import ScanParams, fleet_scan_into, leader_free_width, scan_into
+from formnav.sensing.perception import TrackStore, perceive_into
 
 #: The engine's tuples of state, parameter and work arrays.
 Arrays = tuple[Any, ...]
 
-# Columns of the per-vehicle parameter array ``vp`` (B, N, NVP).
-WB, VMIN, VMAX, GMAX, AMAX, KD, KL, KO, KX, KRT, KTH, EPS, CMIN, XI, DSTOP, DPASS, RINT = range(17)
-NVP = 17
-# Columns of the per-member array ``mp`` (B, NMP).
-KR, VMAXV, DURING, AFTER, NOBS = range(5)
-NMP = 5
-# Entries of the global array ``gp`` (NGP,).
-(DT, CURV, STOP_ON, PEN_ON, COMBINE, SCOPE, REXT, HDOT, BRATE, AV_ON, MARGIN, FMARGIN,
- LITERAL, MU0, SPEED_F, CURV_FF, DETECT, OPTIMAL, LIDAR_ON, CORRIDOR_ON, SCAN_EVERY, MAX_RANGE,
- FOOT_L, FOOT_W, FOOT_R, SIGMA, DROPOUT, GAP, MIN_PTS, WRAP, ASSOC, B_MIN, LOOKAHEAD,
- PROBE, TABLED) = range(35)  # fmt: skip
-NGP = 35
-# Columns of the per-member target array ``tg`` (B, 10): a TargetTrack row.
+
+class LoopParams(NamedTuple):
+    """The set-up's constants the compiled loop reads, named as in ``sim.state.Setup``.
+
+    Scalars are the batch's (``dt``, the penalty's ``combine``/``scope``/``r_ext``, …);
+    ``k_r``, ``v_max_vehicle`` ``(B,)``, ``r_int`` ``(B, N)`` and ``n_obstacles`` ``(B,)``
+    (oracle ellipses of each world) are per member.  ``path_target``: the leaders'
+    references are tabled per chunk (rounded routes stay in Python).
+    """
+
+    dt: float
+    penalty_enabled: bool
+    combine: int
+    scope: int
+    r_ext: float
+    h_dot_in_speed: bool
+    beta_rate: bool
+    perception_lidar: bool
+    path_target: bool
+    k_r: FloatArray
+    v_max_vehicle: FloatArray
+    r_int: FloatArray
+    n_obstacles: IntArray
+
+
 # Float record fields, in this order, in ``rf`` (NRF, T, B, N).
 FLOAT_FIELDS = ("x", "y", "theta", "v", "gamma", "v_raw", "gamma_raw", "target_x", "target_y",
                 "target_theta", "target_v", "target_c", "ex", "ey", "etheta", "d", "lyapunov",
                 "psi", "nearest", "h", "l")  # fmt: skip
 INT_FIELDS = ("mode", "shape")
 #: Order of the packed arrays (:func:`formnav.sim.engine.pack`) in the compiled loop's ``batch``.
-BATCH_FIELDS = ("st", "fs", "avoid", "aparams", "vp", "mp", "gp", "tg", "shape_nodes",
-                "switch_times", "switch_to", "obstacles", "work", "lid", "sto", "noise",
-                "refs")  # fmt: skip
+BATCH_FIELDS = ("st", "fs", "avoid", "aparams", "params", "scan", "lim", "ctrl", "stop",
+                "track", "shape_nodes", "switch_times", "switch_to", "obstacles", "work", "lid",
+                "sto", "noise", "refs")  # fmt: skip
 BOOL_FIELDS = ("stopped", "feasible")
 NRF = len(FLOAT_FIELDS)
 
 
 @jit(inline=True)
-def _params(vp: np.ndarray, b: int, i: int, curv: int) -> tuple[ControlParams, VehicleLimits]:
-    p = vp[b, i]
-    ctrl = ControlParams(p[KD], p[KL], p[KO], p[KX], p[KRT], p[KTH], p[EPS], p[CMIN], p[XI], curv)
-    return ctrl, VehicleLimits(p[WB], p[VMIN], p[VMAX], p[GMAX], p[AMAX])
+def _vehicle(
+    ctrl: ControlParams, lim: VehicleLimits, b: int, i: int
+) -> tuple[ControlParams, VehicleLimits]:
+    """Vehicle ``i`` of member ``b``: its scalar gains and limits from the ``(B, N)`` records."""
+    gains = ControlParams(
+        ctrl.kd[b, i], ctrl.kl[b, i], ctrl.ko[b, i], ctrl.kx[b, i], ctrl.krt[b, i],
+        ctrl.ktheta[b, i], ctrl.eps_s[b, i], ctrl.c_min[b, i], ctrl.xi[b, i],
+        ctrl.curvature_in_v,
+    )  # fmt: skip
+    limits = VehicleLimits(
+        lim.wheelbase[b, i], lim.v_min[b, i], lim.v_max[b, i], lim.gamma_max[b, i],
+        lim.a_max[b, i],
+    )  # fmt: skip
+    return gains, limits
 
 
 @jit
 def _sense(
-    b: int, k: int, j_scan: int, x: np.ndarray, y: np.ndarray, th: np.ndarray, gp: np.ndarray,
-    lid: Arrays, sto: Arrays, noise: np.ndarray, width: float,
+    b: int, k: int, j_scan: int, x: np.ndarray, y: np.ndarray, th: np.ndarray, scan: ScanParams,
+    params: LoopParams, aparams: AvoidParams, lid: Arrays, sto: TrackStore, noise: np.ndarray,
+    width: float,
 ) -> float:  # fmt: skip
     """Stage 1 at a scan step: the fleet's LIDAR scans, perception, the leader's free width.
 
@@ -90,37 +117,38 @@ def _sense(
     """
     (beams, ells, n_ell, segs, n_seg, ranges, work_seg, work_own, one_range, lead_owner,
      static_own, status) = lid  # fmt: skip
-    max_range = gp[MAX_RANGE]
+    max_range = scan.max_range
     e_b = ells[b, : n_ell[b]]
     s_b = segs[b, : n_seg[b]]
     r_b = ranges[b]
-    if gp[LIDAR_ON] != 0.0:
+    if params.perception_lidar:
         n_w = n_seg[b] + 4 * x.shape[1]
         fleet_scan_into(
-            r_b, x[b], y[b], th[b], beams, max_range, e_b, s_b, gp[FOOT_L], gp[FOOT_W],
-            gp[FOOT_R], work_seg[b, :n_w], work_own[b, :n_w],
+            r_b, x[b], y[b], th[b], beams, max_range, e_b, s_b, scan.length, scan.width,
+            scan.rear_overhang, work_seg[b, :n_w], work_own[b, :n_w],
         )  # fmt: skip
-        if gp[SIGMA] > 0.0 or gp[DROPOUT] > 0.0:
-            sigma, dropout = gp[SIGMA], gp[DROPOUT]
+        if scan.noise_sigma > 0.0 or scan.dropout > 0.0:
+            sigma, dropout = scan.noise_sigma, scan.dropout
             for i in range(r_b.shape[0]):
                 for q in range(r_b.shape[1]):
                     clean = r_b[i, q]
                     noisy = min(max(clean + sigma * noise[b, j_scan, 0, i, q], 0.0), max_range)
                     drop = noise[b, j_scan, 1, i, q] < dropout
                     r_b[i, q] = max_range if (drop or clean >= max_range) else noisy
-        ids, ell, last_seen, n_points, slot, points, meta = sto
         try:
             perceive_into(
-                ids[b], ell[b], last_seen[b], n_points[b], slot[b], points[b], meta[b], r_b,
-                x[b], y[b], th[b], beams, max_range, gp[FOOT_L], gp[FOOT_W], gp[FOOT_R],
-                gp[GAP], int(gp[MIN_PTS]), gp[WRAP] != 0.0, gp[ASSOC], gp[B_MIN], k,
+                sto.ids[b], sto.ellipses[b], sto.last_seen[b], sto.n_points[b], sto.slot[b],
+                sto.points[b], sto.meta[b], r_b,
+                x[b], y[b], th[b], beams, max_range, scan.length, scan.width,
+                scan.rear_overhang, scan.gap, scan.min_points, scan.full_circle,
+                scan.assoc_dist, scan.b_min, k,
             )  # fmt: skip
         except Exception:  # the track store is full: flag it, the caller enlarges and reruns
             status[b] = 1
             return width
-    if gp[CORRIDOR_ON] == 0.0:
+    if not aparams.corridor:
         return width
-    if gp[LIDAR_ON] != 0.0:
+    if params.perception_lidar:
         lead = r_b[0]
     else:
         lead = one_range[b, 0]
@@ -129,7 +157,14 @@ def _sense(
             static_own[b, : n_seg[b]], lead_owner,
         )  # fmt: skip
     return leader_free_width(
-        x[b, 0], y[b, 0], th[b, 0], lead, beams, max_range, gp[LOOKAHEAD], gp[PROBE]
+        x[b, 0],
+        y[b, 0],
+        th[b, 0],
+        lead,
+        beams,
+        max_range,
+        aparams.corridor_lookahead,
+        aparams.corridor_probe,
     )
 
 
@@ -138,40 +173,40 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
     """Steps ``k0 … k1 − 1`` of batch member ``b`` (the stages of :func:`formnav.sim.step.step`).
 
     ``refs[b, k − k0]`` is the leader's reference ``(x, y, θ, v, c)`` when it is tabled
-    (path targets, ``gp[TABLED]``); otherwise it comes from :func:`motion_state`.
+    (path targets, ``params.path_target``); otherwise it comes from :func:`motion_state`.
     ``batch`` holds the packed arrays in the order of :data:`BATCH_FIELDS`.
     """
-    (st, fs, avoid, aparams, vp, mp, gp, tg, shape_nodes, switch_times, switch_to, obstacles,
-     work, lid, sto, noise, refs) = batch  # fmt: skip
+    (st, fs, avoid, aparams, params, scan, lim_all, ctrl_all, stop_rule, tracks, shape_nodes,
+     switch_times, switch_to, obstacles, work, lid, sto, noise, refs) = batch  # fmt: skip
     x, y, th, v, gam, stopped = st
     cycle = avoid.cycle
     rf, ri, rb, rcyc, rm = rec
     psi_all, near_all, keys, order, dist_all = work
     n = x.shape[1]
-    dt = gp[DT]
-    curv = int(gp[CURV])
-    n_obs = int(mp[b, NOBS])
+    dt = params.dt
+    n_obs = params.n_obstacles[b]
     obs = obstacles[b]
     obs_ids = np.arange(obs.shape[0])
-    perceiving = gp[LIDAR_ON] != 0.0
-    scanning = perceiving or gp[CORRIDOR_ON] != 0.0
-    scan_every = int(gp[SCAN_EVERY])
+    perceiving = params.perception_lidar
+    scanning = perceiving or aparams.corridor
+    scan_every = scan.scan_every
     j_scan = 0
     if perceiving:
-        obs = sto[1][b]
-        obs_ids = sto[0][b]
-        n_obs = sto[6][b, 0]
+        obs = sto.ellipses[b]
+        obs_ids = sto.ids[b]
+        n_obs = sto.meta[b, 0]
     dist = dist_all[:, b]
     track = TargetTrack(
-        int(tg[b, 0]), tg[b, 1], tg[b, 2], tg[b, 3], tg[b, 4], tg[b, 5], tg[b, 6], tg[b, 7],
-        tg[b, 8], tg[b, 9],
+        tracks.kind[b], tracks.x0[b], tracks.y0[b], tracks.theta0[b], tracks.speed[b],
+        tracks.cx[b], tracks.cy[b], tracks.radius[b], tracks.phase[b], tracks.turn[b],
     )  # fmt: skip
     psi = psi_all[b]
     nearest = near_all[b]
-    r_int = np.ascontiguousarray(vp[b, :, RINT])
-    params = [_params(vp, b, i, curv) for i in range(n)]
-    ctrls = [cl[0] for cl in params]
-    lims = [cl[1] for cl in params]
+    r_int = params.r_int[b]
+    k_r = params.k_r[b]
+    vehicles = [_vehicle(ctrl_all, lim_all, b, i) for i in range(n)]
+    ctrls = [cl[0] for cl in vehicles]
+    lims = [cl[1] for cl in vehicles]
     xb, yb, thb = x[b], y[b], th[b]
     keys_b, order_b = keys[b], order[b]
     for k in range(k0, k1):
@@ -179,18 +214,17 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
         # 1 sense: oracle ellipses (ids = indices), or the tracks of the fleet's scans
         width = avoid.free_width[b]
         if scanning and k % scan_every == 0:
-            width = _sense(b, k, j_scan, x, y, th, gp, lid, sto, noise, width)
+            width = _sense(b, k, j_scan, x, y, th, scan, params, aparams, lid, sto, noise, width)
             if lid[-1][b] != 0:
                 return  # exceptions do not cross prange threads: the status array reports it
             j_scan += 1
             if perceiving:
-                n_obs = sto[6][b, 0]
+                n_obs = sto.meta[b, 0]
         # 2 behaviour: corridor trigger and scheduled switches, then the leader's selection
         ref = motion_state(track, t)
-        if gp[TABLED] != 0.0:
+        if params.path_target:
             r = refs[b, k - k0]
             ref = TargetState(r[0], r[1], r[2], r[3], r[4])
-        k_r = mp[b, KR]
         narrow = -1
         if aparams.corridor:
             narrow = corridor_member(b, width, x, y, th, fs.shape[b], avoid, aparams)
@@ -210,33 +244,37 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
         if on:
             cx, cy, ca, cb, com = cycle[b, 0], cycle[b, 1], cycle[b, 2], cycle[b, 3], cycle[b, 4]
             coef = ellipse_coefficients(ca, cb, com)
-            k_tan, mu = field_scales(ca, cb, gp[MU0], gp[LITERAL] != 0.0)
+            k_tan, mu = field_scales(ca, cb, aparams.mu0, aparams.literal)
             xs, ys = x[b, 0] - cx, y[b, 0] - cy
             fx, fy = limit_cycle_field(xs, ys, coef, avoid.m[b], k_tan, mu)
             tx, ty = x[b, 0], y[b, 0]
             tth = field_heading(fx, fy)
-            tv = gp[SPEED_F] * mp[b, VMAXV]
-            tc = field_curvature(xs, ys, coef, avoid.m[b], k_tan, mu) if gp[CURV_FF] != 0.0 else 0.0
+            tv = aparams.speed_factor * params.v_max_vehicle[b]
+            tc = 0.0
+            if aparams.curvature_feedforward:
+                tc = field_curvature(xs, ys, coef, avoid.m[b], k_tan, mu)
         # 4 leader law
         ctrl, lim = ctrls[0], lims[0]
         err = tracking_errors(x[b, 0], y[b, 0], th[b, 0], tx, ty, tth, ctrl.xi)
         law = target_reaching_law(err, tv, tc, ctrl, lim)
         # 5 penalty from the positions at t; leader's final command
-        if gp[PEN_ON] != 0.0:
+        if params.penalty_enabled:
             fleet_penalty_into(
-                xb, yb, thb, r_int, gp[REXT], int(gp[COMBINE]), int(gp[SCOPE]), psi, nearest,
+                xb, yb, thb, r_int, params.r_ext, params.combine, params.scope, psi, nearest,
                 keys_b, order_b,
             )  # fmt: skip
         else:
             psi[:] = 1.0
             nearest[:] = np.inf
         stop = False
-        if gp[STOP_ON] != 0.0 and ref.v == 0.0 and not on:
-            stop = stopped[b, 0] or stop_triggered(err, vp[b, 0, DSTOP], vp[b, 0, DPASS])
+        if stop_rule.enabled and ref.v == 0.0 and not on:
+            stop = stopped[b, 0] or stop_triggered(
+                err, stop_rule.d_stop[b, 0], stop_rule.d_pass[b, 0]
+            )
         v_l = postprocess_speed(law.v, v[b, 0], psi[0], stop, lim, dt)
         c_l = np.tan(law.gamma) / lim.wheelbase
         c_l_rate = 0.0
-        if k > 0 and gp[BRATE] != 0.0:
+        if k > 0 and params.beta_rate:
             c_l_rate = (c_l - np.tan(gam[b, 0]) / lim.wheelbase) / dt
         lead_gamma = law.gamma
         rec_now = every > 0 and k % every == 0
@@ -260,14 +298,16 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
             li = fs.l[b, i]
             node = virtual_targets(xl, yl, thl, v_l, c_l, c_l_rate, h, li)
             node_v = node.v
-            if gp[HDOT] != 0.0:
+            if params.h_dot_in_speed:
                 node_v = np.hypot(v_l * (1.0 - li * c_l) + h_dot, v_l * h * c_l)
             ctrl, lim = ctrls[i], lims[i]
             err = tracking_errors(x[b, i], y[b, i], th[b, i], node.x, node.y, node.theta, ctrl.xi)
             law = target_reaching_law(err, node_v, node.c, ctrl, lim)
             stop_i = False
-            if gp[STOP_ON] != 0.0 and node_v == 0.0:
-                stop_i = stopped[b, i] or stop_triggered(err, vp[b, i, DSTOP], vp[b, i, DPASS])
+            if stop_rule.enabled and node_v == 0.0:
+                stop_i = stopped[b, i] or stop_triggered(
+                    err, stop_rule.d_stop[b, i], stop_rule.d_pass[b, i]
+                )
             v_i = postprocess_speed(law.v, v[b, i], psi[i], stop_i, lim, dt)
             if rec_now:
                 _record(rf, s, b, i, (x[b, i], y[b, i], th[b, i], v_i, law.gamma, law.v_raw,

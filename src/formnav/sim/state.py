@@ -323,17 +323,20 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
     span = shape_l.max(axis=-1) - shape_l.min(axis=-1)
     corridor_need = span + first.vehicle.width + 2.0 * av.corridor.margin
     avoid = AvoidParams(
-        enabled=av.enabled and any(c.obstacles for c in configs),
-        margin=av.margin,
-        formation_margin=np.nan if av.formation_margin is None else av.formation_margin,
+        # one numba type for every scenario: bools, floats and int64 arrays, never ints
+        enabled=bool(av.enabled and any(c.obstacles for c in configs)),
+        margin=float(av.margin),
+        formation_margin=float(np.nan if av.formation_margin is None else av.formation_margin),
         literal=av.field == "literal",
-        mu0=av.mu0,
-        speed_factor=av.speed_factor,
-        curvature_feedforward=av.curvature_feedforward,
-        detect_range=av.detect_range if av.detect_range is not None else first.lidar.max_range,
-        corridor=av.corridor.enabled and first.fleet.followers.n > 0,
-        corridor_lookahead=av.corridor.lookahead,
-        corridor_probe=av.corridor.probe_width,
+        mu0=float(av.mu0),
+        speed_factor=float(av.speed_factor),
+        curvature_feedforward=bool(av.curvature_feedforward),
+        detect_range=float(
+            av.detect_range if av.detect_range is not None else first.lidar.max_range
+        ),
+        corridor=bool(av.corridor.enabled and first.fleet.followers.n > 0),
+        corridor_lookahead=float(av.corridor.lookahead),
+        corridor_probe=float(av.corridor.probe_width),
         corridor_during=np.asarray(
             [shape_index(b, c.avoidance.corridor.during, c.avoidance.corridor.during)
              if c.avoidance.corridor.enabled and c.fleet.followers.n else -1
