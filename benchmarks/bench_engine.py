@@ -44,7 +44,7 @@ def _loop_seconds(configs: list[Any], engine: str, steps: int) -> float:
     """Wall time of the time loop of ``steps`` steps, set-up untimed, nothing recorded.
 
     Compiled engine: a LIDAR track store that overflows (flagged by the loop) is
-    enlarged and the attempt repeated, as :func:`formnav.sim.engine.simulate_compiled`
+    enlarged and the attempt repeated, as :func:`formnav.sim.run.simulate_batch`
     does; only the attempt that ran to the end is timed.
     """
     from formnav.sim.state import build_setup, initial_state
@@ -54,8 +54,8 @@ def _loop_seconds(configs: list[Any], engine: str, steps: int) -> float:
 
         max_tracks = None
         while True:
-            setup, state = build_setup(configs), initial_state(configs)
-            packed = fr.pack(setup, state, max_tracks)
+            setup, state = build_setup(configs), initial_state(configs, max_tracks)
+            packed = fr.pack(setup, state)
             rec = fr.record_buffers(0, *state.shape)
             t0 = time.perf_counter()
             for k0 in range(0, steps, fr.CHUNK_STEPS):
@@ -63,11 +63,11 @@ def _loop_seconds(configs: list[Any], engine: str, steps: int) -> float:
                 fr.draw_noise(packed, setup, k0, k1)
                 fr.table_references(packed, setup, k0, k1)
                 fr.run_steps(packed, k0, k1, 0, rec)
-                if packed["lid"][-1].any():
+                if packed["lid"].status.any():
                     break
             else:
                 return time.perf_counter() - t0
-            max_tracks = 2 * packed["sto"][0].shape[1]
+            max_tracks = 2 * packed["sto"].ids.shape[1]
     from formnav.sim.step import step
 
     setup, state = build_setup(configs), initial_state(configs)

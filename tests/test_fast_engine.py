@@ -173,12 +173,10 @@ def test_lidar_perception_corridor_and_paths_agree(name: str, overrides: list[st
 
 
 def test_full_track_store_reruns_with_more_room_and_matches_numpy() -> None:
-    from formnav.sim.engine import simulate_compiled
-    from formnav.sim.state import initial_state
+    from formnav.sim.run import _simulate
 
     cfg = load_scenario("cluttered", ["perception.mode=lidar", "time.duration=60"])
-    configs = (cfg,)
-    log = simulate_compiled(configs, build_setup(configs), initial_state(configs), max_tracks=1)
+    log = _simulate((cfg,), False, None, "numba", "log", max_tracks=1)
     reference = simulate(cfg, engine="numpy")
     assert len(reference.final.tracks[0]) > 1  # a store of 1 track did overflow
     assert_same_runs(reference, log)

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from formnav.behaviour.rules import free_width_ahead
 from formnav.config import LidarConfig, PerceptionConfig, VehicleConfig
 from formnav.sensing.lidar import (
-    add_noise_into,
+    apply_noise,
     beam_grid,
     fleet_scan_into,
     fleet_segments_into,
@@ -319,7 +319,9 @@ def test_add_noise_matches_reference_draws(sigma: float, dropout: float) -> None
     ref_rng, fast_rng = np.random.default_rng(42), np.random.default_rng(42)
     want = add_noise(clean, ref_rng, sigma, dropout, 10.0)
     got = clean.copy()
-    add_noise_into(got, fast_rng, sigma, dropout, 10.0)
+    # the engines' draws: all normals of the scan, then all its uniforms
+    normals, uniforms = fast_rng.standard_normal(clean.shape), fast_rng.random(clean.shape)
+    apply_noise(got, normals, uniforms, sigma, dropout, 10.0)
     np.testing.assert_array_equal(got, want)
     assert fast_rng.bit_generator.state == ref_rng.bit_generator.state
     assert fast_rng.random() == ref_rng.random()

@@ -115,8 +115,8 @@ def test_save_keeps_the_name_and_stores_no_pickles(single_log: RunLog, tmp_path:
         assert int(z["format"]) == LOG_FORMAT
         assert str(z["version"]) == single_log.version
         assert z["configs"].shape == (1,)
-        assert z["final/tracks/0/ellipses"].shape == (0, 5)
-        assert z["final/tracks/0/points"].shape == (0, 2)
+        assert z["final/store/ellipses"].shape == (1, 0, 5)  # oracle perception: no tracks
+        assert z["final/store/points"].shape[:2] == (1, 0)
 
 
 def _assert_clear(exc: LogError, path: Path) -> None:

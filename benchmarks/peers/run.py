@@ -51,7 +51,7 @@ SCAN_CONFIGS = [(3, 100), (3, 360), (30, 100), (30, 360)]
 
 def formnav_scans(n_cars: int, beams: int) -> dict[str, Any]:
     """formnav's ranges at the initial poses, with the cars and of the static world only."""
-    from formnav.sensing.lidar_numpy import beam_angles
+    from formnav.sensing.lidar import beam_angles
     from formnav.sensing.scan_numpy import LidarSetup, fleet_scan, world_scan
     from formnav.sim.state import build_setup
 

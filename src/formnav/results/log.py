@@ -18,10 +18,9 @@ provenance.  Nothing downstream reaches back into the simulation.
     (:func:`~formnav.scenario.dump_scenario`).
 ``final/t``, ``final/k``, ``final/<field>``, ``final/formation/<field>``, ``final/avoid/<field>``
     The final :class:`~formnav.sim.state.FleetState` and its sub-states.
-``final/tracks/<b>/{ids,ellipses,last_seen,counts,points}``
-    Member ``b``'s tracks: ``(K,)`` ids, ``(K, 5)`` ellipses, ``(K,)`` last-seen steps,
-    ``(K,)`` point counts and the ``(sum(counts), 2)`` points of every track, concatenated
-    in track order.
+``final/store/<field>``
+    The fleets' track stores (:class:`~formnav.sensing.perception.TrackStore`, ``(B, K, …)``;
+    ``K = 0`` without LIDAR perception), from which ``final.tracks`` are read.
 """
 
 from __future__ import annotations
@@ -41,7 +40,7 @@ from formnav._version import __version__
 from formnav.behaviour.selection import AvoidState
 from formnav.behaviour.switching import FormationState
 from formnav.config import ScenarioConfig
-from formnav.sensing.perception_numpy import Ellipse, TrackedObstacle
+from formnav.sensing.perception import TrackStore
 from formnav.sim.state import FleetState
 from formnav.sim.step import StepRecord
 
@@ -50,7 +49,7 @@ __all__ = ["LOG_FORMAT", "RECORD_FIELDS", "LogError", "Recorder", "RunLog"]
 #: Recorded quantities, in the order of :class:`~formnav.sim.step.StepRecord`.
 RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(StepRecord))
 #: Layout version of the ``.npz`` files written by :meth:`RunLog.save`.
-LOG_FORMAT = 1
+LOG_FORMAT = 2
 #: ``(B, N)`` array fields of :class:`~formnav.sim.state.FleetState` stored in a log file.
 _FLEET_ARRAYS = ("x", "y", "theta", "v", "gamma", "stopped")
 _RERUN = "re-run the scenario with `formnav run SCENARIO -o DIR` to write DIR/log.npz again"
@@ -71,49 +70,9 @@ def _final_arrays(final: FleetState) -> dict[str, np.ndarray]:
         out[f"final/formation/{name}"] = np.asarray(value)
     for name, value in final.avoid._asdict().items():
         out[f"final/avoid/{name}"] = np.asarray(value)
-    for b, tracks in enumerate(final.tracks):
-        key = f"final/tracks/{b}"
-        out[f"{key}/ids"] = np.asarray([trk.id for trk in tracks], dtype=np.int64)
-        out[f"{key}/ellipses"] = np.asarray(
-            [tuple(trk.ellipse) for trk in tracks], dtype=np.float64
-        ).reshape(-1, 5)
-        out[f"{key}/last_seen"] = np.asarray([trk.last_seen_step for trk in tracks], dtype=np.int64)
-        out[f"{key}/counts"] = np.asarray([len(trk.points) for trk in tracks], dtype=np.int64)
-        out[f"{key}/points"] = (
-            np.concatenate([np.asarray(trk.points, dtype=np.float64) for trk in tracks])
-            if tracks
-            else np.zeros((0, 2))
-        ).reshape(-1, 2)
+    for name, value in final.store._asdict().items():  # the fleets' tracks, exactly
+        out[f"final/store/{name}"] = np.asarray(value)
     return out
-
-
-def _read_only(arr: np.ndarray) -> np.ndarray:
-    arr = np.array(arr, copy=True)
-    arr.setflags(write=False)
-    return arr
-
-
-def _load_tracks(z: Any, b: int) -> tuple[TrackedObstacle, ...]:
-    key = f"final/tracks/{b}"
-    ids, ellipses, last_seen = z[f"{key}/ids"], z[f"{key}/ellipses"], z[f"{key}/last_seen"]
-    counts, points = z[f"{key}/counts"], z[f"{key}/points"]
-    if not (ids.shape[0] == ellipses.shape[0] == last_seen.shape[0] == counts.shape[0]):
-        raise ValueError(f"track arrays of member {b} have different lengths")
-    if int(counts.sum()) != points.shape[0]:
-        raise ValueError(f"track point counts of member {b} do not match the points")
-    ends = np.cumsum(counts)
-    out = []
-    for j in range(ids.shape[0]):
-        pts = points[ends[j] - counts[j] : ends[j]]
-        out.append(
-            TrackedObstacle(
-                id=int(ids[j]),
-                points=_read_only(pts),
-                ellipse=Ellipse(*(float(v) for v in ellipses[j])),
-                last_seen_step=int(last_seen[j]),
-            )
-        )
-    return tuple(out)
 
 
 def _load_final(z: Any, b_size: int) -> FleetState:
@@ -125,7 +84,7 @@ def _load_final(z: Any, b_size: int) -> FleetState:
         **{name: z[f"final/{name}"] for name in _FLEET_ARRAYS},
         formation=formation,
         avoid=avoid,
-        tracks=tuple(_load_tracks(z, b) for b in range(b_size)),
+        store=TrackStore(*(z[f"final/store/{name}"] for name in TrackStore._fields)),
     )
 
 

@@ -44,11 +44,9 @@ only, since a compiled call that passes arrays costs reference counting per call
 
 Randomness
 ----------
-:func:`add_noise_into` takes the scenario's :class:`numpy.random.Generator` itself
-(numba shares the bit generator's state with the Python object) and draws, like
-:func:`formnav.sensing.lidar_numpy.add_noise`, all normal draws first and then all uniform draws in
-C order; numba's ``standard_normal``/``random`` reproduce numpy's streams, so the
-noisy ranges and the generator's final state are identical (checked by the tests).
+:func:`apply_noise` takes the draws, not a generator: the engines draw from the
+member's :class:`numpy.random.Generator`, per scan all standard normals ``(N, R)``
+and then all uniforms ``(N, R)``, so both engines see the same noise.
 
 Axis letters: ``P`` sensors, ``R`` beams, ``Me`` ellipses, ``Ms`` segments, ``N``
 vehicles.
@@ -57,23 +55,20 @@ vehicles.
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
-from formnav.sensing.lidar_numpy import (
-    _ANGLE_MARGIN,
-    _BOUND_ABS,
-    _BOUND_REL,
-    _PAR_TOL,
-    _S_TOL,
-    _TWO_PI,
-)
+from formnav.config import LidarConfig, PerceptionConfig, VehicleConfig
 
 __all__ = [
-    "add_noise_into",
+    "LidarSetup",
+    "ScanParams",
+    "apply_noise",
+    "beam_angles",
     "beam_grid",
     "beam_grid_into",
     "fleet_scan_into",
@@ -84,6 +79,70 @@ __all__ = [
     "scan_grid_into",
     "scan_into",
 ]
+
+
+#: Full turn [rad].
+_TWO_PI = 2.0 * np.pi
+#: Relative tolerance on the segment parameter ``s`` (end points / shared vertices).
+_S_TOL = 1e-10
+#: Relative tolerance deciding that a beam is parallel to a segment.
+_PAR_TOL = 1e-13
+#: Inflation of bounding circles and sectors, so culling never drops a true hit.
+_BOUND_REL = 1e-9
+_BOUND_ABS = 1e-9
+_ANGLE_MARGIN = 1e-9
+
+
+def beam_angles(fov: float, resolution: float) -> FloatArray:
+    r"""Relative beam angles of a scanning LIDAR, centred on the heading -- §6.7 in [SPEC].
+
+    For ``fov < 2π`` the ``R = round(fov / resolution) + 1`` beams span
+    ``[-fov/2, fov/2]`` evenly (both ends included; the step equals ``resolution``
+    when ``fov / resolution`` is an integer). For ``fov >= 2π`` the
+    ``R = round(2π / resolution)`` beams are spaced ``2π / R`` apart, include ``0``
+    and do not duplicate ``±π`` (``-π`` is kept when ``R`` is even).
+
+    Parameters
+    ----------
+    fov : float
+        Field of view [rad], ``> 0``.
+    resolution : float
+        Angular step [rad], ``> 0``.
+
+    Returns
+    -------
+    (R,) float array
+        Beam angles [rad] relative to the heading, ascending.
+
+    Examples
+    --------
+    >>> np.degrees(beam_angles(np.radians(90.0), np.radians(45.0)))
+    array([-45.,   0.,  45.])
+    >>> beam_angles(np.radians(270.0), np.radians(0.5)).shape
+    (541,)
+    >>> np.degrees(beam_angles(2 * np.pi, np.pi / 2))
+    array([-180.,  -90.,    0.,   90.])
+    """
+    if not (fov > 0.0 and resolution > 0.0):
+        raise ValueError("fov and resolution must be positive")
+    if fov >= _TWO_PI * (1.0 - 1e-12):
+        count = max(1, round(_TWO_PI / resolution))
+        steps = np.arange(count, dtype=np.float64) - float(count // 2)
+        return np.asarray((steps / count) * _TWO_PI, dtype=np.float64)
+    count = round(fov / resolution) + 1
+    if count == 1:
+        return np.zeros(1, dtype=np.float64)
+    return np.linspace(-0.5 * fov, 0.5 * fov, count, dtype=np.float64)
+
+
+@dataclass(frozen=True, slots=True)
+class LidarSetup:
+    """Constant LIDAR inputs: beam angles and the scenario's sensor settings."""
+
+    beams: FloatArray
+    spec: LidarConfig
+    perception: PerceptionConfig
+    vehicle: VehicleConfig
 
 
 class ScanParams(NamedTuple):
@@ -109,7 +168,7 @@ class ScanParams(NamedTuple):
     rear_overhang: float
 
     @staticmethod
-    def of(spec: Any, perception: Any, vehicle: Any) -> ScanParams:
+    def of(spec: LidarConfig, perception: PerceptionConfig, vehicle: VehicleConfig) -> ScanParams:
         """From the scenario's ``lidar``, ``lidar.perception`` and ``vehicle`` sections."""
         return ScanParams(
             max_range=float(spec.max_range),
@@ -714,46 +773,30 @@ def fleet_scan_into(
 
 
 @jit
-def add_noise_into(
-    ranges: FloatArray, rng: np.random.Generator, sigma: float, dropout: float, max_range: float
+def apply_noise(
+    ranges: FloatArray,
+    normals: FloatArray,
+    uniforms: FloatArray,
+    sigma: float,
+    dropout: float,
+    max_range: float,
 ) -> None:
     r"""Gaussian range noise and random dropouts, in place -- §6.7 in [SPEC] (sensor model).
 
-    .. math:: \tilde\rho = \begin{cases} D_{max} & \text{dropped (prob. } p\text{)
-              or } \rho = D_{max}\\ \operatorname{clip}(\rho + \sigma\varepsilon, 0, D_{max})
-              & \text{otherwise,}\quad \varepsilon \sim \mathcal N(0, 1)\end{cases}
+    .. math:: \tilde\rho = \begin{cases} D_{max} & \text{dropped } (u < p)
+              \text{ or } \rho = D_{max}\\ \operatorname{clip}(\rho + \sigma\varepsilon,
+              0, D_{max}) & \text{otherwise}\end{cases}
 
-    Compiled :func:`formnav.sensing.lidar_numpy.add_noise` with the same draws: one normal per beam
-    for all beams (C order), then one uniform per beam, so the values and the
-    generator's state afterwards equal the numpy function's.
-
-    Parameters
-    ----------
-    ranges : (...) float64 C-contiguous array
-        Noise-free ranges in ``[0, max_range]`` [m]; overwritten by the noisy ranges.
-    rng : numpy.random.Generator
-        Source of randomness (its state advances as in numpy).
-    sigma : float
-        Standard deviation of the range noise [m], ``>= 0``.
-    dropout : float
-        Probability in ``[0, 1]`` that a beam returns nothing.
-    max_range : float
-        ``Dmax`` [m].
+    The one noise rule of both engines.  ``normals`` (ε) and ``uniforms`` (u) have the
+    shape of ``ranges`` (2-D, beams last); the engines draw them from the member's
+    generator, all normals of a scan and then all its uniforms (C order).
     """
-    flat = ranges.reshape(ranges.size)
-    for i in range(flat.shape[0]):
-        clean = flat[i]
-        noisy = clean + sigma * rng.standard_normal()
-        if clean >= max_range:
-            noisy = max_range
-        elif noisy < 0.0:
-            noisy = 0.0
-        elif noisy > max_range:
-            noisy = max_range
-        flat[i] = noisy
-    for i in range(flat.shape[0]):
-        if rng.random() < dropout:
-            flat[i] = max_range
+    for i in range(ranges.shape[0]):
+        for q in range(ranges.shape[1]):
+            clean = ranges[i, q]
+            noisy = min(max(clean + sigma * normals[i, q], 0.0), max_range)
+            drop = uniforms[i, q] < dropout
+            ranges[i, q] = max_range if (drop or clean >= max_range) else noisy
 
 
 @jit

@@ -69,60 +69,17 @@ import numpy as np
 import numpy.typing as npt
 
 from formnav._typing import BoolArray, FloatArray, IntArray
+from formnav.sensing.lidar import (
+    _ANGLE_MARGIN,
+    _BOUND_ABS,
+    _BOUND_REL,
+    _PAR_TOL,
+    _S_TOL,
+    _TWO_PI,
+    beam_angles,
+)
 
 __all__ = ["add_noise", "beam_angles", "hit_points", "scan"]
-
-_TWO_PI = 2.0 * np.pi
-#: Relative tolerance on the segment parameter ``s`` (end points / shared vertices).
-_S_TOL = 1e-10
-#: Relative tolerance deciding that a beam is parallel to a segment.
-_PAR_TOL = 1e-13
-#: Inflation of bounding circles and sectors, so culling never drops a true hit.
-_BOUND_REL = 1e-9
-_BOUND_ABS = 1e-9
-_ANGLE_MARGIN = 1e-9
-
-
-def beam_angles(fov: float, resolution: float) -> FloatArray:
-    r"""Relative beam angles of a scanning LIDAR, centred on the heading -- §6.7 in [SPEC].
-
-    For ``fov < 2π`` the ``R = round(fov / resolution) + 1`` beams span
-    ``[-fov/2, fov/2]`` evenly (both ends included; the step equals ``resolution``
-    when ``fov / resolution`` is an integer). For ``fov >= 2π`` the
-    ``R = round(2π / resolution)`` beams are spaced ``2π / R`` apart, include ``0``
-    and do not duplicate ``±π`` (``-π`` is kept when ``R`` is even).
-
-    Parameters
-    ----------
-    fov : float
-        Field of view [rad], ``> 0``.
-    resolution : float
-        Angular step [rad], ``> 0``.
-
-    Returns
-    -------
-    (R,) float array
-        Beam angles [rad] relative to the heading, ascending.
-
-    Examples
-    --------
-    >>> np.degrees(beam_angles(np.radians(90.0), np.radians(45.0)))
-    array([-45.,   0.,  45.])
-    >>> beam_angles(np.radians(270.0), np.radians(0.5)).shape
-    (541,)
-    >>> np.degrees(beam_angles(2 * np.pi, np.pi / 2))
-    array([-180.,  -90.,    0.,   90.])
-    """
-    if not (fov > 0.0 and resolution > 0.0):
-        raise ValueError("fov and resolution must be positive")
-    if fov >= _TWO_PI * (1.0 - 1e-12):
-        count = max(1, round(_TWO_PI / resolution))
-        steps = np.arange(count, dtype=np.float64) - float(count // 2)
-        return np.asarray((steps / count) * _TWO_PI, dtype=np.float64)
-    count = round(fov / resolution) + 1
-    if count == 1:
-        return np.zeros(1, dtype=np.float64)
-    return np.linspace(-0.5 * fov, 0.5 * fov, count, dtype=np.float64)
 
 
 def _expand_runs(counts: IntArray, starts: IntArray) -> tuple[IntArray, IntArray]:

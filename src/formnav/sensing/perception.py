@@ -48,18 +48,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
-from formnav.sensing.perception_numpy import Ellipse, TrackedObstacle
-from formnav.sensing.scan_numpy import LidarSetup
+from formnav.sensing.lidar import LidarSetup
 
 __all__ = [
     "MAX_POINTS",
+    "Ellipse",
     "TrackStore",
+    "TrackedObstacle",
     "enclosing_ellipse_nb",
     "new_track_store",
     "obstacle_returns_into",
@@ -83,6 +85,42 @@ FLEET_RETURN_MARGIN = 0.1
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 _GRID_SLACK = 1.0 + 2.0**-20  # grid cells a hair wider than the query radius
+
+
+class Ellipse(NamedTuple):
+    """Obstacle ellipse ``(xc, yc, a_o, b_o, Ω)`` of SPEC §6.2, a plain 5-tuple.
+
+    ``a`` and ``b`` are the semi-axes [m] with ``a ≥ b > 0``; ``omega`` [rad] is the
+    direction of the ``a`` axis, in ``(-π/2, π/2]``.
+    """
+
+    cx: float
+    cy: float
+    a: float
+    b: float
+    omega: float
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class TrackedObstacle:
+    """One obstacle seen over time: immutable data, replaced (never mutated) on update.
+
+    Attributes
+    ----------
+    id : int
+        Stable identifier.
+    points : (K, 2) float array
+        Accumulated world-frame points (read-only), bounded by ``max_points``.
+    ellipse : Ellipse
+        :func:`enclosing_ellipse` of ``points``.
+    last_seen_step : int
+        Step index of the last scan that saw the obstacle.
+    """
+
+    id: int
+    points: FloatArray
+    ellipse: Ellipse
+    last_seen_step: int
 
 
 class TrackStore(NamedTuple):

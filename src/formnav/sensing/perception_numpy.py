@@ -21,8 +21,6 @@ world points is the caller's job (the lidar module).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -41,21 +39,9 @@ __all__ = [
     "update_tracks",
 ]
 
+from formnav.sensing.perception import Ellipse, TrackedObstacle
+
 _SQRT2 = math.sqrt(2.0)
-
-
-class Ellipse(NamedTuple):
-    """Obstacle ellipse ``(xc, yc, a_o, b_o, Ω)`` of SPEC §6.2, a plain 5-tuple.
-
-    ``a`` and ``b`` are the semi-axes [m] with ``a ≥ b > 0``; ``omega`` [rad] is the
-    direction of the ``a`` axis, in ``(-π/2, π/2]``.
-    """
-
-    cx: float
-    cy: float
-    a: float
-    b: float
-    omega: float
 
 
 def _as_points(points: npt.ArrayLike) -> FloatArray:
@@ -377,28 +363,6 @@ def reduce_points(
 
 
 # --------------------------------------------------------------------------- tracking
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class TrackedObstacle:
-    """One obstacle seen over time: immutable data, replaced (never mutated) on update.
-
-    Attributes
-    ----------
-    id : int
-        Stable identifier.
-    points : (K, 2) float array
-        Accumulated world-frame points (read-only), bounded by ``max_points``.
-    ellipse : Ellipse
-        :func:`enclosing_ellipse` of ``points``.
-    last_seen_step : int
-        Step index of the last scan that saw the obstacle.
-    """
-
-    id: int
-    points: FloatArray
-    ellipse: Ellipse
-    last_seen_step: int
 
 
 def _frozen(arr: FloatArray) -> FloatArray:

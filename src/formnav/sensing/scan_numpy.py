@@ -11,30 +11,18 @@ fleet: the leader shares what it perceives, followers perceive too
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import shapely
 
 from formnav._typing import FloatArray
 from formnav.behaviour.rules import free_width_ahead
-from formnav.config import LidarConfig, PerceptionConfig, VehicleConfig
+from formnav.sensing.lidar import LidarSetup
 from formnav.sensing.lidar_numpy import add_noise, hit_points, scan
 from formnav.sensing.perception_numpy import TrackedObstacle, segment_scan, update_tracks
 from formnav.sensing.world import World, footprint_corners, footprint_segments
 
 #: Returns closer than this to a fleet member's footprint are taken as that vehicle [m].
 FLEET_RETURN_MARGIN = 0.1
-
-
-@dataclass(frozen=True, slots=True)
-class LidarSetup:
-    """Constant LIDAR inputs: beam angles and the scenario's sensor settings."""
-
-    beams: FloatArray
-    spec: LidarConfig
-    perception: PerceptionConfig
-    vehicle: VehicleConfig
 
 
 def fleet_scan(

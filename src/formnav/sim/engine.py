@@ -20,10 +20,10 @@ from formnav.config import ScenarioConfig
 from formnav.model.params import ControlParams, StopRule, VehicleLimits
 from formnav.model.targets import PATH, TargetTrack, target_state
 from formnav.results.log import RECORD_FIELDS, RunLog
-from formnav.sensing import perception as fp
 from formnav.sensing.lidar import ScanParams
+from formnav.sensing.stage import TrackStoreFull, capacity, copy_stores, scan_buffers
 from formnav.sim import loop as fe
-from formnav.sim.state import FleetState, Setup, build_setup, initial_state
+from formnav.sim.state import FleetState, Setup
 
 #: Smallest batch run with members in parallel (below, thread start-up costs more).
 PARALLEL_MIN_BATCH = 8
@@ -41,12 +41,8 @@ def unsupported(setup: Setup) -> list[str]:
     return out
 
 
-def pack(setup: Setup, state: FleetState, max_tracks: int | None = None) -> dict[str, Any]:
-    """Plain arrays of a set-up and a state (copies: the engine mutates the state arrays).
-
-    ``max_tracks``: capacity of each fleet's track store (lidar perception; see
-    :func:`track_stores`).
-    """
+def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
+    """The set-up and the state as the compiled loop's records (copies of the state)."""
     b_size, n = state.shape
     shape = (b_size, n)
     lim, ctrl, stop = setup.limits, setup.control, setup.stop
@@ -81,29 +77,9 @@ def pack(setup: Setup, state: FleetState, max_tracks: int | None = None) -> dict
         *(np.asarray(f, dtype=np.float64).reshape(b_size).copy() for f in tr[1:]),
     )
     fst, avs = state.formation, state.avoid
-    stores = track_stores(state, setup, max_tracks)
-    beams = np.ascontiguousarray(setup.lidar.beams, dtype=np.float64)
-    n_beams = beams.shape[0]
-    e_max = max([w.ellipses.shape[0] for w in setup.worlds] + [1])
-    s_max = max([w.segments.shape[0] for w in setup.worlds] + [1])
-    ells, segs = np.zeros((b_size, e_max, 5)), np.zeros((b_size, s_max, 4))
-    n_ell = np.zeros(b_size, dtype=np.int64)
-    n_seg = np.zeros(b_size, dtype=np.int64)
-    for b, world in enumerate(setup.worlds):
-        n_ell[b], n_seg[b] = world.ellipses.shape[0], world.segments.shape[0]
-        ells[b, : n_ell[b]], segs[b, : n_seg[b]] = world.ellipses, world.segments
-    scanning = setup.perception_lidar or av.corridor
-    rows = n if setup.perception_lidar else 0
-    lid = (
-        beams, ells, n_ell, segs, n_seg,
-        np.zeros((b_size, rows, n_beams)),
-        np.zeros((b_size, s_max + 4 * n if scanning else 0, 4)),
-        np.zeros((b_size, s_max + 4 * n if scanning else 0), dtype=np.int64),
-        np.zeros((b_size, 1 if av.corridor else 0, n_beams)),
-        np.full(1, -1, dtype=np.int64),
-        np.full((b_size, s_max), -1, dtype=np.int64),
-        np.zeros(b_size, dtype=np.int64),
-    )  # fmt: skip
+    stores = copy_stores(state.store)
+    lid = scan_buffers(setup.worlds, setup.lidar.beams, n, setup.perception_lidar, av.corridor)
+    rows, n_beams = lid.ranges.shape[1], lid.beams.shape[0]
     return {
         "st": (state.x.copy(), state.y.copy(), state.theta.copy(), state.v.copy(),
                state.gamma.copy(), state.stopped.copy()),
@@ -119,34 +95,12 @@ def pack(setup: Setup, state: FleetState, max_tracks: int | None = None) -> dict
         "obstacles": obstacles,
         "work": (np.ones(shape), np.full(shape, np.inf), np.zeros(shape, dtype=np.int64),
                  np.zeros(shape, dtype=np.int64),
-                 np.zeros((2, b_size, max(k_max, stores[0].shape[1])))),
+                 np.zeros((2, b_size, max(k_max, capacity(stores))))),
         "lid": lid,
         "sto": stores,
         "noise": np.zeros((b_size, 0, 2, rows, n_beams)),
         "refs": np.zeros((b_size, 0, 5)),
     }  # fmt: skip
-
-
-def track_stores(state: FleetState, setup: Setup, max_tracks: int | None = None) -> fp.TrackStore:
-    """The fleets' tracks as stacked :class:`~formnav.sensing.perception.TrackStore` arrays.
-
-    ``(B, K, …)`` for lidar perception (``K = max_tracks``, by default room for four
-    tracks per obstacle and 8 more), zero-sized otherwise.
-    """
-    b_size = state.shape[0]
-    if not setup.perception_lidar:
-        empty = fp.new_track_store(1, 8)._asdict().items()
-        return fp.TrackStore(
-            **{k: np.zeros((b_size, 0, *a.shape[1:]), dtype=a.dtype) for k, a in empty}
-        )
-    if max_tracks is None:
-        max_tracks = 4 * max(w.enclosing.shape[0] for w in setup.worlds) + 8
-        max_tracks = max(max_tracks, max(len(t) for t in state.tracks))
-    stores = [fp.store_from_tracks(t, max_tracks) for t in state.tracks]
-    stacked = {
-        name: np.stack([getattr(st, name) for st in stores]) for name in fp.TrackStore._fields
-    }
-    return fp.TrackStore(**stacked)
 
 
 def table_references(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
@@ -175,7 +129,7 @@ def draw_noise(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
     """
     spec = setup.lidar.spec
     b_size, n = packed["st"][0].shape
-    r = packed["lid"][0].shape[0]
+    r = packed["lid"].beams.shape[0]
     if not setup.perception_lidar or (spec.noise_sigma <= 0.0 and spec.dropout <= 0.0):
         packed["noise"] = np.zeros((b_size, 0, 2, n if setup.perception_lidar else 0, r))
         return
@@ -201,16 +155,9 @@ def record_buffers(samples: int, b_size: int, n: int) -> tuple[np.ndarray, ...]:
 
 def _unpack(packed: dict[str, Any], state: FleetState, k: int, dt: float) -> FleetState:
     x, y, th, v, gam, stopped = packed["st"]
-    b_size = x.shape[0]
-    tracks = state.tracks
-    if packed["sto"][0].shape[1]:
-        sto = packed["sto"]
-        tracks = tuple(
-            fp.tracks_from_store(fp.TrackStore(*(a[b] for a in sto))) for b in range(b_size)
-        )
     return replace(
         state, t=k * dt, k=k, x=x, y=y, theta=th, v=v, gamma=gam, stopped=stopped,
-        formation=packed["fs"], avoid=packed["avoid"], tracks=tracks,
+        formation=packed["fs"], avoid=packed["avoid"], store=packed["sto"],
     )  # fmt: skip
 
 
@@ -249,10 +196,6 @@ def compile_seconds(setup: Setup, state: FleetState) -> float:
     return time.perf_counter() - t0
 
 
-class _StoreFull(Exception):
-    """A fleet's track store overflowed during a chunk (the compiled loop flagged it)."""
-
-
 def simulate_compiled(
     configs: tuple[ScenarioConfig, ...],
     setup: Setup,
@@ -260,7 +203,6 @@ def simulate_compiled(
     *,
     keep: str = "log",
     tick: Callable[[int], Any] | None = None,
-    max_tracks: int | None = None,
 ) -> RunLog:
     """Run a batch on the compiled engine.
 
@@ -273,37 +215,18 @@ def simulate_compiled(
         ``none``: record nothing (the log then holds no samples; final state only).
     tick : callable, optional
         Called with the number of steps done after every chunk.
-    max_tracks : int, optional
-        Initial capacity of the track stores (default: :func:`track_stores`).
 
-    Notes
-    -----
-    LIDAR tracks live in fixed-capacity stores (:func:`track_stores`).  When a fleet
-    sees more tracks than its store holds, the run starts again from a fresh set-up
-    (the same random streams) with twice the capacity, so the result is the one the
-    numpy engine gives, whatever the capacity.
+    Raises
+    ------
+    TrackStoreFull
+        A fleet saw more tracks than its store holds (the loop flags it at the end of
+        a chunk; :func:`formnav.sim.run.simulate_batch` runs again with more room).
     """
-    while True:
-        try:
-            return _simulate_compiled(configs, setup, state, keep, tick, max_tracks)
-        except _StoreFull as full:
-            max_tracks = 2 * int(full.args[0])
-            setup, state = build_setup(configs), initial_state(configs)
-
-
-def _simulate_compiled(
-    configs: tuple[ScenarioConfig, ...],
-    setup: Setup,
-    state: FleetState,
-    keep: str,
-    tick: Callable[[int], Any] | None,
-    max_tracks: int | None,
-) -> RunLog:
     steps = configs[0].time.steps
     every = configs[0].time.log_every if keep == "log" else 0
     samples = (steps + every - 1) // every if every else 0
     b_size, n = state.shape
-    packed = pack(setup, state, max_tracks)
+    packed = pack(setup, state)
     rec = record_buffers(samples, b_size, n)
     chunk = CHUNK_STEPS
     spec = setup.lidar.spec
@@ -315,8 +238,8 @@ def _simulate_compiled(
         draw_noise(packed, setup, k0, k1)
         table_references(packed, setup, k0, k1)
         run_steps(packed, k0, k1, every, rec)
-        if packed["lid"][-1].any():
-            raise _StoreFull(packed["sto"][0].shape[1])
+        if packed["lid"].status.any():
+            raise TrackStoreFull(capacity(packed["sto"]))
         if tick is not None:
             tick(k1)
     rf, ri, rb, rcyc, rm = rec

@@ -25,7 +25,7 @@ import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
-from formnav.behaviour.selection import AvoidParams, corridor_member, select_member
+from formnav.behaviour.selection import corridor_member, select_member
 from formnav.behaviour.switching import apply_switch, scheduled_member
 from formnav.model.control import lyapunov, stop_triggered, target_reaching_law, tracking_errors
 from formnav.model.formation import sfr_longitudinal, virtual_targets
@@ -40,8 +40,7 @@ from formnav.model.params import ControlParams, VehicleLimits
 from formnav.model.penalty import fleet_penalty_into
 from formnav.model.targets import TargetState, TargetTrack, motion_state
 from formnav.model.vehicle import integrate_arc, postprocess_speed
-from formnav.sensing.lidar import ScanParams, fleet_scan_into, leader_free_width, scan_into
-from formnav.sensing.perception import TrackStore, perceive_into
+from formnav.sensing.stage import sense_member
 
 #: The engine's tuples of state, parameter and work arrays.
 Arrays = tuple[Any, ...]
@@ -102,73 +101,6 @@ def _vehicle(
 
 
 @jit
-def _sense(
-    b: int, k: int, j_scan: int, x: np.ndarray, y: np.ndarray, th: np.ndarray, scan: ScanParams,
-    params: LoopParams, aparams: AvoidParams, lid: Arrays, sto: TrackStore, noise: np.ndarray,
-    width: float,
-) -> float:  # fmt: skip
-    """Stage 1 at a scan step: the fleet's LIDAR scans, perception, the leader's free width.
-
-    ``lidar`` perception: every vehicle scans (others' footprints seen), noise from the
-    pre-drawn ``noise[b, j_scan]`` (normals, uniforms), the returns update the fleet's
-    tracks (:func:`formnav.sensing.perception.perceive_into`).  The corridor trigger takes
-    the leader's scan (its noisy fleet scan, or a static-world scan in ``oracle`` mode).
-    Returns the free width ahead of the leader (``width`` unchanged without corridor).
-    """
-    (beams, ells, n_ell, segs, n_seg, ranges, work_seg, work_own, one_range, lead_owner,
-     static_own, status) = lid  # fmt: skip
-    max_range = scan.max_range
-    e_b = ells[b, : n_ell[b]]
-    s_b = segs[b, : n_seg[b]]
-    r_b = ranges[b]
-    if params.perception_lidar:
-        n_w = n_seg[b] + 4 * x.shape[1]
-        fleet_scan_into(
-            r_b, x[b], y[b], th[b], beams, max_range, e_b, s_b, scan.length, scan.width,
-            scan.rear_overhang, work_seg[b, :n_w], work_own[b, :n_w],
-        )  # fmt: skip
-        if scan.noise_sigma > 0.0 or scan.dropout > 0.0:
-            sigma, dropout = scan.noise_sigma, scan.dropout
-            for i in range(r_b.shape[0]):
-                for q in range(r_b.shape[1]):
-                    clean = r_b[i, q]
-                    noisy = min(max(clean + sigma * noise[b, j_scan, 0, i, q], 0.0), max_range)
-                    drop = noise[b, j_scan, 1, i, q] < dropout
-                    r_b[i, q] = max_range if (drop or clean >= max_range) else noisy
-        try:
-            perceive_into(
-                sto.ids[b], sto.ellipses[b], sto.last_seen[b], sto.n_points[b], sto.slot[b],
-                sto.points[b], sto.meta[b], r_b,
-                x[b], y[b], th[b], beams, max_range, scan.length, scan.width,
-                scan.rear_overhang, scan.gap, scan.min_points, scan.full_circle,
-                scan.assoc_dist, scan.b_min, k,
-            )  # fmt: skip
-        except Exception:  # the track store is full: flag it, the caller enlarges and reruns
-            status[b] = 1
-            return width
-    if not aparams.corridor:
-        return width
-    if params.perception_lidar:
-        lead = r_b[0]
-    else:
-        lead = one_range[b, 0]
-        scan_into(
-            one_range[b], x[b, 0:1], y[b, 0:1], th[b, 0:1], beams, max_range, e_b, s_b,
-            static_own[b, : n_seg[b]], lead_owner,
-        )  # fmt: skip
-    return leader_free_width(
-        x[b, 0],
-        y[b, 0],
-        th[b, 0],
-        lead,
-        beams,
-        max_range,
-        aparams.corridor_lookahead,
-        aparams.corridor_probe,
-    )
-
-
-@jit
 def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arrays) -> None:
     """Steps ``k0 … k1 − 1`` of batch member ``b`` (the stages of :func:`formnav.sim.step.step`).
 
@@ -214,8 +146,11 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
         # 1 sense: oracle ellipses (ids = indices), or the tracks of the fleet's scans
         width = avoid.free_width[b]
         if scanning and k % scan_every == 0:
-            width = _sense(b, k, j_scan, x, y, th, scan, params, aparams, lid, sto, noise, width)
-            if lid[-1][b] != 0:
+            width = sense_member(
+                b, k, x, y, th, scan, perceiving, aparams.corridor, aparams.corridor_lookahead,
+                aparams.corridor_probe, lid, sto, noise[b], j_scan, width,
+            )  # fmt: skip
+            if lid.status[b] != 0:
                 return  # exceptions do not cross prange threads: the status array reports it
             j_scan += 1
             if perceiving:

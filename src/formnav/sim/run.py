@@ -11,7 +11,8 @@ from tqdm.auto import tqdm
 from formnav.config import ScenarioConfig
 from formnav.results.log import Recorder, RunLog
 from formnav.scenario import load_scenario
-from formnav.sim.state import Setup, build_setup, initial_state
+from formnav.sensing.stage import TrackStoreFull
+from formnav.sim.state import FleetState, Setup, build_setup, initial_state
 from formnav.sim.step import step
 
 __all__ = ["ENGINES", "KEEP", "EngineError", "batch_metrics", "simulate", "simulate_batch"]
@@ -87,8 +88,42 @@ def simulate_batch(
     if keep not in KEEP:
         raise EngineError(f"keep: unknown value {keep!r}; use one of {', '.join(KEEP)}")
     configs = tuple(_as_config(s) for s in scenarios)
-    setup = build_setup(configs)
-    state = initial_state(configs)
+    return _simulate(configs, progress, callback, engine, keep)
+
+
+def _simulate(
+    configs: tuple[ScenarioConfig, ...],
+    progress: bool,
+    callback: Callable[[int, int], Any] | None,
+    engine: str,
+    keep: str,
+    max_tracks: int | None = None,
+) -> RunLog:
+    """:func:`simulate_batch` with the initial track capacity ``max_tracks`` (lidar).
+
+    When a fleet sees more tracks than its store holds, the run starts again from a
+    fresh set-up (the same random streams) with twice the capacity, so the result
+    does not depend on the capacity.
+    """
+    while True:
+        setup = build_setup(configs)
+        state = initial_state(configs, max_tracks)
+        try:
+            return _run(configs, setup, state, progress, callback, engine, keep)
+        except TrackStoreFull as full:
+            max_tracks = 2 * int(full.args[0])
+
+
+def _run(
+    configs: tuple[ScenarioConfig, ...],
+    setup: Setup,
+    state: FleetState,
+    progress: bool,
+    callback: Callable[[int, int], Any] | None,
+    engine: str,
+    keep: str,
+) -> RunLog:
+    """One attempt of :func:`_simulate` on the chosen engine."""
     steps = configs[0].time.steps
     every = configs[0].time.log_every
     label = configs[0].name if len(configs) == 1 else f"batch of {len(configs)}"

@@ -31,9 +31,9 @@ from formnav.model.paths import Path
 from formnav.model.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
 from formnav.model.shapes import abreast, diamond, line, triangle, v_shape
 from formnav.model.targets import TargetTrack, paths_from_configs, track_from_configs
-from formnav.sensing.lidar_numpy import beam_angles
-from formnav.sensing.perception_numpy import TrackedObstacle
-from formnav.sensing.scan_numpy import LidarSetup
+from formnav.sensing.lidar import LidarSetup, beam_angles
+from formnav.sensing.perception import TrackedObstacle, TrackStore
+from formnav.sensing.stage import empty_stores, member_tracks, store_capacity
 from formnav.sensing.world import World, build_world, footprint_polygons
 
 
@@ -57,8 +57,9 @@ class FleetState:
     formation : FormationState
     avoid : AvoidState
         The leaders' action selection.
-    tracks : tuple of tuples of TrackedObstacle
-        Obstacles detected by each batch member's fleet (``lidar`` perception).
+    store : TrackStore
+        The fleets' tracks ``(B, K, …)`` (``lidar`` perception; ``K = 0`` otherwise),
+        updated by :func:`formnav.sensing.stage.sense_member` in both engines.
     """
 
     t: float
@@ -71,7 +72,12 @@ class FleetState:
     stopped: BoolArray
     formation: FormationState
     avoid: AvoidState
-    tracks: tuple[tuple[TrackedObstacle, ...], ...]
+    store: TrackStore
+
+    @property
+    def tracks(self) -> tuple[tuple[TrackedObstacle, ...], ...]:
+        """Obstacles detected by each batch member's fleet, as records (by id)."""
+        return tuple(member_tracks(self.store, b) for b in range(self.store.ids.shape[0]))
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -408,8 +414,12 @@ def initial_poses(cfg: ScenarioConfig) -> FloatArray:
     return np.asarray(out, dtype=np.float64)
 
 
-def initial_state(configs: Sequence[ScenarioConfig]) -> FleetState:
-    """Initial :class:`FleetState` of a batch (vehicles at their start states, t = 0)."""
+def initial_state(configs: Sequence[ScenarioConfig], max_tracks: int | None = None) -> FleetState:
+    """Initial :class:`FleetState` of a batch (vehicles at their start states, t = 0).
+
+    ``max_tracks``: track capacity of each fleet's store under ``lidar`` perception
+    (default: four tracks per obstacle and 8 more).
+    """
     b_size, n = batch_shape(configs)
     starts = np.stack([initial_poses(c) for c in configs])  # (B, N, 4)
     nodes, _, _, initial = _formation_arrays(configs)
@@ -434,8 +444,16 @@ def initial_state(configs: Sequence[ScenarioConfig]) -> FleetState:
         stopped=np.zeros((b_size, n), dtype=bool),
         formation=formation,
         avoid=AvoidState.initial(b_size),
-        tracks=tuple(() for _ in range(b_size)),
+        store=empty_stores(b_size, _store_capacity(configs, max_tracks)),
     )
+
+
+def _store_capacity(configs: Sequence[ScenarioConfig], max_tracks: int | None) -> int:
+    if configs[0].perception.mode != "lidar":
+        return 0
+    if max_tracks is not None:
+        return max_tracks
+    return store_capacity(max(len(c.obstacles) for c in configs))
 
 
 def start_problems(cfg: ScenarioConfig) -> list[str]:

@@ -48,8 +48,15 @@ from formnav.model.penalty import inter_vehicle_penalty
 from formnav.model.shapes import optimal_assignment
 from formnav.model.targets import target_state
 from formnav.model.vehicle import integrate_arc, postprocess_speed
-from formnav.sensing.perception_numpy import TrackedObstacle
-from formnav.sensing.scan_numpy import leader_free_width, perceive, track_ellipses, world_scan
+from formnav.sensing.lidar import ScanParams
+from formnav.sensing.perception import TrackStore
+from formnav.sensing.stage import (
+    TrackStoreFull,
+    capacity,
+    copy_stores,
+    scan_buffers,
+    sense_member,
+)
 from formnav.sim.state import FleetState, Part, Setup
 
 
@@ -204,7 +211,7 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
     lead, foll = slice(0, 1), slice(1, None)
     wheelbase = setup.wheelbase
     # 1 sense: the obstacles each fleet perceives
-    tracks, obstacles, obstacle_ids, width = sense(state, setup)
+    store, obstacles, obstacle_ids, width = sense(state, setup)
     # 2 behaviour: corridor trigger, then the leader's action selection on its goal (with
     #   the shape the corridor asked for), each switch through the SFR mechanism
     ref = target_state(setup.tracks, state.t, setup.paths)
@@ -298,7 +305,7 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
         stopped=stopped,
         formation=fstate,
         avoid=avoid,
-        tracks=tracks,
+        store=store,
     )
 
     def both(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -340,40 +347,46 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
 
 def sense(
     state: FleetState, setup: Setup
-) -> tuple[tuple[tuple[TrackedObstacle, ...], ...], list[FloatArray], list[IntArray], FloatArray]:
-    """Pipeline stage 1: update the fleets' perception.
+) -> tuple[TrackStore, list[FloatArray], list[IntArray], FloatArray]:
+    """Pipeline stage 1: :func:`formnav.sensing.stage.sense_member` for every member.
 
-    Returns the tracks, the obstacle ellipses and their ids for each member, and
-    the free width ahead of each leader (corridor trigger; the last measurement
-    between scans).  ``oracle``: the true enclosing ellipses and a leader scan of
-    the true world.  ``lidar``: a scan by every vehicle every ``lidar.scan_every``
-    steps feeds the fleet's tracks; between scans the tracks hold.
+    Returns the fleets' track stores, the obstacle ellipses and their ids for each
+    member, and the free width ahead of each leader (corridor trigger; the last
+    measurement between scans).  ``oracle``: the true enclosing ellipses and a leader
+    scan of the static world.  ``lidar``: a scan by every vehicle every
+    ``lidar.scan_every`` steps feeds the fleet's tracks; between scans the tracks hold.
+    The noise is drawn from each member's generator as the compiled engine draws it.
+
+    Raises
+    ------
+    TrackStoreFull
+        A fleet saw more tracks than its store holds (:func:`formnav.sim.run.simulate_batch`
+        runs again with twice the capacity).
     """
-    av = setup.avoid
-    scan_now = state.k % setup.lidar.spec.scan_every == 0
+    av, lidar = setup.avoid, setup.lidar
     width = state.avoid.free_width.copy()
-    tracks = list(state.tracks)
-    for b, world in enumerate(setup.worlds):
-        if not scan_now:
-            break
-        ranges = None
-        if setup.perception_lidar:
-            tracks[b], fleet_ranges = perceive(
-                state.x[b], state.y[b], state.theta[b], tracks[b], state.k, world, setup.lidar,
-                setup.rngs[b],
+    store = state.store
+    if (setup.perception_lidar or av.corridor) and state.k % lidar.spec.scan_every == 0:
+        store = copy_stores(store)
+        b_size, n = state.shape
+        buf = scan_buffers(setup.worlds, lidar.beams, n, setup.perception_lidar, av.corridor)
+        scan = ScanParams.of(lidar.spec, lidar.perception, lidar.vehicle)
+        noisy = setup.perception_lidar and (scan.noise_sigma > 0.0 or scan.dropout > 0.0)
+        draws = np.zeros((1, 2, n if noisy else 0, lidar.beams.shape[0]))
+        for b in range(b_size):
+            if noisy:  # all normals of the scan, then all its uniforms (C order)
+                draws[0, 0] = setup.rngs[b].standard_normal(draws.shape[2:])
+                draws[0, 1] = setup.rngs[b].random(draws.shape[2:])
+            width[b] = sense_member(
+                b, state.k, state.x, state.y, state.theta, scan, setup.perception_lidar,
+                av.corridor, av.corridor_lookahead, av.corridor_probe, buf, store, draws, 0,
+                float(width[b]),
             )  # fmt: skip
-            ranges = fleet_ranges[0]
-        if av.corridor:
-            if ranges is None:
-                ranges = world_scan(
-                    state.x[b, 0], state.y[b, 0], state.theta[b, 0], world, setup.lidar
-                )
-            width[b] = leader_free_width(
-                state.x[b, 0], state.y[b, 0], state.theta[b, 0], ranges, setup.lidar,
-                av.corridor_lookahead, av.corridor_probe,
-            )  # fmt: skip
+            if buf.status[b]:
+                raise TrackStoreFull(capacity(store))
     if not setup.perception_lidar:
         ids = [np.arange(w.enclosing.shape[0]) for w in setup.worlds]
-        return state.tracks, [w.enclosing for w in setup.worlds], ids, width
-    ids = [np.asarray([t.id for t in member], dtype=np.int64) for member in tracks]
-    return tuple(tracks), [track_ellipses(t) for t in tracks], ids, width
+        return store, [w.enclosing for w in setup.worlds], ids, width
+    count = store.meta[:, 0]
+    ellipses = [store.ellipses[b, : count[b]] for b in range(count.shape[0])]
+    return store, ellipses, [store.ids[b, : count[b]] for b in range(count.shape[0])], width

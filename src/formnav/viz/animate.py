@@ -286,11 +286,11 @@ class _Scene:
         self.rays: LineCollection | None = None
         self.returns: Line2D | None = None
         if lidar_rays:
-            from formnav.sensing.lidar_numpy import beam_angles
-            from formnav.sensing.scan_numpy import LidarSetup, fleet_scan
+            from formnav.sensing.lidar import LidarSetup, beam_angles
+            from formnav.sensing.stage import fleet_ranges
             from formnav.sensing.world import build_world
 
-            self._fleet_scan = fleet_scan
+            self._fleet_scan = fleet_ranges
             self.world = build_world(cfg.obstacles)
             self.lidar = LidarSetup(
                 beams=beam_angles(cfg.lidar.fov, cfg.lidar.resolution),

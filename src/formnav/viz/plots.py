@@ -282,8 +282,8 @@ def plot_lidar_scan(log: RunLog, b: int = 0, t: float | None = None) -> PlotHand
     avoidance: the true enclosing ellipses (``oracle``) or the fleet's tracks at
     the end of the run (``lidar``; they never shrink).
     """
-    from formnav.sensing.lidar_numpy import beam_angles, hit_points
-    from formnav.sensing.scan_numpy import LidarSetup, fleet_scan, track_ellipses
+    from formnav.sensing.lidar import LidarSetup, beam_angles
+    from formnav.sensing.stage import fleet_ranges, member_ellipses, returns
     from formnav.sensing.world import build_world, footprint_corners
 
     cfg = log.configs[b]
@@ -300,8 +300,8 @@ def plot_lidar_scan(log: RunLog, b: int = 0, t: float | None = None) -> PlotHand
         vehicle=cfg.vehicle,
     )
     x, y, th = log["x"][k, b, :], log["y"][k, b, :], log["theta"][k, b, :]
-    ranges = fleet_scan(x, y, th, world, lidar)
-    pts = hit_points(x, y, th, lidar.beams, ranges, cfg.lidar.max_range)
+    ranges = fleet_ranges(x, y, th, world, lidar)
+    pts = returns(x, y, th, lidar.beams, ranges, cfg.lidar.max_range)
     fig = Figure(figsize=(8, 6), layout="constrained")
     ax = fig.subplots()
     handle = PlotHandle(fig, {"xy": ax})
@@ -313,7 +313,7 @@ def plot_lidar_scan(log: RunLog, b: int = 0, t: float | None = None) -> PlotHand
         quad = footprint_corners(x[i], y[i], th[i], cfg.vehicle)
         ax.fill(quad[:, 0], quad[:, 1], facecolor=col, edgecolor=col, alpha=0.35)
     detected = (
-        track_ellipses(log.final.tracks[b]) if cfg.perception.mode == "lidar" else world.enclosing
+        member_ellipses(log.final.store, b) if cfg.perception.mode == "lidar" else world.enclosing
     )
     for j, e in enumerate(detected):
         ex, ey = _ellipse_xy(e)
