@@ -5,7 +5,7 @@ world' (``matched.py``: six
 circles, four pentagons, cars 1.0 m × 0.5 m in three lanes, LIDAR of 10 m over 2π minus
 one beam step) with 3 and 30 cars and 100 or 360 beams. Every car scans, the other
 cars' footprints are visible. Prints, in one run, the median time per fleet scan of
-``formnav.sensing.scan_numpy.fleet_scan`` (numpy) and ``formnav.sensing.lidar.fleet_scan_into``
+``formnav.reference.sensing.fleet_scan`` (numpy) and ``formnav.sensing.lidar.fleet_scan_into``
 (compiled, preallocated outputs), the number of ray tests left by the culling, and the
 first-call compile time of the compiled kernel (in a fresh, temporary numba cache, so
 that it is a real compilation and the package's cache is left alone).
@@ -32,8 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from matched import car_poses, matched_scenario  # noqa: E402
 
+from formnav.reference.sensing import fleet_scan  # noqa: E402
 from formnav.sensing.lidar import fleet_scan_into  # noqa: E402
-from formnav.sensing.scan_numpy import fleet_scan  # noqa: E402
 from formnav.sim.state import build_setup  # noqa: E402
 
 REPEATS_NUMPY = 21

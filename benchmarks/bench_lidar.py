@@ -22,7 +22,7 @@ import numpy as np
 
 from formnav import load_scenario
 from formnav.config import CircleObstacle, PolygonObstacle, VehicleConfig
-from formnav.sensing.lidar_numpy import beam_angles, scan
+from formnav.reference.lidar import beam_angles, scan
 from formnav.sensing.world import build_world, footprint_segments
 from formnav.sim.state import initial_state
 

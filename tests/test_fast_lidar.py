@@ -1,5 +1,5 @@
 """The compiled LIDAR (formnav.sensing.lidar) against the numpy reference
-(formnav.sensing.lidar_numpy).
+(formnav.reference.lidar).
 
 Every comparison is to the reference functions themselves (``scan``, ``fleet_scan``,
 ``add_noise``, ``hit_points``, ``leader_free_width``) on random worlds: rotated
@@ -20,6 +20,9 @@ from hypothesis import strategies as st
 
 from formnav.behaviour.rules import free_width_ahead
 from formnav.config import LidarConfig, PerceptionConfig, VehicleConfig
+from formnav.reference.lidar import add_noise, beam_angles, hit_points, scan
+from formnav.reference.sensing import LidarSetup, fleet_scan
+from formnav.reference.sensing import leader_free_width as ref_leader_free_width
 from formnav.sensing.lidar import (
     apply_noise,
     beam_grid,
@@ -31,9 +34,6 @@ from formnav.sensing.lidar import (
     scan_grid_into,
     scan_into,
 )
-from formnav.sensing.lidar_numpy import add_noise, beam_angles, hit_points, scan
-from formnav.sensing.scan_numpy import LidarSetup, fleet_scan
-from formnav.sensing.scan_numpy import leader_free_width as ref_leader_free_width
 from formnav.sensing.world import World, footprint_segments
 
 TOL = 1e-12

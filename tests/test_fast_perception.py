@@ -1,8 +1,8 @@
 """Compiled LIDAR perception (``formnav.sensing.perception``) against the numpy reference.
 
 SPEC §6.7: segmentation, enclosing ellipse, bounded point memory, track update and the
-whole fleet perception step, compared with :mod:`formnav.sensing.perception_numpy` and
-:func:`formnav.sensing.scan_numpy.perceive`.  Ids, association, last-seen steps and the stored
+whole fleet perception step, compared with :mod:`formnav.reference.perception` and
+:func:`formnav.reference.sensing.perceive`.  Ids, association, last-seen steps and the stored
 points must be identical; ellipses agree to ``ORACLE`` (the covariance is summed in
 another order than numpy's BLAS), ``omega`` modulo π (an axis direction).
 """
@@ -16,22 +16,22 @@ import numpy as np
 import pytest
 
 from formnav import load_scenario
-from formnav.sensing import perception as fp
-from formnav.sensing.lidar_numpy import hit_points
-from formnav.sensing.perception_numpy import (
+from formnav.reference.lidar import hit_points
+from formnav.reference.perception import (
     TrackedObstacle,
     enclosing_ellipse,
     reduce_points,
     segment_scan,
     update_tracks,
 )
-from formnav.sensing.scan_numpy import (
+from formnav.reference.sensing import (
     FLEET_RETURN_MARGIN,
     LidarSetup,
     fleet_scan,
     obstacle_returns,
     perceive,
 )
+from formnav.sensing import perception as fp
 from formnav.sensing.world import World, build_world
 from formnav.sim.state import build_setup
 from tolerances import ORACLE, SAME_FORMULA

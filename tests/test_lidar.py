@@ -1,4 +1,4 @@
-"""Tests of the simulated LIDAR (formnav.sensing.lidar_numpy) against independent oracles.
+"""Tests of the simulated LIDAR (formnav.reference.lidar) against independent oracles.
 
 Polygons, rectangles and vehicle footprints are checked with shapely 2 (beams as
 ``LineString`` intersected with ``Polygon`` boundaries); circles and ellipses with a
@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from formnav.sensing.lidar_numpy import add_noise, beam_angles, hit_points, scan
+from formnav.reference.lidar import add_noise, beam_angles, hit_points, scan
 
 shapely = pytest.importorskip("shapely", minversion="2.0")
 

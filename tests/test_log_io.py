@@ -12,9 +12,9 @@ import pytest
 from formnav import load_scenario, simulate, simulate_batch
 from formnav.behaviour.selection import AvoidState
 from formnav.behaviour.switching import FormationState
+from formnav.reference.perception import Ellipse
 from formnav.results.io import LOG_NAME, write_run_dir
 from formnav.results.log import LOG_FORMAT, RECORD_FIELDS, LogError, RunLog
-from formnav.sensing.perception_numpy import Ellipse
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 """Obstacle ellipses from LIDAR points (SPEC §6.7): segmentation, fit, tracking.
 
 Scans are generated here by exact ray–ellipse intersection (``_scan``); the test does
-not use ``formnav.sensing.lidar_numpy``.
+not use ``formnav.reference.lidar``.
 
 Measured recovery accuracy (full 360° scans at 0.5°, 3-12 sensor positions around the
 obstacle at 1.5-2.5 semi-major axes, capped at 8 m; 5 ellipses from 1×0.5 to 4×0.6 m):
@@ -30,7 +30,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from formnav.sensing.perception_numpy import (
+from formnav.reference.perception import (
     Ellipse,
     TrackedObstacle,
     detect,

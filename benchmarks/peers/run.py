@@ -8,7 +8,7 @@ Run with formnav's venv (the peers run in their own venv, made by ``setup.sh``):
     .venv/bin/python benchmarks/peers/run.py --only irsim --check-only
 
 1. Scan agreement, before any timing: every car's LIDAR at the initial poses, per beam,
-   against formnav's (``formnav.sensing.scan_numpy.fleet_scan`` on
+   against formnav's (``formnav.reference.sensing.fleet_scan`` on
    ``build_setup([...]).worlds[0]``),
    tolerance 0.02 m; other cars must be visible. A peer whose check fails is not timed
    (``--force`` times it anyway, flagged).
@@ -51,8 +51,8 @@ SCAN_CONFIGS = [(3, 100), (3, 360), (30, 100), (30, 360)]
 
 def formnav_scans(n_cars: int, beams: int) -> dict[str, Any]:
     """formnav's ranges at the initial poses, with the cars and of the static world only."""
+    from formnav.reference.sensing import LidarSetup, fleet_scan, world_scan
     from formnav.sensing.lidar import beam_angles
-    from formnav.sensing.scan_numpy import LidarSetup, fleet_scan, world_scan
     from formnav.sim.state import build_setup
 
     cfg = matched.matched_scenario(n_cars, beams, 10)
@@ -76,7 +76,7 @@ def own_geometry_scans(peer: str, peer_scan: dict[str, Any], ref: dict[str, Any]
     rectangles are the same). Differences against these are the peer's ray casting; the rest
     of the difference against formnav's exact world is the representation.
     """
-    from formnav.sensing.lidar_numpy import scan
+    from formnav.reference.lidar import scan
     from formnav.sensing.world import footprint_segments
 
     cfg, world, poses = ref["cfg"], ref["world"], ref["poses"]

@@ -5,17 +5,17 @@ int64 arrays and floats, so that a compiled time loop can call it with no Python
 object in between; nothing compiles at import, each kernel compiles on its first call
 and is cached on disk. Results go into preallocated outputs.
 
-The numpy module :mod:`formnav.sensing.lidar_numpy` stays the reference: :func:`scan_into` runs the
+The numpy test oracle :mod:`formnav.reference.lidar` keeps it honest: :func:`scan_into` runs the
 same per-(sensor, primitive, beam) arithmetic, operation for operation, as
-:func:`formnav.sensing.lidar_numpy.scan` (``_ray_ellipse``, ``_ray_segment``), so the ranges are
+:func:`formnav.reference.lidar.scan` (``_ray_ellipse``, ``_ray_segment``), so the ranges are
 equal bit for bit whenever ``cos``/``sin``/``hypot`` agree with numpy's (they do on the
 platforms tested; the tests allow ``1e-12``). The tie rules (tangency, vertices,
 collinear edges, sensor inside an obstacle) are therefore those of
-:mod:`formnav.sensing.lidar_numpy`.
+:mod:`formnav.reference.lidar`.
 
 Culling and cost
 ----------------
-The bounding circles of :mod:`formnav.sensing.lidar_numpy` (inflated by the same margins) cull each
+The bounding circles of :mod:`formnav.reference.lidar` (inflated by the same margins) cull each
 (sensor, primitive) pair:
 
 1. by range: the pair is dropped when ``d - r > max_range`` (a squared-distance
@@ -30,7 +30,7 @@ an extra test cannot change a range: the results are those of ``cull=False`` too
 
 The beams are described by a *beam grid* (:func:`beam_grid`): their ascending order,
 their offsets from the smallest angle modulo 2π and, when the offsets are within
-``1e-9`` rad of ``j * step`` (as :func:`formnav.sensing.lidar_numpy.beam_angles` makes them), the
+``1e-9`` rad of ``j * step`` (as :func:`beam_angles` makes them), the
 step. A sector's index range is then computed in ``O(1)`` from the step (widened by
 ``1e-9`` rad); other beam sets fall back to binary search, and beams spanning 2π or
 more test every beam of a pair kept by range. ``cos``/``sin`` of a beam are computed
@@ -280,7 +280,7 @@ def beam_grid(beams: FloatArray) -> tuple[IntArray, FloatArray, float]:
     ----------
     beams : (R,) float array
         Beam angles relative to the heading [rad] (see
-        :func:`formnav.sensing.lidar_numpy.beam_angles`).
+        :func:`beam_angles`).
 
     Returns
     -------
@@ -293,7 +293,7 @@ def beam_grid(beams: FloatArray) -> tuple[IntArray, FloatArray, float]:
 
     Examples
     --------
-    >>> from formnav.sensing.lidar_numpy import beam_angles
+    >>> from formnav.sensing.lidar import beam_angles
     >>> order, offsets, step = beam_grid(beam_angles(np.pi, np.pi / 2))
     >>> order.tolist(), round(step, 12)
     ([0, 1, 2], 1.570796326795)
@@ -444,7 +444,7 @@ def scan_grid_into(
               (x_p, y_p) + t(\cos(\theta_p + \beta_j), \sin(\theta_p + \beta_j))
               \in \partial O_m\}\bigr)
 
-    Same results as :func:`formnav.sensing.lidar_numpy.scan`; see :func:`scan_into` for the
+    Same results as :func:`formnav.reference.lidar.scan`; see :func:`scan_into` for the
     arguments.
 
     Parameters
@@ -611,10 +611,9 @@ def scan_into(
               (x_p, y_p) + t(\cos(\theta_p + \beta_j), \sin(\theta_p + \beta_j))
               \in \partial O_m\}\bigr)
 
-    Compiled :func:`formnav.sensing.lidar_numpy.scan` (``cull=True``, same results): range and
-    sector
-    culling, the beam grid built here in ``O(R)`` (use :func:`scan_grid_into` to build
-    it once).
+    Same results as the test oracle :func:`formnav.reference.lidar.scan` (``cull=True``):
+    range and sector culling, the beam grid built here in ``O(R)`` (use
+    :func:`scan_grid_into` to build it once).
 
     Parameters
     ----------
@@ -675,7 +674,7 @@ def fleet_segments_into(
 ) -> None:
     """Static edges followed by every vehicle's 4 footprint edges -- §6.7 in [SPEC].
 
-    The segment list of :func:`formnav.sensing.scan_numpy.fleet_scan`: the corners of
+    The segment list of :func:`formnav.reference.sensing.fleet_scan`: the corners of
     :func:`formnav.sensing.world.footprint_corners` (front-left, rear-left, rear-right,
     front-right of the rectangle ``length`` × ``width`` with ``rear_overhang`` behind
     the rear axle), edge ``k`` from corner ``k`` to corner ``k + 1`` (mod 4).
@@ -734,8 +733,8 @@ def fleet_scan_into(
 ) -> int:
     """Noise-free ranges of every vehicle of one fleet -- §6.7 in [SPEC].
 
-    Compiled :func:`formnav.sensing.scan_numpy.fleet_scan`: each vehicle scans the static world and
-    the other vehicles' footprints, never its own.
+    Same results as the test oracle :func:`formnav.reference.sensing.fleet_scan`: each
+    vehicle scans the static world and the other vehicles' footprints, never its own.
 
     Parameters
     ----------
@@ -813,7 +812,7 @@ def hit_points_into(
 
     .. math:: q_{pj} = (x_p, y_p) + \rho_{pj}(\cos(\theta_p + \beta_j), \sin(\theta_p + \beta_j))
 
-    Compiled :func:`formnav.sensing.lidar_numpy.hit_points`.
+    The loop form of the test oracle :func:`formnav.reference.lidar.hit_points`.
 
     Parameters
     ----------
@@ -853,7 +852,7 @@ def leader_free_width(
 ) -> float:
     """Free width ahead of one sensor from its scan -- §6.7 in [SPEC] (corridor trigger).
 
-    Compiled :func:`formnav.sensing.scan_numpy.leader_free_width` (with
+    The loop form of the test oracle :func:`formnav.reference.sensing.leader_free_width` (with
     :func:`formnav.behaviour.rules.free_width_ahead`): among the returns with
     ``0 <= x' <= lookahead`` and ``|y'| <= probe_width`` in the vehicle frame, the
     nearest on the left plus the nearest on the right; ``inf`` when a side is open.

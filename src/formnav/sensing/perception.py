@@ -1,9 +1,9 @@
 r"""Compiled LIDAR perception of one fleet: returns, segmentation, ellipses, tracks -- SPEC §6.7.
 
-The same pipeline as :func:`formnav.sensing.scan_numpy.perceive` after its scan (ranges given,
-possibly noisy): :func:`formnav.sensing.scan_numpy.obstacle_returns`, then
-:func:`formnav.sensing.perception_numpy.segment_scan` per vehicle, then
-:func:`formnav.sensing.perception_numpy.update_tracks` with the defaults ``perceive`` uses
+The same pipeline as :func:`formnav.reference.sensing.perceive` after its scan (ranges given,
+possibly noisy): :func:`formnav.reference.sensing.obstacle_returns`, then
+:func:`formnav.reference.perception.segment_scan` per vehicle, then
+:func:`formnav.reference.perception.update_tracks` with the defaults ``perceive`` uses
 (``max_points = 2000``, ``dedup_dist = 0.01``, ``match_points``, no ``max_age``).
 Every kernel is a ``numba`` function of plain arrays (``@njit(cache=True)``), compiled
 on its first call, so a compiled time loop can call :func:`perceive_into` directly.
@@ -15,8 +15,8 @@ The tracks of one fleet live in fixed-capacity arrays (:class:`TrackStore`,
 
 ``ids`` ``(K,)``, ``ellipses`` ``(K, 5)``, ``last_seen`` ``(K,)``, ``n_points`` ``(K,)``
     Row ``i < count`` is one track (int64 except ``ellipses``); rows are sorted by
-    id (the order of the tuple :func:`~formnav.sensing.perception_numpy.update_tracks` returns), so
-    ``ellipses[:count]`` is :func:`formnav.sensing.scan_numpy.track_ellipses` of the reference.
+    id (the order of the tuple :func:`~formnav.reference.perception.update_tracks` returns), so
+    ``ellipses[:count]`` is :func:`formnav.reference.sensing.track_ellipses` of the reference.
 ``slot`` ``(K,) int64``
     Row ``i``'s points are ``points[slot[i], :n_points[i]]``; ``slot`` is always a
     permutation of ``0..K-1`` (rows ``≥ count`` hold the free slots), so reordering
@@ -74,13 +74,13 @@ __all__ = [
     "update_tracks_into",
 ]
 
-#: Memory cap per track of :func:`formnav.sensing.perception_numpy.update_tracks` as ``perceive``
+#: Memory cap per track of :func:`formnav.reference.perception.update_tracks` as ``perceive``
 #: calls it.
 MAX_POINTS = 2000
 #: Deduplication distance [m] of the same call.
 DEDUP_DIST = 0.01
 #: Returns closer than this to a fleet member's footprint are that vehicle [m]
-#: (:data:`formnav.sensing.scan_numpy.FLEET_RETURN_MARGIN`).
+#: (:data:`formnav.reference.sensing.FLEET_RETURN_MARGIN`).
 FLEET_RETURN_MARGIN = 0.1
 
 _F = TypeVar("_F", bound=Callable[..., Any])
@@ -235,7 +235,7 @@ def obstacle_returns_into(
 ) -> None:
     r"""World points of the returns, NaN for no return or a fleet member (SPEC §6.7 step 1).
 
-    :func:`formnav.sensing.scan_numpy.obstacle_returns`:
+    :func:`formnav.reference.sensing.obstacle_returns`:
     ``q = (x, y) + ρ (cos(θ + β), sin(θ + β))`` for ``ρ < max_range``; a return whose
     distance to any vehicle's footprint rectangle (``[-rear_overhang,
     length - rear_overhang] × [-width/2, width/2]`` in its frame) is ``≤ margin`` is
@@ -318,7 +318,7 @@ def segment_into(
 ) -> int:
     """Append the clusters of one scan to a flat cluster buffer -- SPEC §6.7 step 2.
 
-    :func:`formnav.sensing.perception_numpy.segment_scan`: beams ``k - 1`` and ``k`` are linked when
+    :func:`formnav.reference.perception.segment_scan`: beams ``k - 1`` and ``k`` are linked when
     both returned and ``|p_k - p_{k-1}| < gap``; with ``wrap`` the last and first
     clusters merge (the merged one last, end of the scan first); clusters with fewer
     than ``min_points`` points are dropped.
@@ -517,7 +517,7 @@ def _cross(o: FloatArray, p1: FloatArray, p: FloatArray) -> float:
 
 @jit
 def _hull_keep(pts: FloatArray, max_points: int) -> tuple[int, IntArray]:
-    """Rows kept by :func:`formnav.sensing.perception_numpy.reduce_points` step 2 (hull + thinning).
+    """Rows kept by :func:`formnav.reference.perception.reduce_points` step 2 (hull + thinning).
 
     Returns ``(-1, empty)`` when the hull has more than ``max_points`` vertices (the
     support polygon replaces everything), else ``(count, rows)``.
@@ -782,7 +782,7 @@ def update_tracks_into(
     step : int
         Current step index.
     assoc_dist, max_points, dedup_dist, b_min, match_points
-        As in :func:`formnav.sensing.perception_numpy.update_tracks`; ``max_points ≤ P``.
+        As in :func:`formnav.reference.perception.update_tracks`; ``max_points ≤ P``.
     max_age : int
         Drop unmatched tracks not seen for more than this many steps; ``-1``: never.
 
@@ -1006,7 +1006,7 @@ def perceive_into(
 ) -> int:
     """One LIDAR perception update of one fleet, in place -- SPEC §6.7 steps 2-4.
 
-    :func:`formnav.sensing.scan_numpy.perceive` after its scan: the fleet's returns
+    :func:`formnav.reference.sensing.perceive` after its scan: the fleet's returns
     (:func:`obstacle_returns_into`, margin :data:`FLEET_RETURN_MARGIN`), the clusters
     of every vehicle's scan in vehicle order (:func:`segment_into`), then
     :func:`update_tracks_into` with ``max_points = 2000``, ``dedup_dist = 0.01``,
@@ -1164,7 +1164,7 @@ def perceive_store(
     step: int,
     lidar: LidarSetup,
 ) -> int:
-    """:func:`perceive_into` with the settings of a :class:`~formnav.sensing.scan_numpy.LidarSetup`.
+    """:func:`perceive_into` with the settings of a :class:`~formnav.sensing.lidar.LidarSetup`.
 
     Returns the number of tracks; ``store`` is updated in place.  A full store raises
     ``ValueError`` with the capacity and the number of tracks needed.

@@ -101,6 +101,17 @@ def scan_buffers(
     )
 
 
+def scan_noise(rng: np.random.Generator, n: int, beams: int) -> FloatArray:
+    """One scan's noise draws ``(2, N, R)`` for :func:`apply_noise`: all normals, then all uniforms.
+
+    The only place the engines draw LIDAR noise (one scan at a time, in scan order).
+    """
+    out = np.empty((2, n, beams))
+    out[0] = rng.standard_normal((n, beams))
+    out[1] = rng.random((n, beams))
+    return out
+
+
 def store_capacity(n_obstacles: int) -> int:
     """Default track capacity of a fleet among ``n_obstacles``: four per obstacle and 8 more."""
     return 4 * n_obstacles + 8

@@ -5,7 +5,7 @@ Obstacles come from the scenario as circles, ellipses, rectangles and polygons.
 
 * exact shapely geometries, for collisions and clearances (metrics, validation);
 * LIDAR primitives: analytic ellipses ``(Me, 5)`` (circles and ellipses) and
-  edges ``(Ms, 4)`` (rectangles and polygons), see :mod:`formnav.sensing.lidar_numpy`;
+  edges ``(Ms, 4)`` (rectangles and polygons), see :mod:`formnav.reference.lidar`;
 * the enclosing ellipse ``(cx, cy, a, b, Ω)`` of each obstacle, ``a ≥ b`` — what
   ``oracle`` perception hands to the avoidance (SPEC §6.2, §6.7).
 
@@ -31,7 +31,10 @@ from formnav.config import (
     VehicleConfig,
 )
 from formnav.model.geometry import ellipse_signed_distance
-from formnav.sensing.perception_numpy import enclosing_ellipse
+from formnav.sensing.perception import enclosing_ellipse_nb
+
+#: Smallest semi-axis of the enclosing ellipse of a polygon or rectangle obstacle [m].
+ENCLOSING_B_MIN = 0.2
 
 ObstacleConfig = CircleObstacle | EllipseObstacle | RectangleObstacle | PolygonObstacle
 
@@ -123,7 +126,8 @@ def build_world(obstacles: Sequence[ObstacleConfig]) -> World:
             geoms.append(shapely.Polygon(verts))
             segments.append(_edges(verts))
             groups.append(np.full(len(verts), k, dtype=np.int64))
-            enclosing.append(tuple(float(v) for v in enclosing_ellipse(verts)))
+            pts = np.ascontiguousarray(verts, dtype=np.float64)
+            enclosing.append(tuple(float(v) for v in enclosing_ellipse_nb(pts, ENCLOSING_B_MIN)))
     return World(
         geometries=tuple(geoms),
         ellipses=np.asarray(ellipses, dtype=np.float64).reshape(-1, 5),

@@ -21,7 +21,13 @@ from formnav.model.params import ControlParams, StopRule, VehicleLimits
 from formnav.model.targets import PATH, TargetTrack, target_state
 from formnav.results.log import RECORD_FIELDS, RunLog
 from formnav.sensing.lidar import ScanParams
-from formnav.sensing.stage import TrackStoreFull, capacity, copy_stores, scan_buffers
+from formnav.sensing.stage import (
+    TrackStoreFull,
+    capacity,
+    copy_stores,
+    scan_buffers,
+    scan_noise,
+)
 from formnav.sim import loop as fe
 from formnav.sim.state import FleetState, Setup
 
@@ -124,8 +130,8 @@ def draw_noise(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
     """Pre-draw the LIDAR noise of the scans in steps ``[k0, k1)`` (as numpy draws it).
 
     For every scan of every member, in order: standard normals ``(N, R)``, then
-    uniforms ``(N, R)`` from the member's generator — the draws of
-    :func:`formnav.sensing.lidar_numpy.add_noise`, so both engines see the same noise.
+    uniforms ``(N, R)`` from the member's generator (:func:`~formnav.sensing.stage.scan_noise`,
+    as the numpy engine draws them scan by scan).
     """
     spec = setup.lidar.spec
     b_size, n = packed["st"][0].shape
@@ -137,8 +143,7 @@ def draw_noise(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
     noise = np.empty((b_size, len(scans), 2, n, r))
     for b, rng in enumerate(setup.rngs[:b_size]):
         for j in range(len(scans)):
-            noise[b, j, 0] = rng.standard_normal((n, r))
-            noise[b, j, 1] = rng.random((n, r))
+            noise[b, j] = scan_noise(rng, n, r)
     packed["noise"] = noise
 
 

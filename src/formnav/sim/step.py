@@ -55,6 +55,7 @@ from formnav.sensing.stage import (
     capacity,
     copy_stores,
     scan_buffers,
+    scan_noise,
     sense_member,
 )
 from formnav.sim.state import FleetState, Part, Setup
@@ -372,11 +373,10 @@ def sense(
         buf = scan_buffers(setup.worlds, lidar.beams, n, setup.perception_lidar, av.corridor)
         scan = ScanParams.of(lidar.spec, lidar.perception, lidar.vehicle)
         noisy = setup.perception_lidar and (scan.noise_sigma > 0.0 or scan.dropout > 0.0)
-        draws = np.zeros((1, 2, n if noisy else 0, lidar.beams.shape[0]))
+        draws = np.zeros((1, 2, 0, lidar.beams.shape[0]))
         for b in range(b_size):
-            if noisy:  # all normals of the scan, then all its uniforms (C order)
-                draws[0, 0] = setup.rngs[b].standard_normal(draws.shape[2:])
-                draws[0, 1] = setup.rngs[b].random(draws.shape[2:])
+            if noisy:
+                draws = scan_noise(setup.rngs[b], n, lidar.beams.shape[0])[None]
             width[b] = sense_member(
                 b, state.k, state.x, state.y, state.theta, scan, setup.perception_lidar,
                 av.corridor, av.corridor_lookahead, av.corridor_probe, buf, store, draws, 0,

@@ -439,7 +439,7 @@ def animate(
     lidar_rays : bool
         Draw the leader's LIDAR beams (at most 120 of them) and returns,
         recomputed noise-free from the logged poses with
-        :func:`formnav.sensing.scan_numpy.fleet_scan` (slower).
+        :func:`formnav.sensing.stage.fleet_ranges`.
     progress : bool
         A progress bar on stderr.
     dpi : float

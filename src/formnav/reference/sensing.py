@@ -16,9 +16,9 @@ import shapely
 
 from formnav._typing import FloatArray
 from formnav.behaviour.rules import free_width_ahead
+from formnav.reference.lidar import add_noise, hit_points, scan
+from formnav.reference.perception import TrackedObstacle, segment_scan, update_tracks
 from formnav.sensing.lidar import LidarSetup
-from formnav.sensing.lidar_numpy import add_noise, hit_points, scan
-from formnav.sensing.perception_numpy import TrackedObstacle, segment_scan, update_tracks
 from formnav.sensing.world import World, footprint_corners, footprint_segments
 
 #: Returns closer than this to a fleet member's footprint are taken as that vehicle [m].
