@@ -14,8 +14,9 @@ from formnav import load_scenario, simulate, simulate_batch
 from formnav.config import ScenarioConfig
 from formnav.model.vehicle import integrate_arc
 from formnav.results.log import RunLog
+from formnav.sim.records import StepRecord
 from formnav.sim.state import build_setup, initial_state
-from formnav.sim.step import StepRecord, step
+from formnav.sim.step import step
 
 SHORT = ["time.duration=4"]
 #: Formation scenarios with their switches moved early so that short runs see them.

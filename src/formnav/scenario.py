@@ -301,9 +301,10 @@ def load_scenario(
         problems += [p for p in _format_errors(exc) if p.split(":", 1)[0] not in flagged]
     if problems:
         raise ScenarioError(problems, label)
-    from formnav.sim.state import start_problems  # geometry needs the fleet layout
+    from formnav.sensing.world import start_problems  # geometry needs the fleet layout
+    from formnav.sim.layout import initial_poses
 
-    problems = start_problems(cfg)
+    problems = start_problems(cfg, initial_poses(cfg))
     if problems:
         raise ScenarioError(problems, label)
     return cfg

@@ -24,8 +24,8 @@ import numpy as np
 from formnav.results.log import RunLog
 from formnav.results.metrics import compute_metrics
 from formnav.scenario import dump_scenario
-from formnav.sim.state import initial_poses
-from formnav.sim.step import Mode
+from formnav.sim.layout import initial_poses
+from formnav.sim.records import Mode
 
 __all__ = [
     "ANIMATION_NAME",

@@ -17,7 +17,7 @@ provenance.  Nothing downstream reaches back into the simulation.
     ``(B,)`` strings: the resolved scenario of each member as YAML
     (:func:`~formnav.scenario.dump_scenario`).
 ``final/t``, ``final/k``, ``final/<field>``, ``final/formation/<field>``, ``final/avoid/<field>``
-    The final :class:`~formnav.sim.state.FleetState` and its sub-states.
+    The final :class:`~formnav.sim.records.FleetState` and its sub-states.
 ``final/store/<field>``
     The fleets' track stores (:class:`~formnav.sensing.perception.TrackStore`, ``(B, K, …)``;
     ``K = 0`` without LIDAR perception), from which ``final.tracks`` are read.
@@ -41,16 +41,15 @@ from formnav.behaviour.selection import AvoidState
 from formnav.behaviour.switching import FormationState
 from formnav.config import ScenarioConfig
 from formnav.sensing.perception import TrackStore
-from formnav.sim.state import FleetState
-from formnav.sim.step import StepRecord
+from formnav.sim.records import FleetState, StepRecord
 
 __all__ = ["LOG_FORMAT", "RECORD_FIELDS", "LogError", "Recorder", "RunLog"]
 
-#: Recorded quantities, in the order of :class:`~formnav.sim.step.StepRecord`.
+#: Recorded quantities, in the order of :class:`~formnav.sim.records.StepRecord`.
 RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(StepRecord))
 #: Layout version of the ``.npz`` files written by :meth:`RunLog.save`.
 LOG_FORMAT = 2
-#: ``(B, N)`` array fields of :class:`~formnav.sim.state.FleetState` stored in a log file.
+#: ``(B, N)`` array fields of :class:`~formnav.sim.records.FleetState` stored in a log file.
 _FLEET_ARRAYS = ("x", "y", "theta", "v", "gamma", "stopped")
 _RERUN = "re-run the scenario with `formnav run SCENARIO -o DIR` to write DIR/log.npz again"
 
@@ -97,7 +96,7 @@ class RunLog:
     t : (T,) float array
         Sample times [s]: the start of each recorded step.
     data : dict of str to (T, B, ...) arrays
-        One entry per :class:`~formnav.sim.step.StepRecord` field: ``(T, B, N)`` per
+        One entry per :class:`~formnav.sim.records.StepRecord` field: ``(T, B, N)`` per
         vehicle, ``(T, B, 5)`` for ``cycle`` and ``(T, B)`` for ``m``.
     final : FleetState
         State after the last step.

@@ -28,6 +28,7 @@ from formnav.config import (
     EllipseObstacle,
     PolygonObstacle,
     RectangleObstacle,
+    ScenarioConfig,
     VehicleConfig,
 )
 from formnav.model.geometry import ellipse_signed_distance
@@ -174,3 +175,32 @@ def point_clearance_to_ellipses(x: FloatArray, y: FloatArray, ellipses: FloatArr
     if ellipses.shape[0] == 0:
         return np.full(np.shape(x), np.inf)
     return np.asarray(ellipse_signed_distance(x, y, ellipses).min(axis=-1))
+
+
+def start_problems(cfg: ScenarioConfig, starts: FloatArray) -> list[str]:
+    """Vehicles that start inside an obstacle or overlapping another vehicle, as messages.
+
+    ``starts`` ``(N, 4)``: the start poses (:func:`formnav.sim.layout.initial_poses`).
+    """
+    feet = footprint_polygons(starts[:, 0], starts[:, 1], starts[:, 2], cfg.vehicle)
+    ids = cfg.vehicle_ids
+    paths = ["fleet.leader.start"] + [
+        f"fleet.followers.vehicles[{k}].offset" if cfg.fleet.followers.vehicles
+        else "fleet.followers.offset" for k in range(len(ids) - 1)
+    ]  # fmt: skip
+    problems = []
+    world = build_world(cfg.obstacles)
+    for i, foot in enumerate(feet):
+        for k, geom in enumerate(world.geometries):
+            if foot.intersects(geom):
+                problems.append(
+                    f"{paths[i]}: vehicle {ids[i]} starts overlapping obstacles[{k}]; "
+                    "move the start or the obstacle"
+                )
+        for j in range(i + 1, len(feet)):
+            if foot.intersects(feet[j]):
+                problems.append(
+                    f"{paths[j]}: vehicle {ids[j]} starts overlapping vehicle {ids[i]}; "
+                    "increase the formation spacing or change the offset"
+                )
+    return problems

@@ -29,7 +29,8 @@ from formnav.sensing.stage import (
     scan_noise,
 )
 from formnav.sim import loop as fe
-from formnav.sim.state import FleetState, Setup
+from formnav.sim.records import FleetState
+from formnav.sim.state import Setup
 
 #: Smallest batch run with members in parallel (below, thread start-up costs more).
 PARALLEL_MIN_BATCH = 8

@@ -265,7 +265,7 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
 
 @jit(inline=True)
 def _record(rf: np.ndarray, s: int, b: int, i: int, vals: tuple[float, ...]) -> None:
-    """One vehicle's float fields of a :class:`~formnav.sim.step.StepRecord` (``FLOAT_FIELDS``)."""
+    """One vehicle's float fields of a ``StepRecord`` (``FLOAT_FIELDS``)."""
     (rf[0, s, b, i], rf[1, s, b, i], rf[2, s, b, i], rf[3, s, b, i], rf[4, s, b, i],
      rf[5, s, b, i], rf[6, s, b, i], rf[7, s, b, i], rf[8, s, b, i], rf[9, s, b, i],
      rf[10, s, b, i], rf[11, s, b, i], rf[12, s, b, i], rf[13, s, b, i], rf[14, s, b, i],

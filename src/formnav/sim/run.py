@@ -12,7 +12,8 @@ from formnav.config import ScenarioConfig
 from formnav.results.log import Recorder, RunLog
 from formnav.scenario import load_scenario
 from formnav.sensing.stage import TrackStoreFull
-from formnav.sim.state import FleetState, Setup, build_setup, initial_state
+from formnav.sim.records import FleetState
+from formnav.sim.state import Setup, build_setup, initial_state
 from formnav.sim.step import step
 
 __all__ = ["ENGINES", "KEEP", "EngineError", "batch_metrics", "simulate", "simulate_batch"]

@@ -14,75 +14,25 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from formnav._typing import BoolArray, FloatArray, IntArray
+from formnav._typing import FloatArray, IntArray
 from formnav.behaviour.selection import AvoidParams, AvoidState
 from formnav.behaviour.switching import FormationState
 from formnav.config import (
     ScenarioConfig,
-    ShapeConfig,
     control_params,
     stop_rule,
     vehicle_limits,
 )
-from formnav.model.formation import node_position
 from formnav.model.geometry import wrap_to_pi
 from formnav.model.params import ControlParams, StopRule, VehicleLimits
 from formnav.model.paths import Path
 from formnav.model.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
-from formnav.model.shapes import abreast, diamond, line, triangle, v_shape
 from formnav.model.targets import TargetTrack, paths_from_configs, track_from_configs
 from formnav.sensing.lidar import LidarSetup, beam_angles
-from formnav.sensing.perception import TrackedObstacle, TrackStore
-from formnav.sensing.stage import empty_stores, member_tracks, store_capacity
-from formnav.sensing.world import World, build_world, footprint_polygons
-
-
-@dataclass(frozen=True, slots=True)
-class FleetState:
-    """State of B runs × N vehicles at time ``t``.
-
-    Attributes
-    ----------
-    t : float
-        Time [s], shared by the batch.
-    k : int
-        Step index.
-    x, y, theta : (B, N) float arrays
-        Rear-axle pose [m, m, rad], theta in ``(-π, π]``.
-    v, gamma : (B, N) float arrays
-        Commands applied over the previous step [m/s, rad] (the acceleration
-        limit acts on ``v``; the leader's ``gamma`` gives ``ċL``).
-    stopped : (B, N) bool array
-        Stop rule latched (while the target stays static).
-    formation : FormationState
-    avoid : AvoidState
-        The leaders' action selection.
-    store : TrackStore
-        The fleets' tracks ``(B, K, …)`` (``lidar`` perception; ``K = 0`` otherwise),
-        updated by :func:`formnav.sensing.stage.sense_member` in both engines.
-    """
-
-    t: float
-    k: int
-    x: FloatArray
-    y: FloatArray
-    theta: FloatArray
-    v: FloatArray
-    gamma: FloatArray
-    stopped: BoolArray
-    formation: FormationState
-    avoid: AvoidState
-    store: TrackStore
-
-    @property
-    def tracks(self) -> tuple[tuple[TrackedObstacle, ...], ...]:
-        """Obstacles detected by each batch member's fleet, as records (by id)."""
-        return tuple(member_tracks(self.store, b) for b in range(self.store.ids.shape[0]))
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        """``(B, N)``."""
-        return (int(self.x.shape[0]), int(self.x.shape[1]))
+from formnav.sensing.stage import empty_stores, store_capacity
+from formnav.sensing.world import World, build_world
+from formnav.sim.layout import initial_poses, shape_nodes
+from formnav.sim.records import FleetState
 
 
 class Part(NamedTuple):
@@ -183,24 +133,6 @@ class Setup:
     avoid: AvoidParams
     v_max_vehicle: FloatArray
     rngs: tuple[np.random.Generator, ...]
-
-
-def shape_nodes(shape: ShapeConfig, n_followers: int) -> FloatArray:
-    """Nodes ``(n_followers, 2)`` of a shape configuration."""
-    if n_followers == 0:
-        return np.zeros((0, 2))
-    if shape.kind == "explicit":
-        assert shape.nodes is not None
-        return np.asarray(shape.nodes, dtype=np.float64).reshape(n_followers, 2)
-    if shape.kind in ("triangle", "wedge"):
-        return triangle(n_followers, shape.dh, shape.dl)
-    if shape.kind == "v":
-        return v_shape(n_followers, shape.dh, shape.dl)
-    if shape.kind == "line":
-        return line(n_followers, shape.dh)
-    if shape.kind == "abreast":
-        return abreast(n_followers, shape.dl)
-    return diamond(n_followers, shape.dh, shape.dl)
 
 
 def _stack_field(values: list[float], shape: tuple[int, int]) -> float | FloatArray:
@@ -396,24 +328,6 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
     )
 
 
-def initial_poses(cfg: ScenarioConfig) -> FloatArray:
-    """Start ``(x, y, theta, v)`` of every vehicle ``(N, 4)``, leader first.
-
-    Followers start at their node of the initial shape (Eq. (15), from the
-    leader's start pose) plus their offset in the world frame, with the
-    leader's heading and zero speed (SPEC §9).
-    """
-    lead = cfg.fleet.leader.start
-    out = [(lead.x, lead.y, lead.theta, lead.v)]
-    followers = cfg.fleet.followers.resolved()
-    if followers:
-        nodes = shape_nodes(cfg.formation.shapes[cfg.formation.initial], len(followers))
-        nx, ny = node_position(lead.x, lead.y, lead.theta, nodes[:, 0], nodes[:, 1])
-        for k, (_, _, (ox, oy)) in enumerate(followers):
-            out.append((float(nx[k]) + ox, float(ny[k]) + oy, lead.theta, 0.0))
-    return np.asarray(out, dtype=np.float64)
-
-
 def initial_state(configs: Sequence[ScenarioConfig], max_tracks: int | None = None) -> FleetState:
     """Initial :class:`FleetState` of a batch (vehicles at their start states, t = 0).
 
@@ -454,30 +368,3 @@ def _store_capacity(configs: Sequence[ScenarioConfig], max_tracks: int | None) -
     if max_tracks is not None:
         return max_tracks
     return store_capacity(max(len(c.obstacles) for c in configs))
-
-
-def start_problems(cfg: ScenarioConfig) -> list[str]:
-    """Vehicles that start inside an obstacle or overlapping another vehicle, as messages."""
-    starts = initial_poses(cfg)
-    feet = footprint_polygons(starts[:, 0], starts[:, 1], starts[:, 2], cfg.vehicle)
-    ids = cfg.vehicle_ids
-    paths = ["fleet.leader.start"] + [
-        f"fleet.followers.vehicles[{k}].offset" if cfg.fleet.followers.vehicles
-        else "fleet.followers.offset" for k in range(len(ids) - 1)
-    ]  # fmt: skip
-    problems = []
-    world = build_world(cfg.obstacles)
-    for i, foot in enumerate(feet):
-        for k, geom in enumerate(world.geometries):
-            if foot.intersects(geom):
-                problems.append(
-                    f"{paths[i]}: vehicle {ids[i]} starts overlapping obstacles[{k}]; "
-                    "move the start or the obstacle"
-                )
-        for j in range(i + 1, len(feet)):
-            if foot.intersects(feet[j]):
-                problems.append(
-                    f"{paths[j]}: vehicle {ids[j]} starts overlapping vehicle {ids[i]}; "
-                    "increase the formation spacing or change the offset"
-                )
-    return problems

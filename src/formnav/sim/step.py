@@ -22,8 +22,7 @@ in the order of SPEC §9 (leader at index 0, followers after it):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from enum import IntEnum
+from dataclasses import replace
 
 import numpy as np
 
@@ -58,57 +57,8 @@ from formnav.sensing.stage import (
     scan_noise,
     sense_member,
 )
-from formnav.sim.state import FleetState, Part, Setup
-
-
-class Mode(IntEnum):
-    """Behaviour of a vehicle, stored as codes in ``(B, N)`` arrays."""
-
-    TARGET = 0
-    AVOID = 1
-
-
-@dataclass(frozen=True, slots=True)
-class StepRecord:
-    """What happened during one step; every field is a ``(B, N)`` array.
-
-    The pose is the state at the start of the step ``t``; ``v`` and ``gamma`` are
-    the commands applied over ``[t, t + dt]``, after every limit.  ``h`` and
-    ``l`` are the formation coordinates in force (0 for the leader), ``psi`` the
-    penalty factor, ``nearest`` the distance to the nearest vehicle within
-    ``R_ext`` (``inf`` if none), ``feasible`` the node condition ``1 − l cL > 0``
-    and ``shape`` the index of the formation shape in force.  ``cycle`` ``(B, 5)``
-    is the leader's limit-cycle ellipse (NaN before any avoidance) and ``m``
-    ``(B,)`` its direction; the leader's ``mode`` says whether it is followed.
-    """
-
-    x: FloatArray
-    y: FloatArray
-    theta: FloatArray
-    v: FloatArray
-    gamma: FloatArray
-    v_raw: FloatArray
-    gamma_raw: FloatArray
-    mode: IntArray
-    target_x: FloatArray
-    target_y: FloatArray
-    target_theta: FloatArray
-    target_v: FloatArray
-    target_c: FloatArray
-    ex: FloatArray
-    ey: FloatArray
-    etheta: FloatArray
-    d: FloatArray
-    lyapunov: FloatArray
-    psi: FloatArray
-    nearest: FloatArray
-    stopped: BoolArray
-    h: FloatArray
-    l: FloatArray
-    feasible: BoolArray
-    shape: IntArray
-    cycle: FloatArray
-    m: FloatArray
+from formnav.sim.records import FleetState, Mode, StepRecord
+from formnav.sim.state import Part, Setup
 
 
 def reconfigure(
