@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from formnav import load_scenario
+from formnav.config import PerceptionConfig
 from formnav.reference.lidar import hit_points
 from formnav.reference.perception import (
     TrackedObstacle,
@@ -25,7 +26,6 @@ from formnav.reference.perception import (
     update_tracks,
 )
 from formnav.reference.sensing import (
-    FLEET_RETURN_MARGIN,
     LidarSetup,
     fleet_scan,
     obstacle_returns,
@@ -35,6 +35,10 @@ from formnav.sensing import perception as fp
 from formnav.sensing.world import World, build_world
 from formnav.sim.state import build_setup
 from tolerances import ORACLE, SAME_FORMULA
+
+#: The scenario defaults of the perception settings the loop forms take as arguments.
+MAX_POINTS = PerceptionConfig().max_points
+FLEET_MARGIN = PerceptionConfig().fleet_margin
 
 
 def _assert_same_ellipse(ref: tuple[float, ...], got: tuple[float, ...]) -> None:
@@ -257,7 +261,7 @@ def test_update_tracks_literal_centre_rule_and_bridging_merge() -> None:
     bridge = np.stack((np.linspace(0.9, 3.1, 40), np.zeros(40)), axis=1)
     for match_points in (True, False):
         ref = update_tracks((), [left, right], 0, match_points=match_points)
-        store = fp.new_track_store(4)
+        store = fp.new_track_store(4, MAX_POINTS)
         _store_update(store, [left, right], 0, match_points=match_points)
         ref = update_tracks(ref, [bridge], 1, match_points=match_points)
         _store_update(store, [bridge], 1, match_points=match_points)
@@ -304,7 +308,7 @@ def test_obstacle_returns_drop_the_fleet(world_lidar: tuple[World, LidarSetup]) 
         got = np.empty(ref.shape)
         fp.obstacle_returns_into(
             ranges, x, y, th, lidar.beams, spec.max_range, veh.length, veh.width,
-            veh.rear_overhang, FLEET_RETURN_MARGIN, got,
+            veh.rear_overhang, FLEET_MARGIN, got,
         )  # fmt: skip
         hit = ranges < spec.max_range
         raw = hit_points(x, y, th, lidar.beams, ranges, spec.max_range)
@@ -318,16 +322,16 @@ def test_obstacle_returns_drop_the_fleet(world_lidar: tuple[World, LidarSetup]) 
         differ = np.isnan(ref[..., 0]) != np.isnan(got[..., 0])
         if differ.any():
             d = _distance_to_footprints(raw[differ], x, y, th, veh)
-            assert np.all(np.abs(d - FLEET_RETURN_MARGIN) < 1.3e-4)
+            assert np.all(np.abs(d - FLEET_MARGIN) < 1.3e-4)
         # every return on a vehicle is dropped, nothing beyond the margin is
         d = _distance_to_footprints(raw[hit], x, y, th, veh)
-        np.testing.assert_array_equal(np.isnan(got[..., 0])[hit], d <= FLEET_RETURN_MARGIN)
+        np.testing.assert_array_equal(np.isnan(got[..., 0])[hit], d <= FLEET_MARGIN)
     assert dropped > 100  # the vehicles do see each other
 
 
 def test_perceive_sequence_matches_reference(world_lidar: tuple[World, LidarSetup]) -> None:
     world, lidar = world_lidar
-    store = fp.new_track_store(8)
+    store = fp.new_track_store(8, MAX_POINTS)
     ref: tuple[TrackedObstacle, ...] = ()
     rng = np.random.default_rng(0)  # unused: noise off
     assert lidar.spec.noise_sigma == 0.0
@@ -349,7 +353,7 @@ def test_perceive_wraps_full_scans(world_lidar: tuple[World, LidarSetup]) -> Non
     beams = np.deg2rad(np.arange(0.0, 360.0, 0.5))
     full = LidarSetup(beams, lidar.spec.model_copy(update={"fov": 2 * np.pi}), lidar.perception,
                       lidar.vehicle)  # fmt: skip
-    store = fp.new_track_store(8)
+    store = fp.new_track_store(8, MAX_POINTS)
     ref: tuple[TrackedObstacle, ...] = ()
     rng = np.random.default_rng(0)
     merges = 0
@@ -369,7 +373,7 @@ def test_perceive_wraps_full_scans(world_lidar: tuple[World, LidarSetup]) -> Non
 def test_store_round_trip_and_capacity(world_lidar: tuple[World, LidarSetup]) -> None:
     arcs = [_arc(5.0 * i, 0.0, 1.0, 0.0, 2.0, 20) for i in range(3)]
     ref = update_tracks((), arcs, 0)
-    store = fp.store_from_tracks(ref, 3)
+    store = fp.store_from_tracks(ref, 3, MAX_POINTS)
     _assert_same_tracks(ref, fp.tracks_from_store(store))
     np.testing.assert_array_equal(store.meta, [3, 3])
     before = [a.copy() for a in store]
@@ -382,10 +386,10 @@ def test_store_round_trip_and_capacity(world_lidar: tuple[World, LidarSetup]) ->
     for a, b in zip(before, store, strict=True):
         np.testing.assert_array_equal(b, a)  # unchanged
     with pytest.raises(ValueError, match="max_tracks=2"):
-        fp.store_from_tracks(ref, 2)
+        fp.store_from_tracks(ref, 2, MAX_POINTS)
     with pytest.raises(ValueError, match="max_points"):
         fp.store_from_tracks(ref, 3, max_points=10)
     small = fp.new_track_store(4, max_points=100)
     with pytest.raises(ValueError, match="max_points capacity"):
         _store_update(small, arcs, 0)
-    assert fp.tracks_from_store(fp.new_track_store(2)) == ()
+    assert fp.tracks_from_store(fp.new_track_store(2, MAX_POINTS)) == ()

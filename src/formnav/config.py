@@ -592,6 +592,17 @@ class PerceptionConfig(_Model):
     min_points: int = Field(3, ge=1, description="smallest cluster kept")
     b_min: float = Field(0.2, gt=0.0, description="smallest semi-axis of a fitted ellipse [m]")
     assoc_dist: float = Field(1.0, gt=0.0, description="track association distance [m]")
+    max_points: int = Field(
+        2000, ge=8, le=1_000_000, description="points a track keeps (its memory cap)"
+    )
+    dedup_dist: float = Field(
+        0.01, ge=0.0, description="a return this close to a kept point is not added [m]"
+    )
+    fleet_margin: float = Field(
+        0.1,
+        ge=0.0,
+        description="returns this close to a fleet member's footprint are that vehicle [m]",
+    )
 
 
 class ReconfigureOnAvoid(_Model):

@@ -21,9 +21,6 @@ from formnav.reference.perception import TrackedObstacle, segment_scan, update_t
 from formnav.sensing.lidar import LidarSetup
 from formnav.sensing.world import World, footprint_corners, footprint_segments
 
-#: Returns closer than this to a fleet member's footprint are taken as that vehicle [m].
-FLEET_RETURN_MARGIN = 0.1
-
 
 def fleet_scan(
     x: FloatArray, y: FloatArray, theta: FloatArray, world: World, lidar: LidarSetup
@@ -47,7 +44,7 @@ def obstacle_returns(
     """World points ``(N, R, 2)`` of the returns, NaN for no return or a fleet member."""
     pts = hit_points(x, y, theta, lidar.beams, ranges, lidar.spec.max_range)
     corners = footprint_corners(x, y, theta, lidar.vehicle)
-    fleet = shapely.union_all(shapely.polygons(corners)).buffer(FLEET_RETURN_MARGIN)
+    fleet = shapely.union_all(shapely.polygons(corners)).buffer(lidar.perception.fleet_margin)
     flat = pts.reshape(-1, 2)
     valid = ~np.isnan(flat[:, 0])
     on_fleet = np.zeros(flat.shape[0], dtype=bool)
@@ -84,6 +81,8 @@ def perceive(
         clusters,
         step,
         assoc_dist=lidar.perception.assoc_dist,
+        max_points=lidar.perception.max_points,
+        dedup_dist=lidar.perception.dedup_dist,
         b_min=lidar.perception.b_min,
     )
     return tracks, ranges

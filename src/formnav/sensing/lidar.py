@@ -163,6 +163,9 @@ class ScanParams(NamedTuple):
     min_points: int
     assoc_dist: float
     b_min: float
+    fleet_margin: float
+    max_points: int
+    dedup_dist: float
     length: float
     width: float
     rear_overhang: float
@@ -180,6 +183,9 @@ class ScanParams(NamedTuple):
             min_points=int(perception.min_points),
             assoc_dist=float(perception.assoc_dist),
             b_min=float(perception.b_min),
+            fleet_margin=float(perception.fleet_margin),
+            max_points=int(perception.max_points),
+            dedup_dist=float(perception.dedup_dist),
             length=float(vehicle.length),
             width=float(vehicle.width),
             rear_overhang=float(vehicle.rear_overhang),

@@ -1,11 +1,11 @@
 r"""Compiled LIDAR perception of one fleet: returns, segmentation, ellipses, tracks -- SPEC §6.7.
 
-The same pipeline as :func:`formnav.reference.sensing.perceive` after its scan (ranges given,
-possibly noisy): :func:`formnav.reference.sensing.obstacle_returns`, then
-:func:`formnav.reference.perception.segment_scan` per vehicle, then
-:func:`formnav.reference.perception.update_tracks` with the defaults ``perceive`` uses
-(``max_points = 2000``, ``dedup_dist = 0.01``, ``match_points``, no ``max_age``).
-Every kernel is a ``numba`` function of plain arrays (``@njit(cache=True)``), compiled
+The pipeline of the test oracle :func:`formnav.reference.sensing.perceive` after its
+scan (ranges given, possibly noisy): :func:`formnav.reference.sensing.obstacle_returns`,
+then :func:`formnav.reference.perception.segment_scan` per vehicle, then
+:func:`formnav.reference.perception.update_tracks` (``lidar.perception.max_points``,
+``dedup_dist``, ``match_points``, no ``max_age``).
+Every kernel is a ``numba`` function of plain arrays (:func:`formnav._jit.jit`), compiled
 on its first call, so a compiled time loop can call :func:`perceive_into` directly.
 
 Track store
@@ -35,7 +35,7 @@ Equivalence with the numpy reference
 Same decisions, same order of points, same ids.  Differences, all at rounding level:
 
 - fleet returns are dropped by the exact test "distance to a footprint rectangle
-  ``≤ FLEET_RETURN_MARGIN``" instead of shapely's buffered union, whose round corners
+  ``≤ lidar.perception.fleet_margin``" instead of shapely's buffered union, whose round corners
   are 16-segment polygons (inside the exact disc by at most ``1.2e-4`` m);
 - the covariance and the support polygon are summed in plain loops (numpy uses BLAS);
   the centre-distance gate uses the C ``hypot`` (the reference, CPython's
@@ -58,7 +58,6 @@ from formnav._typing import FloatArray, IntArray
 from formnav.sensing.lidar import LidarSetup
 
 __all__ = [
-    "MAX_POINTS",
     "Ellipse",
     "TrackStore",
     "TrackedObstacle",
@@ -74,14 +73,6 @@ __all__ = [
     "update_tracks_into",
 ]
 
-#: Memory cap per track of :func:`formnav.reference.perception.update_tracks` as ``perceive``
-#: calls it.
-MAX_POINTS = 2000
-#: Deduplication distance [m] of the same call.
-DEDUP_DIST = 0.01
-#: Returns closer than this to a fleet member's footprint are that vehicle [m]
-#: (:data:`formnav.reference.sensing.FLEET_RETURN_MARGIN`).
-FLEET_RETURN_MARGIN = 0.1
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 _GRID_SLACK = 1.0 + 2.0**-20  # grid cells a hair wider than the query radius
@@ -1002,20 +993,23 @@ def perceive_into(
     wrap: bool,
     assoc_dist: float,
     b_min: float,
+    fleet_margin: float,
+    max_points: int,
+    dedup_dist: float,
     step: int,
 ) -> int:
     """One LIDAR perception update of one fleet, in place -- SPEC §6.7 steps 2-4.
 
     :func:`formnav.reference.sensing.perceive` after its scan: the fleet's returns
-    (:func:`obstacle_returns_into`, margin :data:`FLEET_RETURN_MARGIN`), the clusters
-    of every vehicle's scan in vehicle order (:func:`segment_into`), then
-    :func:`update_tracks_into` with ``max_points = 2000``, ``dedup_dist = 0.01``,
-    ``match_points`` and no ``max_age``.
+    (:func:`obstacle_returns_into`, margin ``fleet_margin``), the clusters of every
+    vehicle's scan in vehicle order (:func:`segment_into`), then
+    :func:`update_tracks_into` with ``max_points``, ``dedup_dist``, ``match_points``
+    and no ``max_age`` (``lidar.perception.*`` of the scenario).
 
     Parameters
     ----------
     ids, ellipses, last_seen, n_points, slot, points, meta
-        The fleet's track store (:class:`TrackStore`, ``P ≥ 2000``), updated in place.
+        The fleet's track store (:class:`TrackStore`, ``P ≥ max_points``), updated in place.
     ranges : (N, R) float array
         Ranges of every vehicle (after noise, if any) [m].
     x, y, theta : (N,) float arrays
@@ -1030,6 +1024,12 @@ def perceive_into(
         Segmentation (``wrap``: the field of view is 360°).
     assoc_dist, b_min
         Association gate and smallest semi-axis [m].
+    fleet_margin : float
+        Returns this close to a fleet member's footprint are dropped [m].
+    max_points : int
+        Points a track keeps (``≤ P``).
+    dedup_dist : float
+        A return this close to a kept point is not added [m].
     step : int
         Current step index.
 
@@ -1042,7 +1042,7 @@ def perceive_into(
     pts = np.empty((n, r, 2))
     obstacle_returns_into(
         ranges, x, y, theta, beams, max_range, length, width, rear_overhang,
-        FLEET_RETURN_MARGIN, pts,
+        fleet_margin, pts,
     )  # fmt: skip
     cpts = np.empty((n * r, 2))
     coff = np.zeros(n * r + 1, dtype=np.int64)
@@ -1062,8 +1062,8 @@ def perceive_into(
         nc,
         step,
         assoc_dist,
-        _zero() + MAX_POINTS,
-        DEDUP_DIST,
+        max_points,
+        dedup_dist,
         b_min,
         _zero() == 0,
         _zero() - 1,
@@ -1073,7 +1073,7 @@ def perceive_into(
 # ------------------------------------------------------------------ Python helpers
 
 
-def new_track_store(max_tracks: int, max_points: int = MAX_POINTS) -> TrackStore:
+def new_track_store(max_tracks: int, max_points: int) -> TrackStore:
     """An empty track store for ``max_tracks`` tracks of ``max_points`` points each.
 
     Parameters
@@ -1081,8 +1081,8 @@ def new_track_store(max_tracks: int, max_points: int = MAX_POINTS) -> TrackStore
     max_tracks : int
         Track capacity ``K ≥ 1``.
     max_points : int
-        Point capacity ``P`` per track; :func:`perceive_into` needs ``P ≥ 2000``,
-        the memory cap of the reference (a track never holds more).
+        Point capacity ``P`` per track; :func:`perceive_into` needs ``P ≥ max_points``,
+        the memory cap of a track (``lidar.perception.max_points``).
 
     Returns
     -------
@@ -1105,7 +1105,7 @@ def new_track_store(max_tracks: int, max_points: int = MAX_POINTS) -> TrackStore
 
 
 def store_from_tracks(
-    tracks: tuple[TrackedObstacle, ...], max_tracks: int, max_points: int = MAX_POINTS
+    tracks: tuple[TrackedObstacle, ...], max_tracks: int, max_points: int
 ) -> TrackStore:
     """A track store holding ``tracks`` (reference tracks, any order, distinct ids).
 
@@ -1207,6 +1207,9 @@ def _perceive(
         bool(spec.fov >= 2 * np.pi - 1e-9),
         float(per.assoc_dist),
         float(per.b_min),
+        float(per.fleet_margin),
+        int(per.max_points),
+        float(per.dedup_dist),
         int(step),
     )
     return count

@@ -35,12 +35,10 @@ from formnav.sensing.lidar import (
     scan_into,
 )
 from formnav.sensing.perception import (
-    MAX_POINTS,
     TrackedObstacle,
     TrackStore,
     new_track_store,
     perceive_into,
-    store_from_tracks,
     tracks_from_store,
 )
 from formnav.sensing.world import World
@@ -117,8 +115,11 @@ def store_capacity(n_obstacles: int) -> int:
     return 4 * n_obstacles + 8
 
 
-def empty_stores(b_size: int, capacity: int) -> TrackStore:
-    """Stacked empty track stores ``(B, K, …)``; ``capacity = 0`` for no perception."""
+def empty_stores(b_size: int, capacity: int, max_points: int = 8) -> TrackStore:
+    """Stacked empty track stores ``(B, K, …)`` of ``max_points`` points per track.
+
+    ``capacity = 0`` for no perception.
+    """
     if capacity == 0:
         one = new_track_store(1, 8)
         return TrackStore(
@@ -127,28 +128,13 @@ def empty_stores(b_size: int, capacity: int) -> TrackStore:
                 for k, a in one._asdict().items()
             }
         )
-    one = new_track_store(capacity, MAX_POINTS)
+    one = new_track_store(capacity, max_points)
     return TrackStore(*(np.stack([a] * b_size) for a in one))
 
 
 def copy_stores(store: TrackStore) -> TrackStore:
     """A copy of every array of a stacked store."""
     return TrackStore(*(a.copy() for a in store))
-
-
-def stores_from_tracks(tracks: Sequence[tuple[TrackedObstacle, ...]], capacity: int) -> TrackStore:
-    """Stacked stores of ``capacity`` tracks holding each member's ``tracks``.
-
-    ``capacity = 0`` (no perception) needs every member without tracks.
-    """
-    if capacity == 0:
-        if any(tracks):
-            raise ValueError("tracks do not fit a store of capacity 0")
-        return empty_stores(len(tracks), 0)
-    stores = [store_from_tracks(t, capacity) for t in tracks]
-    return TrackStore(
-        **{k: np.stack([getattr(st, k) for st in stores]) for k in TrackStore._fields}
-    )
 
 
 def capacity(store: TrackStore) -> int:
@@ -219,7 +205,8 @@ def sense_member(
                 store.ids[b], store.ellipses[b], store.last_seen[b], store.n_points[b],
                 store.slot[b], store.points[b], store.meta[b], r_b, x[b], y[b], theta[b],
                 buf.beams, max_range, scan.length, scan.width, scan.rear_overhang, scan.gap,
-                scan.min_points, scan.full_circle, scan.assoc_dist, scan.b_min, k,
+                scan.min_points, scan.full_circle, scan.assoc_dist, scan.b_min, scan.fleet_margin,
+                scan.max_points, scan.dedup_dist, k,
             )  # fmt: skip
         except Exception:  # the track store is full: flag it, the caller enlarges and reruns
             buf.status[b] = 1

@@ -358,7 +358,9 @@ def initial_state(configs: Sequence[ScenarioConfig], max_tracks: int | None = No
         stopped=np.zeros((b_size, n), dtype=bool),
         formation=formation,
         avoid=AvoidState.initial(b_size),
-        store=empty_stores(b_size, _store_capacity(configs, max_tracks)),
+        store=empty_stores(
+            b_size, _store_capacity(configs, max_tracks), configs[0].perception.max_points
+        ),
     )
 
 
