@@ -26,3 +26,14 @@ def _compile_cache() -> None:
     from formnav._jit import ready
 
     ready()
+
+
+#: Both engines of :func:`formnav.simulate_batch`: every test that runs a simulation
+#: through the ``engine`` fixture runs once on each (one source, two ways of running it).
+ENGINES_UNDER_TEST = ("numba", "numpy")
+
+
+@pytest.fixture(scope="session", params=ENGINES_UNDER_TEST)
+def engine(request: pytest.FixtureRequest) -> str:
+    """The engine a simulation test runs on (each test runs on both)."""
+    return str(request.param)

@@ -28,14 +28,14 @@ HAS_FFMPEG = importlib.util.find_spec("imageio_ffmpeg") is not None
 
 
 @pytest.fixture(scope="module")
-def short_log() -> RunLog:
-    return simulate(load_scenario("formation-straight", ["time.duration=4"]))
+def short_log(engine: str) -> RunLog:
+    return simulate(load_scenario("formation-straight", ["time.duration=4"]), engine=engine)
 
 
 @pytest.fixture(scope="module")
-def avoid_log() -> RunLog:
+def avoid_log(engine: str) -> RunLog:
     # the leader starts its limit cycle at about 17.8 s
-    return simulate(load_scenario("avoid-single", ["time.duration=20"]))
+    return simulate(load_scenario("avoid-single", ["time.duration=20"]), engine=engine)
 
 
 def _gif_frames(path: Path) -> int:

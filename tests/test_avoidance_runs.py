@@ -64,12 +64,12 @@ SINGLE_CLEARANCE = 0.9 * MV
 class Runs:
     """One batch log; members addressed by name."""
 
-    def __init__(self, scenario: str, members: dict[str, list[str]]) -> None:
+    def __init__(self, scenario: str, members: dict[str, list[str]], engine: str) -> None:
         self.names = list(members)
         self.configs: list[ScenarioConfig] = [
             load_scenario(scenario, ov) for ov in members.values()
         ]
-        self.log: RunLog = simulate_batch(self.configs)
+        self.log: RunLog = simulate_batch(self.configs, engine=engine)
 
     def b(self, name: str) -> int:
         return self.names.index(name)
@@ -83,31 +83,34 @@ class Runs:
 
 
 @pytest.fixture(scope="module")
-def single_oracle() -> Runs:
+def single_oracle(engine: str) -> Runs:
     return Runs(
         "avoid-single",
         {"nominal": [SINGLE_DURATION], "mirror": [SINGLE_DURATION, *MIRROR_SINGLE]},
+        engine=engine,
     )
 
 
 @pytest.fixture(scope="module")
-def single_lidar() -> Runs:
-    return Runs("avoid-single", {"nominal": [SINGLE_DURATION, *LIDAR_10HZ]})
+def single_lidar(engine: str) -> Runs:
+    return Runs("avoid-single", {"nominal": [SINGLE_DURATION, *LIDAR_10HZ]}, engine=engine)
 
 
 @pytest.fixture(scope="module")
-def formation_oracle() -> Runs:
-    return Runs("avoid-formation", {"nominal": [], "offset": OFFSET_FORMATION})
+def formation_oracle(engine: str) -> Runs:
+    return Runs("avoid-formation", {"nominal": [], "offset": OFFSET_FORMATION}, engine=engine)
 
 
 @pytest.fixture(scope="module")
-def formation_lidar() -> Runs:
-    return Runs("avoid-formation", {"nominal": [FORMATION_LIDAR_DURATION, *LIDAR_10HZ]})
+def formation_lidar(engine: str) -> Runs:
+    return Runs(
+        "avoid-formation", {"nominal": [FORMATION_LIDAR_DURATION, *LIDAR_10HZ]}, engine=engine
+    )
 
 
 @pytest.fixture(scope="module")
-def formation_literal() -> Runs:
-    return Runs("avoid-formation", {"nominal": LITERAL})
+def formation_literal(engine: str) -> Runs:
+    return Runs("avoid-formation", {"nominal": LITERAL}, engine=engine)
 
 
 RUNS = {
@@ -147,7 +150,9 @@ def _avoid_interval(runs: Runs, member: str) -> tuple[int, int]:
 
 
 @pytest.mark.parametrize(("fixture", "member"), RUN_PARAMS)
-def test_zero_collisions(request: pytest.FixtureRequest, fixture: str, member: str) -> None:
+def test_zero_collisions(
+    request: pytest.FixtureRequest, engine: str, fixture: str, member: str
+) -> None:
     """No footprint meets an obstacle, no two footprints meet, at every logged step."""
     runs: Runs = request.getfixturevalue(fixture)
     cfg = runs.config(member)
@@ -168,7 +173,7 @@ def test_zero_collisions(request: pytest.FixtureRequest, fixture: str, member: s
 
 @pytest.mark.parametrize(("fixture", "member"), RUN_PARAMS)
 def test_avoidance_activates_passes_and_reaches_the_goal(
-    request: pytest.FixtureRequest, fixture: str, member: str
+    request: pytest.FixtureRequest, engine: str, fixture: str, member: str
 ) -> None:
     runs: Runs = request.getfixturevalue(fixture)
     k_on, k_off = _avoid_interval(runs, member)
@@ -194,7 +199,9 @@ def test_single_mirror_goes_round_the_other_way(single_oracle: Runs) -> None:
 
 
 @pytest.mark.parametrize(("fixture", "member"), RUN_PARAMS[:3])
-def test_single_clearance(request: pytest.FixtureRequest, fixture: str, member: str) -> None:
+def test_single_clearance(
+    request: pytest.FixtureRequest, engine: str, fixture: str, member: str
+) -> None:
     """Lone vehicle: the reference point stays outside the enclosing ellipse by ≈ Mv
     (measured 1.11 m oracle, 1.79 m lidar; see SINGLE_CLEARANCE for the bound)."""
     runs: Runs = request.getfixturevalue(fixture)

@@ -18,24 +18,27 @@ from formnav.results.log import LOG_FORMAT, RECORD_FIELDS, LogError, RunLog
 
 
 @pytest.fixture(scope="module")
-def single_log() -> RunLog:
-    return simulate(load_scenario("target-line", ["time.duration=4"]))
+def single_log(engine: str) -> RunLog:
+    return simulate(load_scenario("target-line", ["time.duration=4"]), engine=engine)
 
 
 @pytest.fixture(scope="module")
-def formation_log() -> RunLog:
-    return simulate(load_scenario("formation-switch", ["time.duration=25"]))
+def formation_log(engine: str) -> RunLog:
+    return simulate(load_scenario("formation-switch", ["time.duration=25"]), engine=engine)
 
 
 @pytest.fixture(scope="module")
-def lidar_log() -> RunLog:
-    return simulate(load_scenario("avoid-formation", ["time.duration=30", "perception.mode=lidar"]))
+def lidar_log(engine: str) -> RunLog:
+    return simulate(
+        load_scenario("avoid-formation", ["time.duration=30", "perception.mode=lidar"]),
+        engine=engine,
+    )
 
 
 @pytest.fixture(scope="module")
-def batch_log() -> RunLog:
+def batch_log(engine: str) -> RunLog:
     cfgs = [load_scenario("formation-straight", ["time.duration=2", f"seed={s}"]) for s in (1, 2)]
-    return simulate_batch(cfgs)
+    return simulate_batch(cfgs, engine=engine)
 
 
 def _same_array(a: np.ndarray, b: np.ndarray) -> None:
@@ -82,7 +85,9 @@ def assert_logs_equal(a: RunLog, b: RunLog) -> None:
 
 
 @pytest.mark.parametrize("which", ["single_log", "formation_log", "lidar_log", "batch_log"])
-def test_round_trip_is_exact(which: str, request: pytest.FixtureRequest, tmp_path: Path) -> None:
+def test_round_trip_is_exact(
+    which: str, request: pytest.FixtureRequest, engine: str, tmp_path: Path
+) -> None:
     log: RunLog = request.getfixturevalue(which)
     path = log.save(tmp_path / "run.npz")
     assert path == tmp_path / "run.npz"

@@ -313,14 +313,16 @@ def test_compute_metrics_hand_log_single_vehicle_fleet_keys():
 
 
 @pytest.fixture(scope="module")
-def line_metrics() -> dict:
-    return compute_metrics(simulate(load_scenario("target-line", ["time.duration=5"])))
+def line_metrics(engine: str) -> dict:
+    return compute_metrics(
+        simulate(load_scenario("target-line", ["time.duration=5"]), engine=engine)
+    )
 
 
 @pytest.fixture(scope="module")
-def switch_log() -> RunLog:
+def switch_log(engine: str) -> RunLog:
     """formation-switch past its first switch (20 s): three vehicles, one reconfiguration."""
-    return simulate(load_scenario("formation-switch", ["time.duration=25"]))
+    return simulate(load_scenario("formation-switch", ["time.duration=25"]), engine=engine)
 
 
 @pytest.fixture(scope="module")
@@ -347,7 +349,7 @@ def test_compute_metrics_short_run_has_documented_keys(line_metrics):
 
 
 @pytest.fixture(scope="module")
-def avoid_log() -> RunLog:
+def avoid_log(engine: str) -> RunLog:
     """avoid-single with its obstacle moved 15 m closer: one avoidance (≈ 3-20 s) in 25 s."""
     return simulate(
         load_scenario(
@@ -356,7 +358,8 @@ def avoid_log() -> RunLog:
                 "time.duration=25",
                 "obstacles=[{kind: ellipse, center: [15.0, 0.5], a: 3.0, b: 1.5, omega_deg: 30}]",
             ],
-        )
+        ),
+        engine=engine,
     )
 
 
@@ -394,7 +397,7 @@ def test_compute_metrics_obstacle_run_values_match_log(avoid_log, avoid_metrics)
 
 
 @pytest.mark.parametrize("which", ["line", "switch", "avoid"])
-def test_compute_metrics_short_run_keys_carry_units(request, which):
+def test_compute_metrics_short_run_keys_carry_units(request, which, engine):
     metrics = request.getfixturevalue(f"{which}_metrics")
     for key in metrics:
         if key in DIMENSIONLESS_TOP_KEYS:
@@ -414,7 +417,7 @@ def test_compute_metrics_short_run_keys_carry_units(request, which):
 
 
 @pytest.mark.parametrize("which", ["line", "switch", "avoid"])
-def test_compute_metrics_short_run_is_json_ready(request, which):
+def test_compute_metrics_short_run_is_json_ready(request, which, engine):
     metrics = request.getfixturevalue(f"{which}_metrics")
     text = json.dumps(metrics, allow_nan=False)  # strict JSON: no NaN/Infinity literals
     assert json.loads(text) == metrics
@@ -426,23 +429,27 @@ def test_compute_metrics_target_line_never_saturates_gamma(line_metrics):
     assert m["max_abs_gamma_deg"] < 30.0
 
 
-def test_compute_metrics_small_gamma_max_saturates_gamma():
-    log = simulate(load_scenario("target-line", ["time.duration=2", "vehicle.gamma_max_deg=5"]))
+def test_compute_metrics_small_gamma_max_saturates_gamma(engine: str):
+    log = simulate(
+        load_scenario("target-line", ["time.duration=2", "vehicle.gamma_max_deg=5"]), engine=engine
+    )
     m = compute_metrics(log)["vehicles"]["L"]
     assert m["gamma_saturated_fraction"] > 0.0
     assert m["max_abs_gamma_deg"] == pytest.approx(5.0)
 
 
-def test_compute_metrics_real_run_values_match_log():
-    log = simulate(load_scenario("target-circle", ["time.duration=2"]))
+def test_compute_metrics_real_run_values_match_log(engine: str):
+    log = simulate(load_scenario("target-circle", ["time.duration=2"]), engine=engine)
     m = compute_metrics(log)["vehicles"]["L"]
     assert m["final_d_m"] == log["d"][-1, 0, 0]
     assert m["max_abs_gamma_deg"] == pytest.approx(np.degrees(np.abs(log["gamma"][:, 0, 0]).max()))
     assert m["max_v_mps"] == log["v"][:, 0, 0].max()
 
 
-def test_compute_metrics_log_every_duration_is_simulated_time():
-    log = simulate(load_scenario("target-line", ["time.duration=1", "time.log_every=10"]))
+def test_compute_metrics_log_every_duration_is_simulated_time(engine: str):
+    log = simulate(
+        load_scenario("target-line", ["time.duration=1", "time.log_every=10"]), engine=engine
+    )
     assert log.shape[0] == 10
     assert compute_metrics(log)["duration_s"] == pytest.approx(1.0)
 

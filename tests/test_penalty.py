@@ -260,7 +260,7 @@ def _longest_run(mask: np.ndarray) -> int:
 
 
 @pytest.fixture(scope="module")
-def runs() -> RunLog:
+def runs(engine: str) -> RunLog:
     """One batch, 110 s: [0] formation-switch, [1] it with Fn held, [2] formation-straight."""
     load = formnav.load_scenario
     return formnav.simulate_batch(
@@ -268,7 +268,8 @@ def runs() -> RunLog:
             load("formation-switch"),
             load("formation-switch", overrides=["formation.switches=[{at_s: 20, to: Fn}]"]),
             load("formation-straight"),
-        ]
+        ],
+        engine=engine,
     )
 
 
@@ -379,8 +380,10 @@ def test_formation_straight_converges_without_collision(runs: RunLog) -> None:
     assert runs["stopped"][-1, 2, 0]  # the leader reached its goal and stopped
 
 
-def test_lone_vehicle_run_is_finite() -> None:
-    log = formnav.simulate(formnav.load_scenario("target-line", overrides=["time.duration=5"]))
+def test_lone_vehicle_run_is_finite(engine: str) -> None:
+    log = formnav.simulate(
+        formnav.load_scenario("target-line", overrides=["time.duration=5"]), engine=engine
+    )
     assert log.shape == (500, 1, 1)
     _all_finite(log)
     np.testing.assert_array_equal(log["psi"], 1.0)
@@ -388,6 +391,7 @@ def test_lone_vehicle_run_is_finite() -> None:
 
 
 def test_hundred_vehicle_fleet_runs_finite() -> None:
+    # optimal assignment (scipy) runs on the numpy engine only: "auto" picks it
     n_f = 99
     r_int = np.linspace(1.8, 2.5, n_f).round(4).tolist()
     cfg = formnav.load_scenario(

@@ -342,14 +342,14 @@ Runs = dict[str, tuple[dict[str, np.ndarray], dict[str, np.ndarray]]]
 
 
 @pytest.fixture(scope="module")
-def runs() -> Runs:
+def runs(engine: str) -> Runs:
     """Each packaged scenario through the kernels and through the reference closed loop.
 
     The three scenarios run as one batch (a run costs as much as a batch of three);
     ``simulate_batch`` equals ``simulate`` member by member, bit for bit (test_step).
     """
     configs = [formnav.load_scenario(name) for name in SCENARIOS]
-    batch = formnav.simulate_batch(configs)
+    batch = formnav.simulate_batch(configs, engine=engine)
     out = {}
     for b, (name, cfg) in enumerate(zip(SCENARIOS, configs, strict=True)):
         per_vehicle = {k: v for k, v in batch.data.items() if v.shape == batch["x"].shape}

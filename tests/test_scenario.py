@@ -555,13 +555,13 @@ def test_packaged_scenarios_include_formation_scenarios_with_followers():
 
 
 @pytest.mark.parametrize("name", PACKAGED)
-def test_packaged_scenario_loads_and_runs_with_finite_outputs(name):
+def test_packaged_scenario_loads_and_runs_with_finite_outputs(name, engine: str):
     cfg = load_scenario(name, ["time.duration=2"])
     assert isinstance(cfg, ScenarioConfig)
     assert cfg.name == name
     n = cfg.n_vehicles
     assert len(cfg.vehicle_ids) == n
-    log = simulate(cfg)
+    log = simulate(cfg, engine=engine)
     assert log.shape == (200, 1, n)
     # the leader's limit cycle: NaN until its first avoidance, finite from then on
     ever_avoided = np.maximum.accumulate(log["mode"][:, 0, 0] == 1)

@@ -103,10 +103,10 @@ def _pair_min(log: RunLog, i: int, j: int) -> float:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(packaged_scenarios()))
-def test_packaged_scenario_runs_clean(name: str) -> None:
+def test_packaged_scenario_runs_clean(name: str, engine: str) -> None:
     """Full duration, zero collisions, finite outputs, goal reached, followers on nodes."""
     cfg = load_scenario(name)
-    log = simulate(cfg)
+    log = simulate(cfg, engine=engine)
     metrics = compute_metrics(log)
     assert metrics["collisions"] == 0, (
         f"{metrics['vehicle_obstacle_collisions']} vehicle-obstacle and "
@@ -127,15 +127,15 @@ def test_packaged_scenario_runs_clean(name: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def paper_oracle() -> tuple[ScenarioConfig, RunLog]:
+def paper_oracle(engine: str) -> tuple[ScenarioConfig, RunLog]:
     cfg = load_scenario("paper")
-    return cfg, simulate(cfg)
+    return cfg, simulate(cfg, engine=engine)
 
 
 @pytest.fixture(scope="module")
-def paper_lidar() -> tuple[ScenarioConfig, RunLog]:
+def paper_lidar(engine: str) -> tuple[ScenarioConfig, RunLog]:
     cfg = load_scenario("paper", LIDAR)
-    return cfg, simulate(cfg)
+    return cfg, simulate(cfg, engine=engine)
 
 
 # --------------------------------------------------------------------------- golden

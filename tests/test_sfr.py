@@ -83,7 +83,7 @@ def test_kernel_broadcasts_over_batch_and_fleet() -> None:
 
 
 @pytest.fixture(scope="module")
-def runs() -> RunLog:
+def runs(engine: str) -> RunLog:
     """Batch of three variants of formation-switch, 66 s (6 s after the second switch).
 
     [0] the packaged schedule; [1] F → mirrored F at 20 s; [2] F → Fn at 20 s, then
@@ -104,7 +104,7 @@ def runs() -> RunLog:
             "formation.switches=[{at_s: 20, to: Fn}, {at_s: 22, to: G}]",
         ],
     )
-    return formnav.simulate_batch([switch, mirrored, quick])
+    return formnav.simulate_batch([switch, mirrored, quick], engine=engine)
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +119,7 @@ def optimal_mirrored() -> RunLog:
             "formation.assignment=optimal",
         ],
     )
-    return formnav.simulate(cfg)
+    return formnav.simulate(cfg)  # optimal assignment: numpy engine only ("auto")
 
 
 def _switch_index(log: RunLog, b: int, at: float) -> int:

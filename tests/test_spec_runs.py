@@ -43,12 +43,14 @@ DURATION = "time.duration=45"
 class Runs:
     """A batch log with its members addressed by name."""
 
-    def __init__(self, members: dict[str, tuple[str, list[str]]], extra: list[str]) -> None:
+    def __init__(
+        self, members: dict[str, tuple[str, list[str]]], extra: list[str], engine: str
+    ) -> None:
         self.names = list(members)
         self.configs: list[ScenarioConfig] = [
             load_scenario(name, [*overrides, *extra]) for name, overrides in members.values()
         ]
-        self.log: RunLog = simulate_batch(self.configs)
+        self.log: RunLog = simulate_batch(self.configs, engine=engine)
 
     def b(self, member: str) -> int:
         return self.names.index(member)
@@ -70,23 +72,27 @@ class Runs:
 
 
 @pytest.fixture(scope="module")
-def default_runs() -> Runs:
-    return Runs(DEFAULT_MEMBERS, [DURATION])
+def default_runs(engine: str) -> Runs:
+    return Runs(DEFAULT_MEMBERS, [DURATION], engine=engine)
 
 
 @pytest.fixture(scope="module")
-def variant_runs() -> dict[str, Runs]:
+def variant_runs(engine: str) -> dict[str, Runs]:
     members = {"circle": ("target-circle", []), "circle_c4": ("target-circle", C4_LIKE)}
     return {
-        code: Runs(members, [DURATION, f"control.curvature_in_v={code}"])
+        code: Runs(members, [DURATION, f"control.curvature_in_v={code}"], engine=engine)
         for code in ("ideal", "cc_only")
     }
 
 
 @pytest.fixture(scope="module")
-def no_stop_run() -> Runs:
+def no_stop_run(engine: str) -> Runs:
     # the minimum distance is reached near 41 s (SPEC §8.1: d = 0.12 m at 40 s)
-    return Runs({"static": ("target-static", [])}, ["time.duration=52", "stop_rule.enabled=false"])
+    return Runs(
+        {"static": ("target-static", [])},
+        ["time.duration=52", "stop_rule.enabled=false"],
+        engine=engine,
+    )
 
 
 def _unsaturated(runs: Runs, member: str) -> np.ndarray:

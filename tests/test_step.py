@@ -107,26 +107,26 @@ def _assert_member_equal(batch: RunLog, b: int, alone: RunLog) -> None:
 @pytest.mark.parametrize(
     "make", [_single_vehicle_batch, _formation_batch, _large_formation_batch, _avoid_batch]
 )
-def test_simulate_batch_mixed_members_equal_each_run_alone(make) -> None:  # type: ignore[no-untyped-def]
+def test_simulate_batch_mixed_members_equal_each_run_alone(make, engine: str) -> None:  # type: ignore[no-untyped-def]
     configs = make()
-    batch = simulate_batch(configs)
+    batch = simulate_batch(configs, engine=engine)
     assert batch.shape[1] == len(configs)
     for b, cfg in enumerate(configs):
-        _assert_member_equal(batch, b, simulate(cfg))
+        _assert_member_equal(batch, b, simulate(cfg, engine=engine))
     # the members really are different runs
     assert not np.array_equal(batch["x"][:, 0], batch["x"][:, 1])
 
 
-def test_simulate_batch_large_formation_exercises_penalty() -> None:
+def test_simulate_batch_large_formation_exercises_penalty(engine: str) -> None:
     """Guard for the N = 60 case above: vehicles do come within R_ext of each other."""
-    log = simulate(_large_formation_batch()[0])
+    log = simulate(_large_formation_batch()[0], engine=engine)
     assert np.isfinite(log["nearest"]).any()
     assert log["psi"].min() < 1.0
 
 
-def test_simulate_batch_avoid_members_start_avoiding_at_different_times() -> None:
+def test_simulate_batch_avoid_members_start_avoiding_at_different_times(engine: str) -> None:
     """Guard for the obstacle case above: NaN cycles and avoidance onsets differ by member."""
-    log = simulate_batch(_avoid_batch())
+    log = simulate_batch(_avoid_batch(), engine=engine)
     mode = log["mode"][:, :, 0]
     onsets = [int(np.argmax(mode[:, b] == 1)) for b in (0, 1)]
     assert 0 < onsets[1] < onsets[0]
@@ -178,9 +178,9 @@ def _straight_without_penalty(followers: int) -> ScenarioConfig:
 
 
 @pytest.fixture(scope="module")
-def fleets_without_penalty() -> dict[int, RunLog]:
+def fleets_without_penalty(engine: str) -> dict[int, RunLog]:
     """The same leader with 0, 1 and 2 followers, penalty off (vehicles do not interact)."""
-    return {n: simulate(_straight_without_penalty(n)) for n in (0, 1, 2)}
+    return {n: simulate(_straight_without_penalty(n), engine=engine) for n in (0, 1, 2)}
 
 
 def test_step_leader_column_independent_of_fleet_size(
@@ -207,16 +207,17 @@ def test_step_follower_column_independent_of_other_followers(
 
 
 @pytest.fixture(scope="module")
-def switch_run() -> tuple[ScenarioConfig, RunLog]:
+def switch_run(engine: str) -> tuple[ScenarioConfig, RunLog]:
     cfg = load_scenario("formation-switch", [*SHORT, EARLY_SWITCHES])
-    return cfg, simulate(cfg)
+    return cfg, simulate(cfg, engine=engine)
 
 
 def test_simulate_same_scenario_twice_gives_identical_logs(
     switch_run: tuple[ScenarioConfig, RunLog],
+    engine: str,
 ) -> None:
     cfg, first = switch_run
-    second = simulate(cfg)
+    second = simulate(cfg, engine=engine)
     assert first.data.keys() == second.data.keys()
     np.testing.assert_array_equal(first.t, second.t)
     for name in first.data:

@@ -24,15 +24,15 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def log() -> RunLog:
+def log(engine: str) -> RunLog:
     """A short circle run: steering, heading error and distance all vary."""
-    return simulate(load_scenario("target-circle", ["time.duration=3"]))
+    return simulate(load_scenario("target-circle", ["time.duration=3"]), engine=engine)
 
 
 @pytest.fixture(scope="module")
-def fleet_log() -> RunLog:
+def fleet_log(engine: str) -> RunLog:
     """formation-switch past its first switch (20 s): F → Fn, SFR under way."""
-    return simulate(load_scenario("formation-switch", ["time.duration=25"]))
+    return simulate(load_scenario("formation-switch", ["time.duration=25"]), engine=engine)
 
 
 FLEET_IDS = ("L", "F1", "F2")
@@ -156,12 +156,12 @@ def test_plot_commands_axes_labelled_with_units_and_limits_drawn(log):
 # --------------------------------------------------------------------------- batch member
 
 
-def test_plot_functions_batch_member_b_plots_that_member():
+def test_plot_functions_batch_member_b_plots_that_member(engine: str):
     cfgs = [
         load_scenario("target-line", ["time.duration=1"]),
         load_scenario("target-line", ["time.duration=1", "fleet.leader.start.y=-2"]),
     ]
-    batch = simulate_batch(cfgs)
+    batch = simulate_batch(cfgs, engine=engine)
     assert not np.array_equal(batch["y"][:, 0, 0], batch["y"][:, 1, 0])
     _, y = _xy(plot_trajectory(batch, b=1).lines["L"])
     np.testing.assert_array_equal(y, batch["y"][:, 1, 0])
@@ -260,8 +260,8 @@ def test_save_figures_writes_three_pngs(log, tmp_path):
         assert len(data) > 1000, path.name
 
 
-def test_save_figures_with_obstacles_adds_lidar(tmp_path):
-    log = simulate(load_scenario("avoid-single", ["time.duration=0.5"]))
+def test_save_figures_with_obstacles_adds_lidar(tmp_path, engine: str):
+    log = simulate(load_scenario("avoid-single", ["time.duration=0.5"]), engine=engine)
     out = tmp_path / "avoid"
     written = save_figures(log, out, dpi=40)
     assert [p.name for p in written] == [
