@@ -28,8 +28,9 @@ def _functions_citing_equations() -> dict[str, str]:
         if ".reference" in info.name:
             continue
         module = importlib.import_module(info.name)
-        for name, obj in inspect.getmembers(module, inspect.isfunction):
-            if obj.__module__ != module.__name__:
+        for name, member in inspect.getmembers(module):
+            obj = getattr(member, "py_func", member)  # compiled functions: their Python source
+            if not inspect.isfunction(obj) or obj.__module__ != module.__name__:
                 continue
             summary = (obj.__doc__ or "").strip().splitlines()[:1]
             if summary and re.search(r"Eqs?\. \(\d+\)", summary[0]):
@@ -37,10 +38,17 @@ def _functions_citing_equations() -> dict[str, str]:
     return found
 
 
+def _attribute(qualified: str) -> object:
+    module, name = qualified.rsplit(".", 1)
+    return getattr(importlib.import_module(module), name)
+
+
 def test_every_function_citing_an_equation_is_in_the_equation_map():
     table = (ROOT / "docs" / "equations.md").read_text(encoding="utf-8")
     cited = _functions_citing_equations()
     assert len(cited) >= 15
+    compiled = [n for n in cited if hasattr(_attribute(n), "py_func")]
+    assert compiled, "the map should cover compiled functions too (numba dispatchers)"
     missing = [name for name in cited if name.rsplit(".", 1)[1] not in table]
     assert not missing, f"functions citing equations but absent from docs/equations.md: {missing}"
 
