@@ -18,13 +18,7 @@ from formnav._jit import jit
 from formnav._typing import BoolArray, FloatArray, IntArray
 from formnav.behaviour.ellipse import row5, select_obstacle, way_blocked
 from formnav.behaviour.rules import avoidance_direction, obstacle_frame
-from formnav.model.limitcycle import (
-    ellipse_coefficients,
-    field_curvature,
-    field_heading,
-    field_scales,
-    limit_cycle_field,
-)
+from formnav.model.limitcycle import cycle_target
 
 
 class AvoidState(NamedTuple):
@@ -361,11 +355,8 @@ def cycle_setpoint(
     """
     cyc = np.where(np.isnan(avoid.cycle), np.array([0.0, 0.0, 1.0, 1.0, 0.0]), avoid.cycle)
     cx, cy, a, b, om = (cyc[:, j : j + 1] for j in range(5))
-    coef = ellipse_coefficients(a, b, om)
-    k_tan, mu = field_scales(a, b, params.mu0, params.literal)
-    xs, ys = x - cx, y - cy
-    m = avoid.m[:, None]
-    fx, fy = limit_cycle_field(xs, ys, coef, m, k_tan, mu)
-    theta_d = field_heading(fx, fy)
-    c_t = field_curvature(xs, ys, coef, m, k_tan, mu) if params.curvature_feedforward else 0 * xs
+    theta_d, c_t = cycle_target(
+        x, y, cx, cy, a, b, om, avoid.m[:, None], params.mu0, params.literal,
+        params.curvature_feedforward,
+    )  # fmt: skip
     return theta_d, np.asarray(params.speed_factor * v_max), np.asarray(c_t)

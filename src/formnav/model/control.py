@@ -286,3 +286,29 @@ def stop_triggered(errors: TrackingErrors, d_stop: ArrayOrFloat, d_pass: ArrayOr
     """
     passed = np.logical_and(errors.d < d_pass, errors.delta < 0.0)
     return np.logical_or(errors.d < d_stop, passed)
+
+
+@kernel
+def stop_latch(
+    enabled: bool,
+    target_static: BoolArray,
+    was_stopped: BoolArray,
+    errors: TrackingErrors,
+    d_stop: ArrayOrFloat,
+    d_pass: ArrayOrFloat,
+) -> BoolArray:
+    """The stop rule, latched while the target stays static (SPEC §4.5 item 4).
+
+    A vehicle stops when its target is static and it was stopped already or
+    :func:`stop_triggered` fires; the rule off (``enabled`` false) never stops.
+
+    Examples
+    --------
+    >>> e = TrackingErrors(*(np.array([v]) for v in (0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 1.0)))
+    >>> bool(stop_latch(True, np.array([True]), np.array([False]), e, 0.25, 1.0)[0])
+    True
+    """
+    if not enabled:
+        return np.logical_and(target_static, False)
+    fired = np.logical_or(was_stopped, stop_triggered(errors, d_stop, d_pass))
+    return np.logical_and(target_static, fired)

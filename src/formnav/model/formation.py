@@ -91,6 +91,25 @@ def node_speed(
 
 
 @kernel
+def node_speed_sfr(
+    v_l: ArrayOrFloat, h: ArrayOrFloat, l: ArrayOrFloat, c_l: ArrayOrFloat, h_dot: ArrayOrFloat
+) -> FloatArray:
+    r"""Node speed with the SFR drift ``ḣ_i`` (option ``formation.sfr.h_dot_in_speed``).
+
+    .. math:: v_{Ti} = \sqrt{(v_L(1 - l_i c_L) + \dot h_i)^2 + (v_L h_i c_L)^2}
+
+    Eq. (17) with the node's own longitudinal motion during a reconfiguration
+    (Eq. (20)) added along the leader's heading (SPEC §10.5).
+
+    Examples
+    --------
+    >>> float(node_speed_sfr(1.0, -4.0, -2.0, 0.0, 0.5))
+    1.5
+    """
+    return asf(np.hypot(v_l * (1.0 - l * c_l) + h_dot, v_l * h * c_l))
+
+
+@kernel
 def node_beta_rate(
     h: ArrayOrFloat, l: ArrayOrFloat, c_l: ArrayOrFloat, c_l_rate: ArrayOrFloat
 ) -> FloatArray:

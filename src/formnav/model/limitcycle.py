@@ -155,3 +155,38 @@ def field_scales(
     if literal:
         return one, one
     return asf(asf(a) * b), one * mu0
+
+
+@kernel
+def cycle_target(
+    x: ArrayOrFloat,
+    y: ArrayOrFloat,
+    cx: ArrayOrFloat,
+    cy: ArrayOrFloat,
+    a: ArrayOrFloat,
+    b: ArrayOrFloat,
+    omega: ArrayOrFloat,
+    m: ArrayOrFloat,
+    mu0: float,
+    literal: bool,
+    curvature_feedforward: bool,
+) -> tuple[FloatArray, FloatArray]:
+    """Orientation-only target on a limit cycle at the vehicle's position (SPEC §6.4).
+
+    Composes Eqs. (6)-(11): the field of the cycle ``(cx, cy, a, b, Ω)`` with direction
+    ``m`` at ``(x, y)`` gives the heading ``θd``; ``cT`` is the field's curvature
+    (0 without ``curvature_feedforward``).  The set-point of both engines.
+
+    Examples
+    --------
+    >>> th, c = cycle_target(5.0, 0.0, 0.0, 0.0, 5.0, 5.0, 0.0, 1.0, 1.0, False, True)
+    >>> round(float(th), 6), round(float(c), 6)
+    (-1.570796, -0.2)
+    """
+    coef = ellipse_coefficients(a, b, omega)
+    k_tan, mu = field_scales(a, b, mu0, literal)
+    xs, ys = x - cx, y - cy
+    fx, fy = limit_cycle_field(xs, ys, coef, m, k_tan, mu)
+    theta_d = field_heading(fx, fy)
+    c_t = field_curvature(xs, ys, coef, m, k_tan, mu) if curvature_feedforward else asf(xs) * 0.0
+    return theta_d, c_t

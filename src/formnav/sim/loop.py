@@ -27,15 +27,9 @@ from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
 from formnav.behaviour.selection import corridor_member, select_member
 from formnav.behaviour.switching import apply_switch, scheduled_member
-from formnav.model.control import lyapunov, stop_triggered, target_reaching_law, tracking_errors
-from formnav.model.formation import sfr_longitudinal, virtual_targets
-from formnav.model.limitcycle import (
-    ellipse_coefficients,
-    field_curvature,
-    field_heading,
-    field_scales,
-    limit_cycle_field,
-)
+from formnav.model.control import lyapunov, stop_latch, target_reaching_law, tracking_errors
+from formnav.model.formation import node_speed_sfr, sfr_longitudinal, virtual_targets
+from formnav.model.limitcycle import cycle_target
 from formnav.model.params import ControlParams, VehicleLimits
 from formnav.model.penalty import fleet_penalty_into
 from formnav.model.targets import TargetState, TargetTrack, motion_state
@@ -177,17 +171,12 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
         on = avoid.active[b]
         tx, ty, tth, tv, tc = ref.x, ref.y, ref.theta, ref.v, ref.c
         if on:
-            cx, cy, ca, cb, com = cycle[b, 0], cycle[b, 1], cycle[b, 2], cycle[b, 3], cycle[b, 4]
-            coef = ellipse_coefficients(ca, cb, com)
-            k_tan, mu = field_scales(ca, cb, aparams.mu0, aparams.literal)
-            xs, ys = x[b, 0] - cx, y[b, 0] - cy
-            fx, fy = limit_cycle_field(xs, ys, coef, avoid.m[b], k_tan, mu)
             tx, ty = x[b, 0], y[b, 0]
-            tth = field_heading(fx, fy)
+            tth, tc = cycle_target(
+                tx, ty, cycle[b, 0], cycle[b, 1], cycle[b, 2], cycle[b, 3], cycle[b, 4],
+                avoid.m[b], aparams.mu0, aparams.literal, aparams.curvature_feedforward,
+            )  # fmt: skip
             tv = aparams.speed_factor * params.v_max_vehicle[b]
-            tc = 0.0
-            if aparams.curvature_feedforward:
-                tc = field_curvature(xs, ys, coef, avoid.m[b], k_tan, mu)
         # 4 leader law
         ctrl, lim = ctrls[0], lims[0]
         err = tracking_errors(x[b, 0], y[b, 0], th[b, 0], tx, ty, tth, ctrl.xi)
@@ -201,11 +190,10 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
         else:
             psi[:] = 1.0
             nearest[:] = np.inf
-        stop = False
-        if stop_rule.enabled and ref.v == 0.0 and not on:
-            stop = stopped[b, 0] or stop_triggered(
-                err, stop_rule.d_stop[b, 0], stop_rule.d_pass[b, 0]
-            )
+        stop = stop_latch(
+            stop_rule.enabled, ref.v == 0.0 and not on, stopped[b, 0], err,
+            stop_rule.d_stop[b, 0], stop_rule.d_pass[b, 0],
+        )  # fmt: skip
         v_l = postprocess_speed(law.v, v[b, 0], psi[0], stop, lim, dt)
         c_l = np.tan(law.gamma) / lim.wheelbase
         c_l_rate = 0.0
@@ -234,15 +222,14 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
             node = virtual_targets(xl, yl, thl, v_l, c_l, c_l_rate, h, li)
             node_v = node.v
             if params.h_dot_in_speed:
-                node_v = np.hypot(v_l * (1.0 - li * c_l) + h_dot, v_l * h * c_l)
+                node_v = node_speed_sfr(v_l, h, li, c_l, h_dot)
             ctrl, lim = ctrls[i], lims[i]
             err = tracking_errors(x[b, i], y[b, i], th[b, i], node.x, node.y, node.theta, ctrl.xi)
             law = target_reaching_law(err, node_v, node.c, ctrl, lim)
-            stop_i = False
-            if stop_rule.enabled and node_v == 0.0:
-                stop_i = stopped[b, i] or stop_triggered(
-                    err, stop_rule.d_stop[b, i], stop_rule.d_pass[b, i]
-                )
+            stop_i = stop_latch(
+                stop_rule.enabled, node_v == 0.0, stopped[b, i], err, stop_rule.d_stop[b, i],
+                stop_rule.d_pass[b, i],
+            )  # fmt: skip
             v_i = postprocess_speed(law.v, v[b, i], psi[i], stop_i, lim, dt)
             if rec_now:
                 _record(rf, s, b, i, (x[b, i], y[b, i], th[b, i], v_i, law.gamma, law.v_raw,

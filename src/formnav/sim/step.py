@@ -38,11 +38,11 @@ from formnav.model.control import (
     LawOutput,
     TrackingErrors,
     lyapunov,
-    stop_triggered,
+    stop_latch,
     target_reaching_law,
     tracking_errors,
 )
-from formnav.model.formation import sfr_longitudinal, virtual_targets
+from formnav.model.formation import node_speed_sfr, sfr_longitudinal, virtual_targets
 from formnav.model.penalty import inter_vehicle_penalty
 from formnav.model.shapes import optimal_assignment
 from formnav.model.targets import target_state
@@ -136,10 +136,10 @@ def _final_speed(
     dt: float,
 ) -> tuple[FloatArray, BoolArray]:
     """ψ, acceleration limit and stop rule (latched while the target stays static)."""
-    stopped = np.zeros_like(target_static)
-    if part.stop.enabled:
-        trigger = stop_triggered(err, part.stop.d_stop, part.stop.d_pass)
-        stopped = target_static & (state.stopped[:, cols] | trigger)
+    stop = part.stop
+    stopped = stop_latch(
+        stop.enabled, target_static, state.stopped[:, cols], err, stop.d_stop, stop.d_pass
+    )
     v = postprocess_speed(law.v, state.v[:, cols], psi[:, cols], stopped, part.limits, dt)
     return v, stopped
 
@@ -235,7 +235,7 @@ def step(state: FleetState, setup: Setup) -> tuple[FleetState, StepRecord]:
     node_v = nodes.v
     if setup.h_dot_in_speed:
         l_f = fstate.l[:, foll]
-        node_v = np.hypot(v_l * (1.0 - l_f * c_l) + h_dot[:, foll], v_l * h[:, foll] * c_l)
+        node_v = node_speed_sfr(v_l, h[:, foll], l_f, c_l, h_dot[:, foll])
     # 7 follower laws, ψ, limits
     err_f, law_f = _law(state, foll, (nodes.x, nodes.y, nodes.theta, node_v, nodes.c), setup.foll)
     v_f, stop_f = _final_speed(law_f, err_f, node_v == 0.0, state, foll, psi, setup.foll, setup.dt)
