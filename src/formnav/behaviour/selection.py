@@ -123,8 +123,18 @@ def select_member(
     n_obs: int,
     l_cur: FloatArray,
     shape: int,
-    avoid: AvoidState,
-    params: AvoidParams,
+    active: BoolArray,
+    m: FloatArray,
+    cycle: FloatArray,
+    obstacle: FloatArray,
+    alpha: FloatArray,
+    return_pending: BoolArray,
+    obstacle_id: IntArray,
+    during: IntArray,
+    after: IntArray,
+    margin: float,
+    formation_margin: float,
+    detect_range: float,
     near: FloatArray,
     dist: FloatArray,
 ) -> int:
@@ -133,18 +143,21 @@ def select_member(
     ``x, y`` ``(B, N)`` poses at ``t`` (leader in column 0), ``(gx, gy)`` the leader's
     goal at ``t``; ``obs[:n_obs]`` the perceived ellipses with their stable ids
     ``obs_ids``; ``l_cur`` ``(B, N)`` the lateral coordinates in force (for R_f);
-    ``near``/``dist`` ``(≥ n_obs,)`` work arrays.  Updates ``avoid`` at ``b``.
+    ``near``/``dist`` ``(≥ n_obs,)`` work arrays.  The fields of :class:`AvoidState`
+    (``active`` … ``obstacle_id``, updated at ``b``) and of :class:`AvoidParams`
+    (``during``, ``after``, ``margin``, ``formation_margin``, ``detect_range``) come by
+    name: in the compiled loop, a call passing the records themselves costs more than
+    the selection (measured: 1.40M against 1.65M steps/s on the matched 3-car world).
     """
     request = -1
     xl, yl = x[b, 0], y[b, 0]
-    during, after = params.during[b], params.after[b]
-    cycle, obstacle = avoid.cycle, avoid.obstacle
-    if avoid.active[b]:
+    during_b, after_b = during[b], after[b]
+    if active[b]:
         # A perceived obstacle grows as more of it is seen (lidar): follow its latest
         # ellipse, with the enlargement and direction frozen at activation.
         same = -1
         for q in range(n_obs):
-            if obs_ids[q] == avoid.obstacle_id[b]:
+            if obs_ids[q] == obstacle_id[b]:
                 same = q
                 break
         if same >= 0:
@@ -155,24 +168,22 @@ def select_member(
             cycle[b, 2] += growth
             cycle[b, 3] += growth
         # deactivation: x' > 0 (past the obstacle) and [leader, goal] clear of the cycle
-        xp, _ = obstacle_frame(xl, yl, cycle[b, 0], cycle[b, 1], avoid.alpha[b])
+        xp, _ = obstacle_frame(xl, yl, cycle[b, 0], cycle[b, 1], alpha[b])
         if xp > 0.0 and not way_blocked(xl, yl, gx, gy, row5(cycle, b), 0.0):
-            avoid.active[b] = False
-            avoid.return_pending[b] = after >= 0
+            active[b] = False
+            return_pending[b] = after_b >= 0
     else:
-        r_f = params.formation_margin
+        r_f = formation_margin
         if np.isnan(r_f):
             r_f = 0.0
             if l_cur.shape[1] > 1:
                 for i in range(l_cur.shape[1]):
                     r_f = max(r_f, abs(l_cur[b, i]))
-        enlargement = params.margin + r_f
-        k = select_obstacle(
-            xl, yl, gx, gy, obs, n_obs, params.detect_range, enlargement, near, dist
-        )
+        enlargement = margin + r_f
+        k = select_obstacle(xl, yl, gx, gy, obs, n_obs, detect_range, enlargement, near, dist)
         if k >= 0:
-            again = obs_ids[k] == avoid.obstacle_id[b]
-            avoid.active[b] = True
+            again = obs_ids[k] == obstacle_id[b]
+            active[b] = True
             for j in range(5):
                 obstacle[b, j] = obs[k, j]
                 cycle[b, j] = obs[k, j]
@@ -181,24 +192,24 @@ def select_member(
             if not again:
                 # direction and frame are chosen once per obstacle: re-activating on the
                 # same obstacle (its ellipse grew) keeps going round the same way
-                avoid.alpha[b] = np.arctan2(gy - obs[k, 1], gx - obs[k, 0])
-                _, yp = obstacle_frame(xl, yl, obs[k, 0], obs[k, 1], avoid.alpha[b])
-                avoid.m[b] = avoidance_direction(yp)
-            avoid.obstacle_id[b] = obs_ids[k]
-            avoid.return_pending[b] = False
-            if during >= 0 and shape != during:
-                request = during
-    if avoid.return_pending[b] and not avoid.active[b]:
+                alpha[b] = np.arctan2(gy - obs[k, 1], gx - obs[k, 0])
+                _, yp = obstacle_frame(xl, yl, obs[k, 0], obs[k, 1], alpha[b])
+                m[b] = avoidance_direction(yp)
+            obstacle_id[b] = obs_ids[k]
+            return_pending[b] = False
+            if during_b >= 0 and shape != during_b:
+                request = during_b
+    if return_pending[b] and not active[b]:
         # back to the wide shape once the last follower has passed the obstacle
         n = x.shape[1]
         x_min = np.inf
         for i in range(1, n):
-            xp, _ = obstacle_frame(x[b, i], y[b, i], cycle[b, 0], cycle[b, 1], avoid.alpha[b])
+            xp, _ = obstacle_frame(x[b, i], y[b, i], cycle[b, 0], cycle[b, 1], alpha[b])
             x_min = min(x_min, float(xp))
         if n == 1 or x_min > max(cycle[b, 2], cycle[b, 3]):
-            avoid.return_pending[b] = False
-            if shape != after:
-                request = after
+            return_pending[b] = False
+            if shape != after_b:
+                request = after_b
     return request
 
 
@@ -300,7 +311,9 @@ def select(
         work = np.zeros(obs.shape[0])
         requests[b] = select_member(
             b, float(goal_x[b]), float(goal_y[b]), x, y, obs, ids, obs.shape[0], l_nominal,
-            int(shape[b]), new, params, work, work.copy(),
+            int(shape[b]), new.active, new.m, new.cycle, new.obstacle, new.alpha,
+            new.return_pending, new.obstacle_id, params.during, params.after, params.margin,
+            params.formation_margin, params.detect_range, work, work.copy(),
         )  # fmt: skip
     return new, requests
 

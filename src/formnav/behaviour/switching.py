@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
+
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
 from formnav.model.formation import sfr_longitudinal
@@ -94,10 +96,19 @@ def scheduled_member(
 @jit(inline=True)
 def switch_due(b: int, t: float, switch_times: FloatArray, fs: FormationState) -> bool:
     """Whether member ``b`` has a scheduled switch due at ``t``."""
-    return bool(
-        fs.next_switch[b] < switch_times.shape[1]
-        and switch_times[b, fs.next_switch[b]] <= t + SWITCH_TIME_TOL
-    )
+    return t + SWITCH_TIME_TOL >= next_switch_time(b, switch_times, fs)
+
+
+@jit(inline=True)
+def next_switch_time(b: int, switch_times: FloatArray, fs: FormationState) -> float:
+    """Time of member ``b``'s next scheduled switch (``inf`` when none is left) [s].
+
+    The compiled loop keeps it as a scalar and calls :func:`scheduled_member` only when
+    it is due (a call passing the records costs more than the test).
+    """
+    if fs.next_switch[b] < switch_times.shape[1]:
+        return float(switch_times[b, fs.next_switch[b]])
+    return np.inf
 
 
 #: A scheduled switch is due when its time is within this of the step's time [s].

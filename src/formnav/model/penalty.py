@@ -82,33 +82,28 @@ def pair_factors(
 
 
 @jit(inline=True)
-def add_pair(
-    i: int,
-    j: int,
-    x: FloatArray,
-    y: FloatArray,
-    theta: FloatArray,
-    r_int: FloatArray,
+def fold_pair(
+    psi_i: float,
+    psi_j: float,
+    near_i: float,
+    near_j: float,
+    f_i: float,
+    f_j: float,
+    d: float,
     r_ext: float,
     product: bool,
-    front: bool,
-    psi: FloatArray,
-    nearest: FloatArray,
-) -> None:
-    """Fold the pair ``(i, j)`` into ``psi`` (product or minimum) and ``nearest``."""
-    f_i, f_j, d = pair_factors(
-        x[j] - x[i], y[j] - y[i], theta[i], theta[j], r_int[i], r_int[j], r_ext, front
-    )
-    if d < np.inf:
-        if d < r_ext:
-            nearest[i] = min(nearest[i], d)
-            nearest[j] = min(nearest[j], d)
-        if product:
-            psi[i] *= f_i
-            psi[j] *= f_j
-        else:
-            psi[i] = min(psi[i], f_i)
-            psi[j] = min(psi[j], f_j)
+) -> tuple[float, float, float, float]:
+    """``(ψ_i, ψ_j, nearest_i, nearest_j)`` after folding in a pair closer than ``R_ext``.
+
+    Scalars in, scalars out: the hot loop of :func:`fleet_penalty_into` passes no arrays,
+    and calls it only for pairs within ``R_ext`` (``d < inf``).
+    """
+    if d < r_ext:
+        near_i = min(near_i, d)
+        near_j = min(near_j, d)
+    if product:
+        return psi_i * f_i, psi_j * f_j, near_i, near_j
+    return min(psi_i, f_i), min(psi_j, f_j), near_i, near_j
 
 
 @jit
@@ -144,7 +139,13 @@ def fleet_penalty_into(
     if n <= DENSE_MAX_N:
         for i in range(n):
             for j in range(i + 1, n):
-                add_pair(i, j, x, y, theta, r_int, r_ext, product, front, psi, nearest)
+                f_i, f_j, d = pair_factors(
+                    x[j] - x[i], y[j] - y[i], theta[i], theta[j], r_int[i], r_int[j], r_ext, front
+                )
+                if d < np.inf:
+                    psi[i], psi[j], nearest[i], nearest[j] = fold_pair(
+                        psi[i], psi[j], nearest[i], nearest[j], f_i, f_j, d, r_ext, product
+                    )
         return
     # Grid of R_ext cells: keys of the vehicles' cells, sorted by an insertion sort of the
     # previous step's order (vehicles move little per step, so the order is nearly sorted and
@@ -183,7 +184,14 @@ def fleet_penalty_into(
             while p < n and keys[order[p]] <= first + 2:
                 j = order[p]
                 if j > i:
-                    add_pair(i, j, x, y, theta, r_int, r_ext, product, front, psi, nearest)
+                    f_i, f_j, d = pair_factors(
+                        x[j] - x[i], y[j] - y[i], theta[i], theta[j], r_int[i], r_int[j], r_ext,
+                        front,
+                    )  # fmt: skip
+                    if d < np.inf:
+                        psi[i], psi[j], nearest[i], nearest[j] = fold_pair(
+                            psi[i], psi[j], nearest[i], nearest[j], f_i, f_j, d, r_ext, product
+                        )
                 p += 1
 
 

@@ -26,7 +26,12 @@ import numpy as np
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
 from formnav.behaviour.selection import corridor_member, select_member
-from formnav.behaviour.switching import apply_switch, scheduled_member
+from formnav.behaviour.switching import (
+    SWITCH_TIME_TOL,
+    apply_switch,
+    next_switch_time,
+    scheduled_member,
+)
 from formnav.model.control import lyapunov, stop_latch, target_reaching_law, tracking_errors
 from formnav.model.formation import node_speed_sfr, sfr_longitudinal, virtual_targets
 from formnav.model.limitcycle import cycle_target
@@ -135,6 +140,7 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
     lims = [cl[1] for cl in vehicles]
     xb, yb, thb = x[b], y[b], th[b]
     keys_b, order_b = keys[b], order[b]
+    next_t = next_switch_time(b, switch_times, fs)
     for k in range(k0, k1):
         t = k * dt
         # 1 sense: oracle ellipses (ids = indices), or the tracks of the fleet's scans
@@ -157,13 +163,17 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
         narrow = -1
         if aparams.corridor:
             narrow = corridor_member(b, width, x, y, th, fs.shape[b], avoid, aparams)
-        scheduled_member(b, t, switch_times, switch_to, shape_nodes, k_r, fs)
+        if t + SWITCH_TIME_TOL >= next_t:
+            scheduled_member(b, t, switch_times, switch_to, shape_nodes, k_r, fs)
+            next_t = next_switch_time(b, switch_times, fs)
         if narrow >= 0:
             apply_switch(b, narrow, t, shape_nodes, k_r, fs)
         if aparams.enabled:
             req = select_member(
-                b, ref.x, ref.y, x, y, obs, obs_ids, n_obs, fs.l, fs.shape[b], avoid, aparams,
-                dist[0], dist[1],
+                b, ref.x, ref.y, x, y, obs, obs_ids, n_obs, fs.l, fs.shape[b], avoid.active,
+                avoid.m, cycle, avoid.obstacle, avoid.alpha, avoid.return_pending,
+                avoid.obstacle_id, aparams.during, aparams.after, aparams.margin,
+                aparams.formation_margin, aparams.detect_range, dist[0], dist[1],
             )  # fmt: skip
             if req >= 0:
                 apply_switch(b, req, t, shape_nodes, k_r, fs)
