@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed
 help:
 	@echo "make demo   set up .venv and run the paper scenario into out/paper/ (figures, animation, metrics)"
 	@echo "make test   set up .venv, lint (ruff), type-check (mypy) and run the test suite"
-	@echo "make test-fast  the same without the slow whole-scenario smoke tests"
+	@echo "make test-fast  the same without the slow tests (smoke runs, numpy-engine runs)"
 	@echo "make bench  the speed table, scaling plot and the IR-SIM/navground comparison"
 	@echo "make bench-numpy  per-step costs of the numpy engine and per-scan LIDAR costs"
 

@@ -30,7 +30,9 @@ def _compile_cache() -> None:
 
 #: Both engines of :func:`formnav.simulate_batch`: every test that runs a simulation
 #: through the ``engine`` fixture runs once on each (one source, two ways of running it).
-ENGINES_UNDER_TEST = ("numba", "numpy")
+#: The numpy engine's runs are marked ``slow``: ``make test`` runs both, ``make test-fast``
+#: the compiled one (the engine-equivalence tests compare the two in both).
+ENGINES_UNDER_TEST = ("numba", pytest.param("numpy", marks=pytest.mark.slow))
 
 
 @pytest.fixture(scope="session", params=ENGINES_UNDER_TEST)
