@@ -43,38 +43,30 @@ QUICK = os.environ.get("FORMNAV_BENCH_QUICK") == "1"
 def _loop_seconds(configs: list[Any], engine: str, steps: int) -> float:
     """Wall time of the time loop of ``steps`` steps, set-up untimed, nothing recorded.
 
-    Compiled engine: a LIDAR track store that overflows (flagged by the loop) is
-    enlarged and the attempt repeated, as :func:`formnav.sim.run.simulate_batch`
-    does; only the attempt that ran to the end is timed.
+    ``numba``: the loop's machine code; ``numpy``: its Python source (the same
+    chunks).  A LIDAR track store that overflows (flagged by the loop) is enlarged and
+    the attempt repeated, as :func:`formnav.sim.run.simulate_batch` does; only the
+    attempt that ran to the end is timed.
     """
+    from formnav.sensing.stage import TrackStoreFull
+    from formnav.sim import engine as fr
     from formnav.sim.state import build_setup, initial_state
 
-    if engine == "numba":
-        from formnav.sim import engine as fr
-
-        max_tracks = None
-        while True:
-            setup, state = build_setup(configs), initial_state(configs, max_tracks)
-            packed = fr.pack(setup, state)
-            rec = fr.record_buffers(0, *state.shape)
-            t0 = time.perf_counter()
-            for k0 in range(0, steps, fr.CHUNK_STEPS):
-                k1 = min(steps, k0 + fr.CHUNK_STEPS)
-                fr.draw_noise(packed, setup, k0, k1)
-                fr.table_references(packed, setup, k0, k1)
-                fr.run_steps(packed, k0, k1, 0, rec)
-                if packed["lid"].status.any():
-                    break
-            else:
-                return time.perf_counter() - t0
-            max_tracks = 2 * packed["sto"].ids.shape[1]
-    from formnav.sim.step import step
-
-    setup, state = build_setup(configs), initial_state(configs)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        state, _ = step(state, setup)
-    return time.perf_counter() - t0
+    interpret = engine == "numpy"
+    chunk = fr.INTERPRETED_CHUNK_STEPS if interpret else fr.CHUNK_STEPS
+    max_tracks = None
+    while True:
+        setup, state = build_setup(configs), initial_state(configs, max_tracks)
+        packed = fr.pack(setup, state)
+        rec = fr.record_buffers(0, *state.shape)
+        t0 = time.perf_counter()
+        try:
+            for k0 in range(0, steps, chunk):
+                fr.advance(packed, setup, k0, min(steps, k0 + chunk), 0, rec, interpret=interpret)
+        except TrackStoreFull as full:
+            max_tracks = 2 * int(full.args[0])
+            continue
+        return time.perf_counter() - t0
 
 
 def median_rate(configs: list[Any], engine: str, steps: int, repeats: int = REPEATS) -> float:

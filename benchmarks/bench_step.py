@@ -1,4 +1,4 @@
-"""Per-step cost of ``formnav.sim.step.step`` for fleets of N independent vehicles.
+"""Per-step cost of the single-step API ``formnav.sim.step.step`` (pack, one step, unpack).
 
 Prints a table of median wall time per step (and per vehicle-step) for
 B = 1, 10, 100 and 1000 independent single vehicles tracking circle targets,

@@ -22,7 +22,6 @@ from formnav.reference.behaviour import boundary_distance, select_obstacle, way_
 from formnav.reference.penalty import inter_vehicle_penalty as np_penalty
 from formnav.results.log import RECORD_FIELDS, RunLog
 from formnav.sim.run import EngineError, choose_engine
-from formnav.sim.state import build_setup
 
 fk = pytest.importorskip("formnav.model.penalty")
 fe = pytest.importorskip("formnav.behaviour.ellipse")
@@ -183,17 +182,29 @@ def test_full_track_store_reruns_with_more_room_and_matches_numpy() -> None:
     assert [t.id for t in log.final.tracks[0]] == [t.id for t in reference.final.tracks[0]]
 
 
-def test_unsupported_features_fall_back_or_raise_with_the_key() -> None:
-    cfg = load_scenario("formation-large", ["formation.assignment=optimal", "time.duration=5"])
-    setup = build_setup([cfg])
-    assert choose_engine("auto", setup) == "numpy"
-    with pytest.raises(EngineError, match=r"formation\.assignment: optimal"):
-        choose_engine("numba", setup)
-    with pytest.raises(EngineError, match="unknown engine"):
-        choose_engine("fortran", setup)
+def test_optimal_assignment_runs_on_both_engines_alike() -> None:
+    """The SciPy assignment is called from the one composition, compiled or interpreted."""
+    mirrored = [
+        "time.duration=24",
+        "formation.shapes.Fm={kind: explicit, nodes: [[-4.0, 2.0], [-4.0, -2.0]]}",
+        "formation.switches=[{at_s: 20, to: Fm}]",
+    ]
+    cfg = load_scenario("formation-switch", [*mirrored, "formation.assignment=optimal"])
+    compiled, interpreted = simulate(cfg, engine="numba"), simulate(cfg, engine="numpy")
+    assert (compiled.engine, interpreted.engine) == ("numba", "numpy")
+    assert_same_runs(interpreted, compiled)
+    plain = simulate(load_scenario("formation-switch", mirrored))
+    assert compiled["shape"][-1, 0, 0] == plain["shape"][-1, 0, 0] == 2  # both switched to Fm
+    np.testing.assert_allclose(compiled["l"][-1, 0], -plain["l"][-1, 0])  # nodes kept / swapped
+
+
+def test_unknown_engine_or_keep_is_refused_with_the_key() -> None:
+    assert choose_engine("auto") == "numba"
+    assert choose_engine("numpy") == "numpy"
+    with pytest.raises(EngineError, match="engine: unknown engine 'fortran'"):
+        choose_engine("fortran")
     with pytest.raises(EngineError, match="keep: unknown value"):
         simulate("target-line", keep="everything")
-    assert choose_engine("auto", build_setup([load_scenario("paper")])) == "numba"
 
 
 # ------------------------------------------------------------------ kernels on random inputs

@@ -108,7 +108,7 @@ def runs(engine: str) -> RunLog:
 
 
 @pytest.fixture(scope="module")
-def optimal_mirrored() -> RunLog:
+def optimal_mirrored(engine: str) -> RunLog:
     """F → mirrored F at 20 s with ``formation.assignment=optimal``."""
     cfg = formnav.load_scenario(
         "formation-switch",
@@ -119,7 +119,7 @@ def optimal_mirrored() -> RunLog:
             "formation.assignment=optimal",
         ],
     )
-    return formnav.simulate(cfg)  # optimal assignment: numpy engine only ("auto")
+    return formnav.simulate(cfg, engine=engine)
 
 
 def _switch_index(log: RunLog, b: int, at: float) -> int:

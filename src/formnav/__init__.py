@@ -1,8 +1,8 @@
 """formnav: reactive leader-follower formation control of car-like vehicles.
 
 Implements the control architecture of Vilca, Adouane & Mezouar (tricycle
-model, Lyapunov target-reaching law, ...) as pure, batched kernels composed by
-one :func:`~formnav.sim.step.step`, with scenario files, a CLI and run logs.
+model, Lyapunov target-reaching law, ...) as pure, batched kernels composed once
+into a time loop (:mod:`formnav.sim.loop`), with scenario files, a CLI and run logs.
 
 Examples
 --------

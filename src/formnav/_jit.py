@@ -122,9 +122,11 @@ def _register_kernels(globals_: dict[str, Any]) -> None:
 @overload
 def jit(fn: F, /) -> F: ...
 @overload
-def jit(*, inline: bool = False, parallel: bool = False) -> Callable[[F], F]: ...
 def jit(
-    fn: F | None = None, /, *, inline: bool = False, parallel: bool = False
+    *, inline: bool = False, parallel: bool = False, python: bool = False
+) -> Callable[[F], F]: ...
+def jit(
+    fn: F | None = None, /, *, inline: bool = False, parallel: bool = False, python: bool = False
 ) -> F | Callable[[F], F]:
     """Compile ``fn`` with numba (lazily, on its first call) with :data:`JIT_OPTIONS`.
 
@@ -137,6 +139,9 @@ def jit(
         a compiled call passing arrays pays reference counting per array).
     parallel : bool
         Run ``numba.prange`` loops on all cores.
+    python : bool
+        ``fn`` calls Python in a ``numba.objmode`` block (a SciPy routine that has no
+        compiled form): compiled without ``nogil``, since that block holds the GIL.
     """
 
     def wrap(f: F) -> F:
@@ -146,6 +151,8 @@ def jit(
             opts["inline"] = "always"
         if parallel:
             opts["parallel"] = True
+        if python:
+            opts.pop("nogil")
         return cast(F, numba.njit(**opts)(f))
 
     return wrap(fn) if fn is not None else wrap

@@ -2,8 +2,9 @@
 
 The exact ellipse distance (Newton), the hindering test of a segment against an
 enlarged ellipse, and the choice of the obstacle to avoid (SPEC §6.3 items 1-3),
-written once for both engines: the compiled loop inlines them, the numpy engine
-calls them per batch member through :func:`formnav.behaviour.selection.select`.
+written once: the time loop inlines them (through
+:func:`formnav.behaviour.selection.select_member`) and
+:func:`formnav.behaviour.selection.select` calls them per member of ``(B, N)`` arrays.
 The vectorised forms in :mod:`formnav.reference.behaviour` check them in the tests.
 """
 

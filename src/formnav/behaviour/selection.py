@@ -24,7 +24,7 @@ from formnav.model.limitcycle import cycle_target
 class AvoidState(NamedTuple):
     """Avoidance state of each batch member's leader, ``(B,)``-shaped arrays.
 
-    A named record of arrays: the numpy engine and the compiled loop pass it as it
+    A named record of arrays: both engines pass it as it
     is; the per-member stages below update member ``b`` in place.
 
     Attributes
@@ -80,7 +80,7 @@ class AvoidState(NamedTuple):
         )
 
     def copy(self) -> AvoidState:
-        """A copy of every array (the numpy engine's states are never updated in place)."""
+        """A copy of every array (the loop updates its packed records in place)."""
         return self._replace(**{k: v.copy() for k, v in self._asdict().items()})
 
 

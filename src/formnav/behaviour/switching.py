@@ -2,8 +2,9 @@
 
 :func:`switch_member` applies one reconfiguration of one batch member and
 :func:`scheduled_member` the scheduled ones due at ``t``; the compiled loop calls
-them per member and the numpy engine's :func:`formnav.sim.step.reconfigure` for
-each member of its batch.  At a switch time ``t_r`` the former coordinates are the
+them per member (in :mod:`formnav.sim.loop`, the one composition of a step).
+:func:`assigned_nodes` relabels the nodes first when ``formation.assignment`` is
+``optimal``.  At a switch time ``t_r`` the former coordinates are the
 *current* ones ``h_i(t_r)`` (SPEC §7.2), the new ones the nominal nodes of the new
 shape; ``e_h = h^n − h^f`` and ``l`` steps to ``l^n``.
 """
@@ -12,11 +13,13 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
 from formnav.model.formation import sfr_longitudinal
+from formnav.model.shapes import optimal_assignment
 
 
 class FormationState(NamedTuple):
@@ -49,7 +52,7 @@ class FormationState(NamedTuple):
     switches: IntArray
 
     def copy(self) -> FormationState:
-        """A copy of every array (the numpy engine's states are never updated in place)."""
+        """A copy of every array (the loop updates its packed records in place)."""
         return self._replace(**{k: v.copy() for k, v in self._asdict().items()})
 
 
@@ -113,3 +116,42 @@ def next_switch_time(b: int, switch_times: FloatArray, fs: FormationState) -> fl
 
 #: A scheduled switch is due when its time is within this of the step's time [s].
 SWITCH_TIME_TOL = 1e-9
+
+
+@jit
+def assigned_nodes(
+    b: int, x: FloatArray, y: FloatArray, theta: FloatArray, shape_nodes: FloatArray
+) -> FloatArray:
+    """``shape_nodes`` with member ``b``'s followers optimally assigned in every shape.
+
+    ``formation.assignment: optimal``: at a switch, each shape's follower nodes are
+    relabelled for the minimum total squared distance between the followers' current
+    positions in the leader frame and the nodes
+    (:func:`formnav.model.shapes.optimal_assignment`, SciPy).  Returns a new table;
+    ``x, y, theta`` are the ``(B, N)`` poses at the switch.
+    """
+    nodes = shape_nodes.copy()
+    n = nodes.shape[2]
+    if n <= 2:
+        return nodes
+    c, s = np.cos(theta[b, 0]), np.sin(theta[b, 0])
+    local = np.empty((n - 1, 2))
+    for k in range(1, n):
+        dx, dy = x[b, k] - x[b, 0], y[b, k] - y[b, 0]
+        local[k - 1, 0] = c * dx + s * dy
+        local[k - 1, 1] = -s * dx + c * dy
+    for to in range(nodes.shape[1]):
+        followers = shape_nodes[b, to, 1:].copy()
+        perm = _assignment(local, followers)
+        for k in range(n - 1):
+            nodes[b, to, 1 + k, 0] = followers[perm[k], 0]
+            nodes[b, to, 1 + k, 1] = followers[perm[k], 1]
+    return nodes
+
+
+@jit(python=True)
+def _assignment(positions: FloatArray, followers: FloatArray) -> IntArray:
+    """:func:`~formnav.model.shapes.optimal_assignment` (SciPy) called from compiled code."""
+    with numba.objmode(perm="int64[:]"):
+        perm = optimal_assignment(positions, followers)
+    return perm

@@ -8,8 +8,8 @@ every pair is visited, above that the vehicles are sorted by their ``R_ext``
 grid cell and only neighbouring cells are searched (``O(N log N)``).
 
 The reduction is written once, in loop form (:func:`fleet_penalty_into`, one
-fleet); the compiled loop calls it per member and :func:`inter_vehicle_penalty`
-runs it over a batch for the numpy engine.
+fleet); the time loop calls it per member and :func:`inter_vehicle_penalty`
+runs it over a batch of ``(B, N)`` arrays.
 """
 
 from __future__ import annotations

@@ -43,7 +43,7 @@ from formnav.config import ScenarioConfig
 from formnav.sensing.perception import TrackStore
 from formnav.sim.records import FleetState, StepRecord
 
-__all__ = ["LOG_FORMAT", "RECORD_FIELDS", "LogError", "Recorder", "RunLog"]
+__all__ = ["LOG_FORMAT", "RECORD_FIELDS", "LogError", "RunLog"]
 
 #: Recorded quantities, in the order of :class:`~formnav.sim.records.StepRecord`.
 RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(StepRecord))
@@ -105,7 +105,7 @@ class RunLog:
     version : str
         formnav version that produced the log.
     engine : str
-        The time loop that produced it: ``numpy`` (:func:`formnav.sim.step.step`) or
+        The time loop that produced it: ``numpy`` (the loop's Python source) or
         ``numba`` (:mod:`formnav.sim.loop`).
     """
 
@@ -237,39 +237,3 @@ class RunLog:
             raise LogError(
                 f"run log '{path}' is corrupt or truncated ({type(exc).__name__}: {exc}); {_RERUN}"
             ) from None
-
-
-class Recorder:
-    """Preallocated ``(T, B, N)`` buffers filled one :class:`StepRecord` at a time."""
-
-    def __init__(self, samples: int, shape: tuple[int, int]) -> None:
-        self._t = np.empty(samples)
-        self._data: dict[str, np.ndarray] = {}
-        self._shape = shape
-        self._n = 0
-        self._samples = samples
-
-    def add(self, t: float, rec: StepRecord) -> None:
-        """Append one step."""
-        if not self._data:
-            for name in RECORD_FIELDS:
-                value = np.asarray(getattr(rec, name))
-                self._data[name] = np.empty((self._samples, *value.shape), dtype=value.dtype)
-        k = self._n
-        self._t[k] = t
-        for name in RECORD_FIELDS:
-            self._data[name][k] = getattr(rec, name)
-        self._n += 1
-
-    def finish(self, final: FleetState, configs: tuple[ScenarioConfig, ...]) -> RunLog:
-        """Freeze the buffers into a :class:`RunLog` (zero-length fields if nothing was added)."""
-        if not self._data:
-            b_size, n_veh = self._shape
-            for name in RECORD_FIELDS:
-                dtype = {"mode": np.int64, "shape": np.int64, "stopped": bool,
-                         "feasible": bool}.get(name, np.float64)  # fmt: skip
-                tail = {"cycle": (b_size, 5), "m": (b_size,)}.get(name, (b_size, n_veh))
-                self._data[name] = np.empty((0, *tail), dtype=dtype)
-        n = self._n
-        data = {name: arr[:n] for name, arr in self._data.items()}
-        return RunLog(t=self._t[:n].copy(), data=data, final=final, configs=configs)

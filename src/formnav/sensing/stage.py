@@ -3,9 +3,9 @@
 :func:`sense_member` is one batch member's sensing at a scan step: the LIDAR
 scans of its fleet (other vehicles' footprints seen), the noise rule, the
 update of the fleet's track store (:func:`formnav.sensing.perception.perceive_into`)
-and the free width ahead of the leader for the corridor trigger.  The compiled
-loop calls it per member; the numpy engine's :func:`formnav.sim.step.sense` calls
-it for each member of its batch.  Between scans the tracks hold.
+and the free width ahead of the leader for the corridor trigger.  The time loop
+(:mod:`formnav.sim.loop`) calls it per member at each scan step; between scans
+the tracks hold.
 
 The world and the work buffers cross as one named record, :class:`ScanBuffers`
 (:func:`scan_buffers`); the fleets' tracks live in a stacked

@@ -1,8 +1,11 @@
-"""Driving the compiled engine: pack a batch into arrays, run the loop in chunks, unpack.
+"""Driving the time loop of :mod:`formnav.sim.loop`: pack a batch into records, run, unpack.
 
-:func:`unsupported` says which features of a set-up the compiled engine does
-not run (the readable engine runs everything); :func:`simulate_compiled` runs
-a batch and returns the same :class:`~formnav.results.log.RunLog` as the numpy loop.
+Both engines run here, on the same packed records and the same composition
+(:func:`formnav.sim.loop._member_steps`): ``numba`` calls its machine code (members
+in threads, one per core), ``numpy`` calls its Python source (``py_func``) member by
+member, so a debugger can step through the stages, which stay compiled.
+:func:`simulate_packed` runs a batch in chunks and returns its
+:class:`~formnav.results.log.RunLog`; :func:`advance` runs steps of a packed batch.
 """
 
 from __future__ import annotations
@@ -36,16 +39,10 @@ from formnav.sim.state import Setup
 PARALLEL_MIN_BATCH = 8
 #: Steps per compiled call: progress and callbacks are reported between chunks.
 CHUNK_STEPS = 2000
+#: Steps per chunk when the composition runs in Python (``engine="numpy"``).
+INTERPRETED_CHUNK_STEPS = 200
 #: Largest pre-drawn LIDAR noise buffer of one chunk [bytes].
 NOISE_BYTES = 64 * 2**20
-
-
-def unsupported(setup: Setup) -> list[str]:
-    """Features of ``setup`` the compiled engine does not run, as ``key: reason`` lines."""
-    out = []
-    if setup.optimal_assignment:
-        out.append("formation.assignment: optimal assignment runs on the numpy engine only")
-    return out
 
 
 def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
@@ -74,6 +71,7 @@ def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
         beta_rate=bool(setup.beta_rate),
         perception_lidar=bool(setup.perception_lidar),
         path_target=bool(np.any(np.asarray(tr.kind) == PATH)),
+        optimal_assignment=bool(setup.optimal_assignment),
         k_r=np.asarray(setup.k_r, dtype=np.float64).reshape(b_size).copy(),
         v_max_vehicle=np.asarray(setup.v_max_vehicle, dtype=np.float64).reshape(b_size).copy(),
         r_int=full(setup.r_int),
@@ -114,7 +112,7 @@ def table_references(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> 
     """The leaders' references ``(B, k1 − k0, 5)`` of steps ``[k0, k1)`` for path targets.
 
     Rounded routes (:mod:`formnav.model.paths`) stay in Python: their poses are tabled per
-    chunk with :func:`formnav.model.targets.target_state`, the function the numpy engine calls.
+    chunk with :func:`formnav.model.targets.target_state`.
     """
     if not packed["params"].path_target:
         return
@@ -131,8 +129,8 @@ def draw_noise(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
     """Pre-draw the LIDAR noise of the scans in steps ``[k0, k1)`` (as numpy draws it).
 
     For every scan of every member, in order: standard normals ``(N, R)``, then
-    uniforms ``(N, R)`` from the member's generator (:func:`~formnav.sensing.stage.scan_noise`,
-    as the numpy engine draws them scan by scan).
+    uniforms ``(N, R)`` from the member's generator (:func:`~formnav.sensing.stage.scan_noise`),
+    so the draws do not depend on the chunk size.
     """
     spec = setup.lidar.spec
     b_size, n = packed["st"][0].shape
@@ -159,39 +157,88 @@ def record_buffers(samples: int, b_size: int, n: int) -> tuple[np.ndarray, ...]:
     )
 
 
-def _unpack(packed: dict[str, Any], state: FleetState, k: int, dt: float) -> FleetState:
-    x, y, th, v, gam, stopped = packed["st"]
-    return replace(
-        state, t=k * dt, k=k, x=x, y=y, theta=th, v=v, gamma=gam, stopped=stopped,
-        formation=packed["fs"], avoid=packed["avoid"], store=packed["sto"],
-    )  # fmt: skip
-
-
 def run_steps(
     packed: dict[str, Any],
     k0: int,
     k1: int,
     every: int,
     rec: tuple[np.ndarray, ...],
+    *,
+    s0: int = 0,
+    interpret: bool = False,
 ) -> None:
-    """Advance the packed batch from step ``k0`` to ``k1`` (the compiled loop).
+    """Advance the packed batch from step ``k0`` to ``k1`` (records at ``k // every − s0``).
 
-    From :data:`PARALLEL_MIN_BATCH` members on, one compiled call per core runs
+    Compiled: from :data:`PARALLEL_MIN_BATCH` members on, one call per core runs
     every ``cores``-th member in a thread (the compiled loop releases the GIL).
+    ``interpret``: the loop's Python source, member after member.
     """
     b_size = packed["st"][0].shape[0]
     batch = tuple(packed[name] for name in fe.BATCH_FIELDS)
+    if interpret:
+        for b in range(b_size):
+            fe._member_steps.py_func(b, k0, k1, every, s0, batch, rec)  # type: ignore[attr-defined]
+        return
     threads = min(numba.get_num_threads(), b_size) if b_size >= PARALLEL_MIN_BATCH else 1
     if threads == 1:
-        fe.run_members(0, 1, k0, k1, every, batch, rec)
+        fe.run_members(0, 1, k0, k1, every, s0, batch, rec)
         return
     with ThreadPoolExecutor(threads) as pool:
         done = [
-            pool.submit(fe.run_members, j, threads, k0, k1, every, batch, rec)
+            pool.submit(fe.run_members, j, threads, k0, k1, every, s0, batch, rec)
             for j in range(threads)
         ]
         for future in done:
             future.result()
+
+
+def advance(
+    packed: dict[str, Any],
+    setup: Setup,
+    k0: int,
+    k1: int,
+    every: int,
+    rec: tuple[np.ndarray, ...],
+    *,
+    s0: int = 0,
+    interpret: bool = False,
+) -> None:
+    """Steps ``[k0, k1)`` of a packed batch: the chunk's noise and references, then the loop.
+
+    Raises
+    ------
+    TrackStoreFull
+        A fleet saw more tracks than its store holds (the loop flags it; the caller
+        runs again with more room).
+    """
+    draw_noise(packed, setup, k0, k1)
+    table_references(packed, setup, k0, k1)
+    run_steps(packed, k0, k1, every, rec, s0=s0, interpret=interpret)
+    if packed["lid"].status.any():
+        raise TrackStoreFull(capacity(packed["sto"]))
+
+
+def record_data(rec: tuple[np.ndarray, ...]) -> dict[str, np.ndarray]:
+    """The record arrays as ``RECORD_FIELDS`` → ``(T, B, N)`` (``cycle`` ``(T, B, 5)``, ``m``)."""
+    rf, ri, rb, rcyc, rm = rec
+    data: dict[str, np.ndarray] = {}
+    for j, name in enumerate(fe.FLOAT_FIELDS):
+        data[name] = rf[j]
+    for j, name in enumerate(fe.INT_FIELDS):
+        data[name] = ri[j]
+    for j, name in enumerate(fe.BOOL_FIELDS):
+        data[name] = rb[j]
+    data["cycle"], data["m"] = rcyc, rm
+    return {name: data[name] for name in RECORD_FIELDS}
+
+
+def unpack(packed: dict[str, Any], state: FleetState, k: int, dt: float) -> FleetState:
+    """The packed batch's state after ``k`` steps (fields not stepped are kept from ``state``)."""
+    x, y, th, v, gam, stopped = packed["st"]
+    return replace(
+        state, t=k * dt, k=k, x=x, y=y, theta=th, v=v, gamma=gam, stopped=stopped,
+        formation=packed["fs"], avoid=packed["avoid"], store=packed["sto"],
+    )  # fmt: skip
 
 
 def compile_seconds(setup: Setup, state: FleetState) -> float:
@@ -202,25 +249,28 @@ def compile_seconds(setup: Setup, state: FleetState) -> float:
     return time.perf_counter() - t0
 
 
-def simulate_compiled(
+def simulate_packed(
     configs: tuple[ScenarioConfig, ...],
     setup: Setup,
     state: FleetState,
     *,
     keep: str = "log",
     tick: Callable[[int], Any] | None = None,
+    interpret: bool = False,
 ) -> RunLog:
-    """Run a batch on the compiled engine.
+    """Run a batch on the compiled loop (``interpret``: its Python source, ``engine="numpy"``).
 
     Parameters
     ----------
     configs, setup, state
         The batch, as :func:`formnav.sim.run.simulate_batch` builds it.
     keep : {"log", "none"}
-        ``log``: record every ``time.log_every``-th step (the numpy engine's log);
-        ``none``: record nothing (the log then holds no samples; final state only).
+        ``log``: record every ``time.log_every``-th step; ``none``: record nothing
+        (the log then holds no samples; final state only).
     tick : callable, optional
         Called with the number of steps done after every chunk.
+    interpret : bool
+        Run the composition in Python (the stages it calls stay compiled).
 
     Raises
     ------
@@ -234,30 +284,19 @@ def simulate_compiled(
     b_size, n = state.shape
     packed = pack(setup, state)
     rec = record_buffers(samples, b_size, n)
-    chunk = CHUNK_STEPS
+    chunk = INTERPRETED_CHUNK_STEPS if interpret else CHUNK_STEPS
     spec = setup.lidar.spec
     if setup.perception_lidar and (spec.noise_sigma > 0.0 or spec.dropout > 0.0):
         per_scan = 16 * b_size * n * setup.lidar.beams.shape[0]  # bytes of one scan's draws
         chunk = max(spec.scan_every, min(chunk, NOISE_BYTES // per_scan * spec.scan_every))
     for k0 in range(0, steps, chunk):
         k1 = min(steps, k0 + chunk)
-        draw_noise(packed, setup, k0, k1)
-        table_references(packed, setup, k0, k1)
-        run_steps(packed, k0, k1, every, rec)
-        if packed["lid"].status.any():
-            raise TrackStoreFull(capacity(packed["sto"]))
+        advance(packed, setup, k0, k1, every, rec, interpret=interpret)
         if tick is not None:
             tick(k1)
-    rf, ri, rb, rcyc, rm = rec
-    data: dict[str, np.ndarray] = {}
-    for j, name in enumerate(fe.FLOAT_FIELDS):
-        data[name] = rf[j]
-    for j, name in enumerate(fe.INT_FIELDS):
-        data[name] = ri[j]
-    for j, name in enumerate(fe.BOOL_FIELDS):
-        data[name] = rb[j]
-    data["cycle"], data["m"] = rcyc, rm
-    data = {name: data[name] for name in RECORD_FIELDS}
     t = np.asarray(np.arange(samples) * every * setup.dt if every else np.zeros(0), dtype=float)
-    final = _unpack(packed, state, steps, setup.dt)
-    return RunLog(t=t, data=data, final=final, configs=configs, engine="numba")
+    final = unpack(packed, state, steps, setup.dt)
+    return RunLog(
+        t=t, data=record_data(rec), final=final, configs=configs,
+        engine="numpy" if interpret else "numba",
+    )  # fmt: skip

@@ -1,10 +1,28 @@
-"""The compiled time loop: :func:`formnav.sim.step.step` for B runs × N vehicles in machine code.
+"""The time loop: the one place where the per-step pipeline is composed.
 
-Every batch member runs its whole time loop in one compiled call, members in
-in threads, one per core (the compiled loop releases the GIL).  The stages are those of
-:mod:`formnav.sim.step`, in the same order (SPEC §9), each calling the same kernels
-(compiled on scalars); :mod:`formnav.sim.step` stays the readable reference and the
-tests hold the two engines to the same results.
+:func:`_member_steps` advances one batch member by a range of steps, in the order
+of SPEC §9 (leader at index 0, followers after it):
+
+1. sense — the obstacles the fleet perceives (oracle ellipses, or LIDAR scans
+   segmented into tracked ellipses, :func:`~formnav.sensing.stage.sense_member`);
+2. behaviour — the corridor trigger and the scheduled switches, then the leader's
+   hierarchical action selection (target reaching or limit-cycle avoidance, SPEC
+   §6.3); every switch goes through the SFR mechanism (SPEC §6.6);
+3. leader set-point — its goal or reference at ``t``, or the limit cycle's
+   orientation-only target (Eqs. (6)-(11), SPEC §6.4);
+4. leader law — Eqs. (2)-(5), (12)-(14);
+5. penalty — ψ of every vehicle from the positions at ``t`` (Eqs. (22)-(23)); the
+   leader's final command: ψ, then acceleration limit, then stop rule;
+6. formation set-points — SFR coordinates ``h_i(t), l_i(t)`` (Eqs. (20)-(21)) and
+   the virtual targets (Eqs. (15)-(19)) from the leader's pose and *final* command;
+7. follower laws on their virtual targets; ψ; acceleration limit; stop rule;
+8. integrate Eq. (1) over ``dt`` (followers first: their targets used the leader
+   at ``t``) and record.
+
+Both engines run this function: ``numba`` its machine code (one compiled call per
+member and chunk of steps, members in threads, one per core, the GIL released),
+``numpy`` its Python source (``py_func``, calling the same compiled stages), driven
+by :mod:`formnav.sim.engine`.  :func:`formnav.sim.step.step` is its single-step view.
 
 The set-up and the state cross as named records (:class:`LoopParams`,
 :class:`~formnav.sensing.lidar.ScanParams`, the model's ``VehicleLimits`` /
@@ -29,6 +47,7 @@ from formnav.behaviour.selection import corridor_member, select_member
 from formnav.behaviour.switching import (
     SWITCH_TIME_TOL,
     apply_switch,
+    assigned_nodes,
     next_switch_time,
     scheduled_member,
 )
@@ -63,6 +82,7 @@ class LoopParams(NamedTuple):
     beta_rate: bool
     perception_lidar: bool
     path_target: bool
+    optimal_assignment: bool
     k_r: FloatArray
     v_max_vehicle: FloatArray
     r_int: FloatArray
@@ -100,9 +120,13 @@ def _vehicle(
 
 
 @jit
-def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arrays) -> None:
-    """Steps ``k0 … k1 − 1`` of batch member ``b`` (the stages of :func:`formnav.sim.step.step`).
+def _member_steps(
+    b: int, k0: int, k1: int, every: int, s0: int, batch: Arrays, rec: Arrays
+) -> None:
+    """Steps ``k0 … k1 − 1`` of batch member ``b``: the one composition of a step (SPEC §9).
 
+    Step ``k`` is recorded at sample ``k // every − s0`` of ``rec`` when
+    ``k % every == 0`` (``every = 0``: nothing is recorded).
     ``refs[b, k − k0]`` is the leader's reference ``(x, y, θ, v, c)`` when it is tabled
     (path targets, ``params.path_target``); otherwise it comes from :func:`motion_state`.
     ``batch`` holds the packed arrays in the order of :data:`BATCH_FIELDS`.
@@ -163,11 +187,15 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
         narrow = -1
         if aparams.corridor:
             narrow = corridor_member(b, width, x, y, th, fs.shape[b], avoid, aparams)
-        if t + SWITCH_TIME_TOL >= next_t:
-            scheduled_member(b, t, switch_times, switch_to, shape_nodes, k_r, fs)
+        nodes = shape_nodes
+        due = t + SWITCH_TIME_TOL >= next_t
+        if params.optimal_assignment and (due or narrow >= 0):
+            nodes = assigned_nodes(b, x, y, th, shape_nodes)
+        if due:
+            scheduled_member(b, t, switch_times, switch_to, nodes, k_r, fs)
             next_t = next_switch_time(b, switch_times, fs)
         if narrow >= 0:
-            apply_switch(b, narrow, t, shape_nodes, k_r, fs)
+            apply_switch(b, narrow, t, nodes, k_r, fs)
         if aparams.enabled:
             req = select_member(
                 b, ref.x, ref.y, x, y, obs, obs_ids, n_obs, fs.l, fs.shape[b], avoid.active,
@@ -176,7 +204,9 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
                 aparams.formation_margin, aparams.detect_range, dist[0], dist[1],
             )  # fmt: skip
             if req >= 0:
-                apply_switch(b, req, t, shape_nodes, k_r, fs)
+                if params.optimal_assignment:
+                    nodes = assigned_nodes(b, x, y, th, shape_nodes)
+                apply_switch(b, req, t, nodes, k_r, fs)
         # 3 leader set-point
         on = avoid.active[b]
         tx, ty, tth, tv, tc = ref.x, ref.y, ref.theta, ref.v, ref.c
@@ -211,7 +241,7 @@ def _member_steps(b: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arra
             c_l_rate = (c_l - np.tan(gam[b, 0]) / lim.wheelbase) / dt
         lead_gamma = law.gamma
         rec_now = every > 0 and k % every == 0
-        s = k // every if every > 0 else 0
+        s = k // every - s0 if every > 0 else 0
         if rec_now:
             _record(rf, s, b, 0, (x[b, 0], y[b, 0], th[b, 0], v_l, law.gamma, law.v_raw,
                     law.gamma_raw, tx, ty, tth, tv, tc, err.ex, err.ey, err.etheta, err.d,
@@ -272,14 +302,14 @@ def _record(rf: np.ndarray, s: int, b: int, i: int, vals: tuple[float, ...]) -> 
 
 @jit
 def run_members(
-    first: int, stride: int, k0: int, k1: int, every: int, batch: Arrays, rec: Arrays
+    first: int, stride: int, k0: int, k1: int, every: int, s0: int, batch: Arrays, rec: Arrays
 ) -> None:
-    """Steps ``k0 … k1 − 1`` of members ``first, first + stride, …`` (one after the other).
+    """Steps ``k0 … k1 − 1`` of members ``first, first + stride, …`` (compiled; one after another).
 
     ``batch``: the packed arrays and records in the order of :data:`BATCH_FIELDS`.
     ``every = 0`` records nothing; otherwise step ``k`` is recorded at sample
-    ``k // every`` when ``k % every == 0``.  Compiled without the GIL: the driver
+    ``k // every − s0`` when ``k % every == 0``.  Compiled without the GIL: the driver
     (:func:`formnav.sim.engine.run_steps`) runs one call per core in threads.
     """
     for b in range(first, batch[0][0].shape[0], stride):
-        _member_steps(b, k0, k1, every, batch, rec)
+        _member_steps(b, k0, k1, every, s0, batch, rec)

@@ -9,12 +9,11 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from formnav.config import ScenarioConfig
-from formnav.results.log import Recorder, RunLog
+from formnav.results.log import RunLog
 from formnav.scenario import load_scenario
 from formnav.sensing.stage import TrackStoreFull
 from formnav.sim.records import FleetState
 from formnav.sim.state import Setup, build_setup, initial_state
-from formnav.sim.step import step
 
 __all__ = ["ENGINES", "KEEP", "EngineError", "batch_metrics", "simulate", "simulate_batch"]
 
@@ -33,24 +32,11 @@ class EngineError(ValueError):
     """The requested engine cannot run these scenarios (the message says why and what to do)."""
 
 
-def choose_engine(engine: str, setup: Setup) -> str:
-    """``numba`` or ``numpy`` for ``engine`` (``auto``: compiled unless a feature needs numpy)."""
+def choose_engine(engine: str) -> str:
+    """``numba`` or ``numpy`` for ``engine`` (``auto``: the compiled loop)."""
     if engine not in ENGINES:
         raise EngineError(f"engine: unknown engine {engine!r}; use one of {', '.join(ENGINES)}")
-    if engine == "numpy":
-        return "numpy"
-    from formnav.sim.engine import unsupported
-
-    missing = unsupported(setup)
-    if not missing:
-        return "numba"
-    if engine == "auto":
-        return "numpy"
-    raise EngineError(
-        "engine: the numba engine cannot run this scenario:\n  "
-        + "\n  ".join(missing)
-        + "\nuse engine='numpy' (CLI: --engine numpy) or 'auto'"
-    )
+    return "numpy" if engine == "numpy" else "numba"
 
 
 def simulate_batch(
@@ -70,13 +56,13 @@ def simulate_batch(
     progress : bool
         Show a progress bar on stderr.
     callback : callable, optional
-        Called as ``callback(k, steps)`` after each step (numpy engine) or after
-        each chunk of steps (numba engine, ``k`` = last step done).
+        Called as ``callback(k, steps)`` after each chunk of steps (``k`` = last
+        step done).
     engine : {"auto", "numba", "numpy"}
-        ``numpy``: the readable loop of :func:`formnav.sim.step.step`; ``numba``: the
-        compiled loop of :mod:`formnav.sim.loop` (members in parallel); ``auto``
-        (default): compiled unless the scenario uses a feature only the numpy
-        engine runs (:func:`formnav.sim.engine.unsupported`).
+        Two ways of running the one composition of :mod:`formnav.sim.loop`:
+        ``numba`` (and ``auto``, the default) its machine code, members in
+        parallel; ``numpy`` its Python source member by member, the stages it
+        calls compiled (for stepping through it in a debugger; slower).
     keep : {"log", "none"}
         ``log`` (default): record every ``time.log_every``-th step; ``none``: record
         nothing — the returned log has no samples, only the final state.
@@ -126,38 +112,23 @@ def _run(
 ) -> RunLog:
     """One attempt of :func:`_simulate` on the chosen engine."""
     steps = configs[0].time.steps
-    every = configs[0].time.log_every
     label = configs[0].name if len(configs) == 1 else f"batch of {len(configs)}"
-    chosen = choose_engine(engine, setup)
+    interpret = choose_engine(engine) == "numpy"
     from formnav._jit import ready
+    from formnav.sim.engine import simulate_packed
 
     ready()  # the compile cache (both engines call compiled stages)
     with tqdm(
         total=steps, disable=not progress, desc=label, unit="step", unit_scale=True, leave=False
     ) as bar:
-        if chosen == "numba":
-            from formnav.sim.engine import simulate_compiled
 
-            def tick(k: int) -> None:
-                bar.n = k
-                bar.refresh()
-                if callback is not None:
-                    callback(k - 1, steps)
-
-            return simulate_compiled(configs, setup, state, keep=keep, tick=tick)
-        samples = (steps + every - 1) // every if keep == "log" else 0
-        recorder = Recorder(samples, state.shape)
-        for k in range(steps):
-            t = state.t
-            state, rec = step(state, setup)
-            if keep == "log" and k % every == 0:
-                recorder.add(t, rec)
-            if progress and (k % 200 == 0 or k == steps - 1):
-                bar.n = k + 1
-                bar.refresh()
+        def tick(k: int) -> None:
+            bar.n = k
+            bar.refresh()
             if callback is not None:
-                callback(k, steps)
-    return recorder.finish(state, configs)
+                callback(k - 1, steps)
+
+        return simulate_packed(configs, setup, state, keep=keep, tick=tick, interpret=interpret)
 
 
 def simulate(

@@ -59,7 +59,7 @@ def part(limits: VehicleLimits, control: ControlParams, stop: StopRule, cols: sl
 
 @dataclass(frozen=True, slots=True)
 class Setup:
-    """Constant inputs of :func:`formnav.sim.step.step` for a batch.
+    """Constant inputs of a batch's time loop (packed by :func:`formnav.sim.engine.pack`).
 
     Attributes
     ----------
