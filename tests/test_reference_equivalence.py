@@ -38,10 +38,11 @@ from formnav.model.control import (
 )
 from formnav.model.geometry import wrap_to_pi
 from formnav.model.params import CURVATURE_CODES, StopRule
-from formnav.model.targets import target_state, track_from_configs
+from formnav.model.targets import target_state
 from formnav.model.vehicle import integrate_arc, postprocess_speed, saturate
 from formnav.reference import control as ref
 from formnav.reference import vehicle as ref_vehicle
+from formnav.sim.state import track_from_configs
 
 #: Yaw rate below which the reference integrates a straight segment [rad/s].
 STRAIGHT_YAW_RATE = 1e-9

@@ -190,6 +190,11 @@ def _cmd_animate(args: argparse.Namespace) -> int:
         )
     if not out.parent.is_dir():
         raise OutputError(f"cannot write '{out}': directory '{out.parent}' does not exist")
+    if args.lidar_rays and log.scans is None:
+        raise RunDirError(
+            f"--lidar-rays: the run log in '{args.run_dir}' stores no LIDAR scans; re-run it "
+            "with lidar.log_period > 0 (the default is 0.25 s), or animate without --lidar-rays"
+        )
     speed = args.speed
     if speed is None:
         speed = default_speed(float(log.final.t) - float(log.t[0]))

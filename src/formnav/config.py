@@ -580,6 +580,13 @@ class LidarConfig(_Model):
     dropout: float = Field(
         0.0, ge=0.0, lt=1.0, description="probability that a beam returns nothing"
     )
+    log_period: float = Field(
+        0.25,
+        ge=0.0,
+        le=3600.0,
+        description="time between the fleet scans stored in the run log (lidar.png, animation) "
+        "[s]; a multiple of dt (of dt·scan_every with lidar perception); 0: none",
+    )
 
 
 class PerceptionConfig(_Model):

@@ -304,7 +304,11 @@ def load_scenario(
     from formnav.sensing.world import start_problems  # geometry needs the fleet layout
     from formnav.sim.layout import initial_poses
 
-    problems = start_problems(cfg, initial_poses(cfg))
+    keys = ["fleet.leader.start"] + [
+        f"fleet.followers.vehicles[{k}].offset" if cfg.fleet.followers.vehicles
+        else "fleet.followers.offset" for k in range(cfg.n_vehicles - 1)
+    ]  # fmt: skip
+    problems = start_problems(cfg.obstacles, cfg.vehicle, initial_poses(cfg), cfg.vehicle_ids, keys)
     if problems:
         raise ScenarioError(problems, label)
     return cfg

@@ -7,16 +7,14 @@ evaluates every vehicle of every batch member, whatever their kinds.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 
 from formnav._kern import kernel, where
 from formnav._typing import FloatArray, IntArray
-from formnav.config import CircleTarget, LineTarget, PathTarget, SineTarget, StaticTarget
 from formnav.model.geometry import wrap_to_pi
-from formnav.model.paths import Path, fillet_path, path_pose
+from formnav.model.paths import Path, path_pose
 
 STATIC, LINE, CIRCLE, SINE, PATH = 0, 1, 2, 3, 4
 KIND_CODES = {"static": STATIC, "line": LINE, "circle": CIRCLE, "sine": SINE, "path": PATH}
@@ -26,7 +24,8 @@ class TargetTrack(NamedTuple):
     """Parameters of target motions, each a ``(..., N)`` array.
 
     ``kind`` holds ``STATIC``, ``LINE``, ``CIRCLE``, ``SINE`` or ``PATH`` (whose
-    geometry lives in :func:`paths_from_configs`).  ``x0, y0,
+    geometry is a :class:`~formnav.model.paths.Path`, built by
+    :func:`formnav.sim.state.paths_from_configs`).  ``x0, y0,
     theta0`` is the pose at t = 0 for static, line and sine targets; circles use
     ``cx, cy, radius, phase`` and ``turn`` (+1 counter-clockwise, −1 clockwise);
     sine targets use ``radius`` as the amplitude and ``phase`` as the wavelength.
@@ -54,51 +53,6 @@ class TargetState(NamedTuple):
     c: FloatArray
 
 
-def track_from_configs(
-    targets: Sequence[Sequence[StaticTarget | LineTarget | CircleTarget | SineTarget | PathTarget]],
-) -> TargetTrack:
-    """Stack target configurations, indexed ``[b][i]``, into a ``(B, N)`` track.
-
-    Path targets get kind ``PATH`` and their speed here; their geometry is built
-    by :func:`paths_from_configs` and evaluated by :func:`target_state`.
-    """
-    rows = []
-    for member in targets:
-        row: list[tuple[float, ...]] = []
-        for tgt in member:
-            values: tuple[float, ...]
-            if isinstance(tgt, CircleTarget):
-                turn = 1.0 if tgt.direction == "left" else -1.0
-                values = (CIRCLE, 0, 0, 0, tgt.speed, *tgt.center, tgt.radius, tgt.phase, turn)
-            elif isinstance(tgt, SineTarget):
-                values = (SINE, tgt.x, tgt.y, tgt.theta, tgt.speed, 0, 0)
-                values += (tgt.amplitude, tgt.wavelength, 1.0)
-            elif isinstance(tgt, PathTarget):
-                values = (PATH, *tgt.waypoints[0], 0.0, tgt.speed, 0, 0, 1.0, 0, 1.0)
-            elif isinstance(tgt, LineTarget):
-                values = (LINE, tgt.x, tgt.y, tgt.theta, tgt.speed, 0, 0, 1.0, 0, 1.0)
-            else:
-                values = (STATIC, tgt.x, tgt.y, tgt.theta, 0.0, 0, 0, 1.0, 0, 1.0)
-            row.append(values)
-        rows.append(row)
-    arr = np.asarray(rows, dtype=np.float64)  # (B, N, 10)
-    fields = [arr[..., j] for j in range(arr.shape[-1])]
-    return TargetTrack(fields[0].astype(np.int64), *fields[1:])
-
-
-def paths_from_configs(
-    targets: Sequence[Sequence[StaticTarget | LineTarget | CircleTarget | SineTarget | PathTarget]],
-) -> tuple[tuple[Path | None, ...], ...]:
-    """Rounded paths of the path targets, indexed ``[b][i]`` (``None`` elsewhere)."""
-    return tuple(
-        tuple(
-            fillet_path(t.waypoints, t.turn_radius) if isinstance(t, PathTarget) else None
-            for t in member
-        )
-        for member in targets
-    )
-
-
 def target_state(
     track: TargetTrack,
     t: float,
@@ -116,7 +70,8 @@ def target_state(
 
     Examples
     --------
-    >>> tr = track_from_configs([[LineTarget(x=0, y=0, theta=0, speed=2)]])
+    >>> one = lambda v: np.full((1, 1), float(v))
+    >>> tr = TargetTrack(np.full((1, 1), LINE), *(one(v) for v in (0, 0, 0, 2, 0, 0, 1, 0, 1)))
     >>> float(target_state(tr, 1.5).x[0, 0])
     3.0
     """

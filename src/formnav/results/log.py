@@ -21,6 +21,9 @@ provenance.  Nothing downstream reaches back into the simulation.
 ``final/store/<field>``
     The fleets' track stores (:class:`~formnav.sensing.perception.TrackStore`, ``(B, K, …)``;
     ``K = 0`` without LIDAR perception), from which ``final.tracks`` are read.
+``scans/t``, ``scans/pose``, ``scans/ranges``
+    The fleet scans stored every ``lidar.log_period`` (:class:`ScanLog`), when the
+    run kept them.
 """
 
 from __future__ import annotations
@@ -43,12 +46,12 @@ from formnav.config import ScenarioConfig
 from formnav.sensing.perception import TrackStore
 from formnav.sim.records import FleetState, StepRecord
 
-__all__ = ["LOG_FORMAT", "RECORD_FIELDS", "LogError", "RunLog"]
+__all__ = ["LOG_FORMAT", "RECORD_FIELDS", "LogError", "RunLog", "ScanLog"]
 
 #: Recorded quantities, in the order of :class:`~formnav.sim.records.StepRecord`.
 RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(StepRecord))
 #: Layout version of the ``.npz`` files written by :meth:`RunLog.save`.
-LOG_FORMAT = 2
+LOG_FORMAT = 3
 #: ``(B, N)`` array fields of :class:`~formnav.sim.records.FleetState` stored in a log file.
 _FLEET_ARRAYS = ("x", "y", "theta", "v", "gamma", "stopped")
 _RERUN = "re-run the scenario with `formnav run SCENARIO -o DIR` to write DIR/log.npz again"
@@ -88,6 +91,32 @@ def _load_final(z: Any, b_size: int) -> FleetState:
 
 
 @dataclass(frozen=True)
+class ScanLog:
+    """The fleet's LIDAR scans stored in a run log, every ``lidar.log_period``.
+
+    Attributes
+    ----------
+    t : (S,) float array
+        Times of the scans [s].
+    pose : (S, B, N, 3) float array
+        Pose ``(x, y, θ)`` of each vehicle when it scanned.
+    ranges : (S, B, N, R) float32 array
+        Ranges along the beams ``formnav.sensing.lidar.beam_angles(lidar.fov,
+        lidar.resolution)`` [m]; ``lidar.max_range``: no return.  With ``lidar``
+        perception, the scans the fleet perceived (noise and dropouts included);
+        with ``oracle`` perception, noise-free scans taken for the log only.
+    """
+
+    t: FloatArray
+    pose: FloatArray
+    ranges: np.ndarray
+
+    def nearest(self, t: float) -> int:
+        """Index of the last scan at or before ``t`` (the first one before it)."""
+        return max(0, int(np.searchsorted(self.t, t + 1e-9, side="right")) - 1)
+
+
+@dataclass(frozen=True)
 class RunLog:
     """Everything recorded from a batch of runs.
 
@@ -107,6 +136,8 @@ class RunLog:
     engine : str
         The time loop that produced it: ``numpy`` (the loop's Python source) or
         ``numba`` (:mod:`formnav.sim.loop`).
+    scans : ScanLog or None
+        The fleet's stored LIDAR scans (``None``: the run kept none).
     """
 
     t: FloatArray
@@ -115,6 +146,7 @@ class RunLog:
     configs: tuple[ScenarioConfig, ...]
     version: str = field(default=__version__)
     engine: str = "numpy"
+    scans: ScanLog | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         """The ``(T, B, N)`` array of a recorded quantity."""
@@ -160,6 +192,10 @@ class RunLog:
         for name, arr in self.data.items():
             arrays[f"data/{name}"] = np.asarray(arr)
         arrays.update(_final_arrays(self.final))
+        if self.scans is not None:
+            arrays["scans/t"] = np.asarray(self.scans.t)
+            arrays["scans/pose"] = np.asarray(self.scans.pose)
+            arrays["scans/ranges"] = np.asarray(self.scans.ranges)
         tmp = path.with_name(f".{path.name}.tmp")
         try:
             with tmp.open("wb") as fh:
@@ -209,13 +245,17 @@ class RunLog:
                         f"run log '{path}' lacks the recorded fields {', '.join(missing)} "
                         f"(written by formnav {z['version']}?); {_RERUN}"
                     )
+                scans = None
+                if "scans/t" in keys:
+                    scans = ScanLog(t=z["scans/t"], pose=z["scans/pose"], ranges=z["scans/ranges"])
                 return cls(
                     t=z["t"],
                     data=data,
                     final=_load_final(z, len(configs)),
                     configs=configs,
                     version=str(z["version"]),
-                    engine=str(z["engine"]) if "engine" in z else "numpy",
+                    engine=str(z["engine"]),
+                    scans=scans,
                 )
         except LogError:
             raise

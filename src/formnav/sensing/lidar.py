@@ -56,13 +56,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
-from formnav.config import LidarConfig, PerceptionConfig, VehicleConfig
+
+if TYPE_CHECKING:  # the scenario's sections, read by field name (no import at run time)
+    from formnav.config import LidarConfig, PerceptionConfig, VehicleConfig
 
 __all__ = [
     "LidarSetup",

@@ -26,7 +26,6 @@ import numpy as np
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
 from formnav.sensing.lidar import (
-    LidarSetup,
     ScanParams,
     apply_noise,
     fleet_scan_into,
@@ -48,7 +47,8 @@ class ScanBuffers(NamedTuple):
     """The static world of each member as the scans see it, and the scans' work arrays.
 
     ``ellipses`` ``(B, Me, 5)`` / ``segments`` ``(B, Ms, 4)`` with their counts per
-    member; ``ranges`` ``(B, N, R)`` the fleet's last scans (lidar perception);
+    member; ``ranges`` ``(B, N, R)`` the fleet's last scans (lidar perception, or
+    scans taken for the run log);
     ``lead_range`` ``(B, 1, R)`` the leader's static-world scan (corridor trigger in
     oracle mode); ``status[b] = 1`` when member ``b``'s track store overflowed.
     """
@@ -68,9 +68,19 @@ class ScanBuffers(NamedTuple):
 
 
 def scan_buffers(
-    worlds: Sequence[World], beams: FloatArray, n: int, perception_lidar: bool, corridor: bool
+    worlds: Sequence[World],
+    beams: FloatArray,
+    n: int,
+    perception_lidar: bool,
+    corridor: bool,
+    fleet_scans: bool = False,
 ) -> ScanBuffers:
-    """:class:`ScanBuffers` for a batch of ``len(worlds)`` fleets of ``n`` vehicles."""
+    """:class:`ScanBuffers` for a batch of ``len(worlds)`` fleets of ``n`` vehicles.
+
+    ``fleet_scans``: room for the fleet's scans even without LIDAR perception (the
+    scans stored in the run log).
+    """
+    fleet = perception_lidar or fleet_scans
     b_size = len(worlds)
     beams = np.ascontiguousarray(beams, dtype=np.float64)
     n_beams = beams.shape[0]
@@ -82,14 +92,14 @@ def scan_buffers(
     for b, world in enumerate(worlds):
         n_ell[b], n_seg[b] = world.ellipses.shape[0], world.segments.shape[0]
         ells[b, : n_ell[b]], segs[b, : n_seg[b]] = world.ellipses, world.segments
-    work = s_max + 4 * n if (perception_lidar or corridor) else 0
+    work = s_max + 4 * n if (fleet or corridor) else 0
     return ScanBuffers(
         beams=beams,
         ellipses=ells,
         n_ellipses=n_ell,
         segments=segs,
         n_segments=n_seg,
-        ranges=np.zeros((b_size, n if perception_lidar else 0, n_beams)),
+        ranges=np.zeros((b_size, n if fleet else 0, n_beams)),
         work_segments=np.zeros((b_size, work, 4)),
         work_owner=np.zeros((b_size, work), dtype=np.int64),
         lead_range=np.zeros((b_size, 1 if corridor else 0, n_beams)),
@@ -192,11 +202,7 @@ def sense_member(
     s_b = buf.segments[b, : buf.n_segments[b]]
     r_b = buf.ranges[b]
     if perception_lidar:
-        n_w = buf.n_segments[b] + 4 * x.shape[1]
-        fleet_scan_into(
-            r_b, x[b], y[b], theta[b], buf.beams, max_range, e_b, s_b, scan.length, scan.width,
-            scan.rear_overhang, buf.work_segments[b, :n_w], buf.work_owner[b, :n_w],
-        )  # fmt: skip
+        fleet_scan_member(b, x, y, theta, scan, buf)
         if scan.noise_sigma > 0.0 or scan.dropout > 0.0:
             draws = noise[j_scan]
             apply_noise(r_b, draws[0], draws[1], scan.noise_sigma, scan.dropout, max_range)
@@ -226,30 +232,28 @@ def sense_member(
     )
 
 
+@jit(inline=True)
+def fleet_scan_member(
+    b: int, x: FloatArray, y: FloatArray, theta: FloatArray, scan: ScanParams, buf: ScanBuffers
+) -> None:
+    """Noise-free scans of member ``b``'s fleet into ``buf.ranges[b]`` (others' footprints seen).
+
+    ``x, y, theta`` are the batch's ``(B, N)`` poses.  The perception scan of
+    :func:`sense_member` before its noise, and the scan stored in the run log.
+    """
+    n_w = buf.n_segments[b] + 4 * x.shape[1]
+    fleet_scan_into(
+        buf.ranges[b], x[b], y[b], theta[b], buf.beams, scan.max_range,
+        buf.ellipses[b, : buf.n_ellipses[b]], buf.segments[b, : buf.n_segments[b]], scan.length,
+        scan.width, scan.rear_overhang, buf.work_segments[b, :n_w], buf.work_owner[b, :n_w],
+    )  # fmt: skip
+
+
 def member_ellipses(store: TrackStore, b: int) -> FloatArray:
     """Member ``b``'s perceived ellipses ``(K_b, 5)``, in the store's order."""
     if store.ids.shape[1] == 0:
         return np.zeros((0, 5))
     return np.array(store.ellipses[b, : store.meta[b, 0]])
-
-
-def fleet_ranges(
-    x: FloatArray, y: FloatArray, theta: FloatArray, world: World, lidar: LidarSetup
-) -> FloatArray:
-    """Noise-free ranges ``(N, R)`` of one fleet's scans (others' footprints seen).
-
-    The scan of :func:`sense_member`, for a pose read from a run log (the figures).
-    """
-    x, y, theta = (np.ascontiguousarray(a, dtype=np.float64) for a in (x, y, theta))
-    buf = scan_buffers([world], lidar.beams, x.shape[0], True, False)
-    scan = ScanParams.of(lidar.spec, lidar.perception, lidar.vehicle)
-    n_w = buf.n_segments[0] + 4 * x.shape[0]
-    fleet_scan_into(
-        buf.ranges[0], x, y, theta, buf.beams, scan.max_range, buf.ellipses[0, : buf.n_ellipses[0]],
-        buf.segments[0, : buf.n_segments[0]], scan.length, scan.width, scan.rear_overhang,
-        buf.work_segments[0, :n_w], buf.work_owner[0, :n_w],
-    )  # fmt: skip
-    return np.asarray(buf.ranges[0], dtype=np.float64)
 
 
 def returns(

@@ -18,26 +18,47 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 import shapely
 
 from formnav._typing import FloatArray, IntArray
-from formnav.config import (
-    CircleObstacle,
-    EllipseObstacle,
-    PolygonObstacle,
-    RectangleObstacle,
-    ScenarioConfig,
-    VehicleConfig,
-)
 from formnav.model.geometry import ellipse_signed_distance
 from formnav.sensing.perception import enclosing_ellipse_nb
 
 #: Smallest semi-axis of the enclosing ellipse of a polygon or rectangle obstacle [m].
 ENCLOSING_B_MIN = 0.2
 
-ObstacleConfig = CircleObstacle | EllipseObstacle | RectangleObstacle | PolygonObstacle
+
+class Footprint(Protocol):
+    """A vehicle's footprint (the scenario's ``vehicle`` block has these fields) [m]."""
+
+    @property
+    def length(self) -> float:
+        """Length along the heading [m]."""
+
+    @property
+    def width(self) -> float:
+        """Width [m]."""
+
+    @property
+    def rear_overhang(self) -> float:
+        """Part of the length behind the rear-axle reference point [m]."""
+
+
+class ObstacleSpec(Protocol):
+    """One obstacle as the scenario describes it (an entry of ``obstacles``).
+
+    ``kind`` is ``circle`` (``center``, ``radius``), ``ellipse`` (``center``, ``a``,
+    ``b``, ``omega``), ``rectangle`` (``center``, ``length``, ``width``, ``omega``) or
+    ``polygon`` (``vertices``); lengths in metres, angles in radians.
+    """
+
+    @property
+    def kind(self) -> str:
+        """``circle``, ``ellipse``, ``rectangle`` or ``polygon``."""
+
 
 #: Segments used to draw an ellipse as a shapely polygon: only for collision/clearance of
 #: elliptic obstacles (LIDAR is analytic); the chord error is a·(1 − cos(π/512)) ≈ 2e-5·a.
@@ -97,20 +118,23 @@ def _edges(vertices: FloatArray) -> FloatArray:
     return np.column_stack((vertices, np.roll(vertices, -1, axis=0)))
 
 
-def build_world(obstacles: Sequence[ObstacleConfig]) -> World:
+def build_world(obstacles: Sequence[ObstacleSpec]) -> World:
     """Geometries, LIDAR primitives and enclosing ellipses of the scenario's obstacles."""
     geoms: list[shapely.Geometry] = []
     ellipses: list[tuple[float, ...]] = []
     segments: list[FloatArray] = []
     groups: list[IntArray] = []
     enclosing: list[tuple[float, ...]] = []
-    for k, obs in enumerate(obstacles):
-        if isinstance(obs, CircleObstacle):
+    for k, spec in enumerate(obstacles):
+        obs: Any = spec  # the fields of its kind
+        if obs.kind not in ("circle", "ellipse", "rectangle", "polygon"):
+            raise ValueError(f"obstacles[{k}].kind: unknown obstacle kind {obs.kind!r}")
+        if obs.kind == "circle":
             cx, cy = obs.center
             geoms.append(shapely.Point(cx, cy).buffer(obs.radius, quad_segs=128))
             ellipses.append((cx, cy, obs.radius, obs.radius, 0.0))
             enclosing.append((cx, cy, obs.radius, obs.radius, 0.0))
-        elif isinstance(obs, EllipseObstacle):
+        elif obs.kind == "ellipse":
             cx, cy = obs.center
             a, b, om = obs.a, obs.b, obs.omega
             if b > a:
@@ -120,8 +144,9 @@ def build_world(obstacles: Sequence[ObstacleConfig]) -> World:
             ellipses.append((cx, cy, a, b, om))
             enclosing.append((cx, cy, a, b, om))
         else:
-            if isinstance(obs, RectangleObstacle):
-                verts = rectangle_vertices(*obs.center, obs.length, obs.width, obs.omega)
+            if obs.kind == "rectangle":
+                rx, ry = obs.center
+                verts = rectangle_vertices(rx, ry, obs.length, obs.width, obs.omega)
             else:
                 verts = np.asarray(obs.vertices, dtype=np.float64)
             geoms.append(shapely.Polygon(verts))
@@ -139,7 +164,7 @@ def build_world(obstacles: Sequence[ObstacleConfig]) -> World:
 
 
 def footprint_corners(
-    x: FloatArray, y: FloatArray, theta: FloatArray, vehicle: VehicleConfig
+    x: FloatArray, y: FloatArray, theta: FloatArray, vehicle: Footprint
 ) -> FloatArray:
     """Footprint corners ``(..., 4, 2)`` of vehicles at rear-axle poses ``(...)``."""
     front = vehicle.length - vehicle.rear_overhang
@@ -153,7 +178,7 @@ def footprint_corners(
 
 
 def footprint_segments(
-    x: FloatArray, y: FloatArray, theta: FloatArray, vehicle: VehicleConfig
+    x: FloatArray, y: FloatArray, theta: FloatArray, vehicle: Footprint
 ) -> FloatArray:
     """Footprint edges ``(..., 4, 4)`` as ``[x1, y1, x2, y2]``."""
     corners = footprint_corners(x, y, theta, vehicle)
@@ -161,7 +186,7 @@ def footprint_segments(
 
 
 def footprint_polygons(
-    x: FloatArray, y: FloatArray, theta: FloatArray, vehicle: VehicleConfig
+    x: FloatArray, y: FloatArray, theta: FloatArray, vehicle: Footprint
 ) -> np.ndarray:
     """Footprints as a shapely polygon array of shape ``(...)``."""
     return np.asarray(shapely.polygons(footprint_corners(x, y, theta, vehicle)))
@@ -177,30 +202,33 @@ def point_clearance_to_ellipses(x: FloatArray, y: FloatArray, ellipses: FloatArr
     return np.asarray(ellipse_signed_distance(x, y, ellipses).min(axis=-1))
 
 
-def start_problems(cfg: ScenarioConfig, starts: FloatArray) -> list[str]:
+def start_problems(
+    obstacles: Sequence[ObstacleSpec],
+    vehicle: Footprint,
+    starts: FloatArray,
+    ids: Sequence[str],
+    keys: Sequence[str],
+) -> list[str]:
     """Vehicles that start inside an obstacle or overlapping another vehicle, as messages.
 
-    ``starts`` ``(N, 4)``: the start poses (:func:`formnav.sim.layout.initial_poses`).
+    ``starts`` ``(N, 4)``: the start poses (:func:`formnav.sim.layout.initial_poses`);
+    ``ids`` the vehicles' labels and ``keys`` the scenario key that places each one
+    (named in the messages).
     """
-    feet = footprint_polygons(starts[:, 0], starts[:, 1], starts[:, 2], cfg.vehicle)
-    ids = cfg.vehicle_ids
-    paths = ["fleet.leader.start"] + [
-        f"fleet.followers.vehicles[{k}].offset" if cfg.fleet.followers.vehicles
-        else "fleet.followers.offset" for k in range(len(ids) - 1)
-    ]  # fmt: skip
+    feet = footprint_polygons(starts[:, 0], starts[:, 1], starts[:, 2], vehicle)
     problems = []
-    world = build_world(cfg.obstacles)
+    world = build_world(obstacles)
     for i, foot in enumerate(feet):
         for k, geom in enumerate(world.geometries):
             if foot.intersects(geom):
                 problems.append(
-                    f"{paths[i]}: vehicle {ids[i]} starts overlapping obstacles[{k}]; "
+                    f"{keys[i]}: vehicle {ids[i]} starts overlapping obstacles[{k}]; "
                     "move the start or the obstacle"
                 )
         for j in range(i + 1, len(feet)):
             if foot.intersects(feet[j]):
                 problems.append(
-                    f"{paths[j]}: vehicle {ids[j]} starts overlapping vehicle {ids[i]}; "
+                    f"{keys[j]}: vehicle {ids[j]} starts overlapping vehicle {ids[i]}; "
                     "increase the formation spacing or change the offset"
                 )
     return problems

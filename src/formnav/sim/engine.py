@@ -22,7 +22,7 @@ import numpy as np
 from formnav.config import ScenarioConfig
 from formnav.model.params import ControlParams, StopRule, VehicleLimits
 from formnav.model.targets import PATH, TargetTrack, target_state
-from formnav.results.log import RECORD_FIELDS, RunLog
+from formnav.results.log import RECORD_FIELDS, RunLog, ScanLog
 from formnav.sensing.lidar import ScanParams
 from formnav.sensing.stage import (
     TrackStoreFull,
@@ -72,6 +72,7 @@ def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
         perception_lidar=bool(setup.perception_lidar),
         path_target=bool(np.any(np.asarray(tr.kind) == PATH)),
         optimal_assignment=bool(setup.optimal_assignment),
+        scan_log_every=int(setup.scan_log_every),
         k_r=np.asarray(setup.k_r, dtype=np.float64).reshape(b_size).copy(),
         v_max_vehicle=np.asarray(setup.v_max_vehicle, dtype=np.float64).reshape(b_size).copy(),
         r_int=full(setup.r_int),
@@ -83,7 +84,10 @@ def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
     )
     fst, avs = state.formation, state.avoid
     stores = copy_stores(state.store)
-    lid = scan_buffers(setup.worlds, setup.lidar.beams, n, setup.perception_lidar, av.corridor)
+    lid = scan_buffers(
+        setup.worlds, setup.lidar.beams, n, setup.perception_lidar, av.corridor,
+        fleet_scans=setup.scan_log_every > 0,
+    )  # fmt: skip
     rows, n_beams = lid.ranges.shape[1], lid.beams.shape[0]
     return {
         "st": (state.x.copy(), state.y.copy(), state.theta.copy(), state.v.copy(),
@@ -146,14 +150,22 @@ def draw_noise(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
     packed["noise"] = noise
 
 
-def record_buffers(samples: int, b_size: int, n: int) -> tuple[np.ndarray, ...]:
-    """``(rf, ri, rb, rcyc, rm)``: the engine's record arrays for ``samples`` samples."""
+def record_buffers(
+    samples: int, b_size: int, n: int, scans: int = 0, beams: int = 0
+) -> tuple[np.ndarray, ...]:
+    """``(rf, ri, rb, rcyc, rm, rscan, rpose)``: the loop's record arrays.
+
+    ``samples`` step records; ``scans`` stored fleet scans of ``beams`` beams (ranges
+    as float32, ``(S, B, N, R)``) with the poses they were taken from ``(S, B, N, 3)``.
+    """
     return (
         np.zeros((fe.NRF, samples, b_size, n)),
         np.zeros((len(fe.INT_FIELDS), samples, b_size, n), dtype=np.int64),
         np.zeros((len(fe.BOOL_FIELDS), samples, b_size, n), dtype=bool),
         np.zeros((samples, b_size, 5)),
         np.zeros((samples, b_size)),
+        np.zeros((scans, b_size, n, beams), dtype=np.float32),
+        np.zeros((scans, b_size, n, 3)),
     )
 
 
@@ -220,7 +232,7 @@ def advance(
 
 def record_data(rec: tuple[np.ndarray, ...]) -> dict[str, np.ndarray]:
     """The record arrays as ``RECORD_FIELDS`` → ``(T, B, N)`` (``cycle`` ``(T, B, 5)``, ``m``)."""
-    rf, ri, rb, rcyc, rm = rec
+    rf, ri, rb, rcyc, rm = rec[:5]
     data: dict[str, np.ndarray] = {}
     for j, name in enumerate(fe.FLOAT_FIELDS):
         data[name] = rf[j]
@@ -257,6 +269,7 @@ def simulate_packed(
     keep: str = "log",
     tick: Callable[[int], Any] | None = None,
     interpret: bool = False,
+    scans: bool = True,
 ) -> RunLog:
     """Run a batch on the compiled loop (``interpret``: its Python source, ``engine="numpy"``).
 
@@ -271,6 +284,8 @@ def simulate_packed(
         Called with the number of steps done after every chunk.
     interpret : bool
         Run the composition in Python (the stages it calls stay compiled).
+    scans : bool
+        With ``keep="log"``, store the fleet's scans every ``lidar.log_period``.
 
     Raises
     ------
@@ -283,7 +298,9 @@ def simulate_packed(
     samples = (steps + every - 1) // every if every else 0
     b_size, n = state.shape
     packed = pack(setup, state)
-    rec = record_buffers(samples, b_size, n)
+    scan_every = setup.scan_log_every if (every and scans) else 0
+    n_scans = (steps + scan_every - 1) // scan_every if scan_every else 0
+    rec = record_buffers(samples, b_size, n, n_scans, setup.lidar.beams.shape[0])
     chunk = INTERPRETED_CHUNK_STEPS if interpret else CHUNK_STEPS
     spec = setup.lidar.spec
     if setup.perception_lidar and (spec.noise_sigma > 0.0 or spec.dropout > 0.0):
@@ -296,7 +313,11 @@ def simulate_packed(
             tick(k1)
     t = np.asarray(np.arange(samples) * every * setup.dt if every else np.zeros(0), dtype=float)
     final = unpack(packed, state, steps, setup.dt)
+    scan_log = None
+    if n_scans:
+        scan_t = np.arange(n_scans, dtype=np.float64) * (scan_every * setup.dt)
+        scan_log = ScanLog(t=scan_t, pose=rec[6], ranges=rec[5])
     return RunLog(
         t=t, data=record_data(rec), final=final, configs=configs,
-        engine="numpy" if interpret else "numba",
+        engine="numpy" if interpret else "numba", scans=scan_log,
     )  # fmt: skip

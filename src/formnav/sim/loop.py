@@ -58,7 +58,7 @@ from formnav.model.params import ControlParams, VehicleLimits
 from formnav.model.penalty import fleet_penalty_into
 from formnav.model.targets import TargetState, TargetTrack, motion_state
 from formnav.model.vehicle import integrate_arc, postprocess_speed
-from formnav.sensing.stage import sense_member
+from formnav.sensing.stage import fleet_scan_member, sense_member
 
 #: The engine's tuples of state, parameter and work arrays.
 Arrays = tuple[Any, ...]
@@ -71,6 +71,7 @@ class LoopParams(NamedTuple):
     ``k_r``, ``v_max_vehicle`` ``(B,)``, ``r_int`` ``(B, N)`` and ``n_obstacles`` ``(B,)``
     (oracle ellipses of each world) are per member.  ``path_target``: the leaders'
     references are tabled per chunk (rounded routes stay in Python).
+    ``scan_log_every``: steps between the fleet scans stored in the log (0: none).
     """
 
     dt: float
@@ -83,6 +84,7 @@ class LoopParams(NamedTuple):
     perception_lidar: bool
     path_target: bool
     optimal_assignment: bool
+    scan_log_every: int
     k_r: FloatArray
     v_max_vehicle: FloatArray
     r_int: FloatArray
@@ -126,7 +128,9 @@ def _member_steps(
     """Steps ``k0 … k1 − 1`` of batch member ``b``: the one composition of a step (SPEC §9).
 
     Step ``k`` is recorded at sample ``k // every − s0`` of ``rec`` when
-    ``k % every == 0`` (``every = 0``: nothing is recorded).
+    ``k % every == 0`` (``every = 0``: nothing is recorded); the fleet's scans go to
+    ``rec``'s scan arrays at ``k // params.scan_log_every`` when they have room
+    (noise-free scans taken for the log without lidar perception).
     ``refs[b, k − k0]`` is the leader's reference ``(x, y, θ, v, c)`` when it is tabled
     (path targets, ``params.path_target``); otherwise it comes from :func:`motion_state`.
     ``batch`` holds the packed arrays in the order of :data:`BATCH_FIELDS`.
@@ -135,7 +139,10 @@ def _member_steps(
      switch_times, switch_to, obstacles, work, lid, sto, noise, refs) = batch  # fmt: skip
     x, y, th, v, gam, stopped = st
     cycle = avoid.cycle
-    rf, ri, rb, rcyc, rm = rec
+    rf, ri, rb, rcyc, rm, rscan, rpose = rec
+    scan_log = params.scan_log_every
+    if rscan.shape[0] == 0:
+        scan_log = 0
     psi_all, near_all, keys, order, dist_all = work
     n = x.shape[1]
     dt = params.dt
@@ -179,6 +186,14 @@ def _member_steps(
             j_scan += 1
             if perceiving:
                 n_obs = sto.meta[b, 0]
+        if scan_log > 0 and k % scan_log == 0:
+            if not perceiving:
+                fleet_scan_member(b, x, y, th, scan, lid)
+            q = k // scan_log
+            for i in range(n):
+                rpose[q, b, i, 0], rpose[q, b, i, 1], rpose[q, b, i, 2] = x[b, i], y[b, i], th[b, i]
+                for r in range(rscan.shape[3]):
+                    rscan[q, b, i, r] = lid.ranges[b, i, r]
         # 2 behaviour: corridor trigger and scheduled switches, then the leader's selection
         ref = motion_state(track, t)
         if params.path_target:

@@ -64,8 +64,9 @@ def simulate_batch(
         parallel; ``numpy`` its Python source member by member, the stages it
         calls compiled (for stepping through it in a debugger; slower).
     keep : {"log", "none"}
-        ``log`` (default): record every ``time.log_every``-th step; ``none``: record
-        nothing — the returned log has no samples, only the final state.
+        ``log`` (default): record every ``time.log_every``-th step and the fleet's
+        scans every ``lidar.log_period``; ``none``: record nothing — the returned
+        log has no samples, only the final state.
 
     Returns
     -------
@@ -85,6 +86,7 @@ def _simulate(
     engine: str,
     keep: str,
     max_tracks: int | None = None,
+    scans: bool = True,
 ) -> RunLog:
     """:func:`simulate_batch` with the initial track capacity ``max_tracks`` (lidar).
 
@@ -96,7 +98,7 @@ def _simulate(
         setup = build_setup(configs)
         state = initial_state(configs, max_tracks)
         try:
-            return _run(configs, setup, state, progress, callback, engine, keep)
+            return _run(configs, setup, state, progress, callback, engine, keep, scans)
         except TrackStoreFull as full:
             max_tracks = 2 * int(full.args[0])
 
@@ -109,6 +111,7 @@ def _run(
     callback: Callable[[int, int], Any] | None,
     engine: str,
     keep: str,
+    scans: bool,
 ) -> RunLog:
     """One attempt of :func:`_simulate` on the chosen engine."""
     steps = configs[0].time.steps
@@ -128,7 +131,9 @@ def _run(
             if callback is not None:
                 callback(k - 1, steps)
 
-        return simulate_packed(configs, setup, state, keep=keep, tick=tick, interpret=interpret)
+        return simulate_packed(
+            configs, setup, state, keep=keep, tick=tick, interpret=interpret, scans=scans
+        )
 
 
 def simulate(
@@ -200,7 +205,7 @@ def batch_metrics(
     with tqdm(total=len(configs), disable=not progress, desc="runs", unit="run") as bar:
         for start in range(0, len(configs), group):
             members = configs[start : start + group]
-            log = simulate_batch(members, engine=engine)
+            log = _simulate(tuple(members), False, None, engine, "log", scans=False)
             out += [compute_metrics(log, b) for b in range(len(members))]
             del log
             bar.update(len(members))

@@ -18,16 +18,21 @@ from formnav._typing import FloatArray, IntArray
 from formnav.behaviour.selection import AvoidParams, AvoidState
 from formnav.behaviour.switching import FormationState
 from formnav.config import (
+    CircleTarget,
+    LineTarget,
+    PathTarget,
     ScenarioConfig,
+    SineTarget,
+    StaticTarget,
     control_params,
     stop_rule,
     vehicle_limits,
 )
 from formnav.model.geometry import wrap_to_pi
 from formnav.model.params import ControlParams, StopRule, VehicleLimits
-from formnav.model.paths import Path
+from formnav.model.paths import Path, fillet_path
 from formnav.model.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
-from formnav.model.targets import TargetTrack, paths_from_configs, track_from_configs
+from formnav.model.targets import CIRCLE, LINE, PATH, SINE, STATIC, TargetTrack
 from formnav.sensing.lidar import LidarSetup, beam_angles
 from formnav.sensing.stage import empty_stores, store_capacity
 from formnav.sensing.world import World, build_world
@@ -98,6 +103,10 @@ class Setup:
         Beams and sensor settings (shared by the batch).
     perception_lidar : bool
         ``True`` for ``lidar`` perception, ``False`` for ``oracle``.
+    scan_log_every : int
+        Steps between the fleet scans stored in the run log (``lidar.log_period``;
+        a multiple of ``lidar.scan_every`` with lidar perception, so a stored scan is
+        the one perceived at that step); 0: none.
     avoid : AvoidParams
     v_max_vehicle : (B, 1) float array
         The vehicle's ``v_max`` (without the leader's cap): avoidance runs at a fraction of it.
@@ -130,6 +139,7 @@ class Setup:
     worlds: tuple[World, ...]
     lidar: LidarSetup
     perception_lidar: bool
+    scan_log_every: int
     avoid: AvoidParams
     v_max_vehicle: FloatArray
     rngs: tuple[np.random.Generator, ...]
@@ -199,6 +209,59 @@ def _formation_arrays(
             to[b, w] = names.index(sw.to)
         initial[b] = names.index(cfg.formation.initial)
     return nodes, times, to, initial
+
+
+def track_from_configs(
+    targets: Sequence[Sequence[StaticTarget | LineTarget | CircleTarget | SineTarget | PathTarget]],
+) -> TargetTrack:
+    """Stack target configurations, indexed ``[b][i]``, into a ``(B, N)`` track.
+
+    Path targets get kind ``PATH`` and their speed here; their geometry is built
+    by :func:`paths_from_configs` and evaluated by :func:`target_state`.
+    """
+    rows = []
+    for member in targets:
+        row: list[tuple[float, ...]] = []
+        for tgt in member:
+            values: tuple[float, ...]
+            if isinstance(tgt, CircleTarget):
+                turn = 1.0 if tgt.direction == "left" else -1.0
+                values = (CIRCLE, 0, 0, 0, tgt.speed, *tgt.center, tgt.radius, tgt.phase, turn)
+            elif isinstance(tgt, SineTarget):
+                values = (SINE, tgt.x, tgt.y, tgt.theta, tgt.speed, 0, 0)
+                values += (tgt.amplitude, tgt.wavelength, 1.0)
+            elif isinstance(tgt, PathTarget):
+                values = (PATH, *tgt.waypoints[0], 0.0, tgt.speed, 0, 0, 1.0, 0, 1.0)
+            elif isinstance(tgt, LineTarget):
+                values = (LINE, tgt.x, tgt.y, tgt.theta, tgt.speed, 0, 0, 1.0, 0, 1.0)
+            else:
+                values = (STATIC, tgt.x, tgt.y, tgt.theta, 0.0, 0, 0, 1.0, 0, 1.0)
+            row.append(values)
+        rows.append(row)
+    arr = np.asarray(rows, dtype=np.float64)  # (B, N, 10)
+    fields = [arr[..., j] for j in range(arr.shape[-1])]
+    return TargetTrack(fields[0].astype(np.int64), *fields[1:])
+
+
+def paths_from_configs(
+    targets: Sequence[Sequence[StaticTarget | LineTarget | CircleTarget | SineTarget | PathTarget]],
+) -> tuple[tuple[Path | None, ...], ...]:
+    """Rounded paths of the path targets, indexed ``[b][i]`` (``None`` elsewhere)."""
+    return tuple(
+        tuple(
+            fillet_path(t.waypoints, t.turn_radius) if isinstance(t, PathTarget) else None
+            for t in member
+        )
+        for member in targets
+    )
+
+
+def scan_log_every(cfg: ScenarioConfig) -> int:
+    """Steps between the scans stored in the run log (``lidar.log_period``; 0: none)."""
+    if cfg.lidar.log_period <= 0.0:
+        return 0
+    base = cfg.lidar.scan_every if cfg.perception.mode == "lidar" else 1
+    return base * max(1, round(cfg.lidar.log_period / (cfg.time.dt * base)))
 
 
 def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
@@ -322,6 +385,7 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
             vehicle=first.vehicle,
         ),
         perception_lidar=first.perception.mode == "lidar",
+        scan_log_every=scan_log_every(first),
         avoid=avoid,
         v_max_vehicle=np.asarray([[c.vehicle.v_max] for c in configs]),
         rngs=tuple(np.random.default_rng(sq) for sq in seeds),

@@ -286,20 +286,17 @@ class _Scene:
         self.rays: LineCollection | None = None
         self.returns: Line2D | None = None
         if lidar_rays:
-            from formnav.sensing.lidar import LidarSetup, beam_angles
-            from formnav.sensing.stage import fleet_ranges
-            from formnav.sensing.world import build_world
+            from formnav.sensing.lidar import beam_angles
 
-            self._fleet_scan = fleet_ranges
-            self.world = build_world(cfg.obstacles)
-            self.lidar = LidarSetup(
-                beams=beam_angles(cfg.lidar.fov, cfg.lidar.resolution),
-                spec=cfg.lidar,
-                perception=cfg.perception,
-                vehicle=cfg.vehicle,
-            )
-            every = max(1, math.ceil(self.lidar.beams.size / _MAX_RAYS))
-            self.ray_beams = np.arange(0, self.lidar.beams.size, every)
+            if log.scans is None:
+                raise ValueError(
+                    "lidar_rays: the run log stores no LIDAR scans; run the scenario with "
+                    "lidar.log_period > 0 (default 0.25 s), or animate without the rays"
+                )
+            self.scans = log.scans
+            self.beams = beam_angles(cfg.lidar.fov, cfg.lidar.resolution)
+            every = max(1, math.ceil(self.beams.size / _MAX_RAYS))
+            self.ray_beams = np.arange(0, self.beams.size, every)
             self.rays = LineCollection([], colors="#17becf", linewidths=0.5, alpha=0.4)
             ax.add_collection(self.rays)
             (self.returns,) = ax.plot([], [], ".", ms=2.5, color="#0e7c87")
@@ -384,11 +381,13 @@ class _Scene:
         else:
             self.cycle.set_visible(False)
         if self.rays is not None and self.returns is not None:
-            ranges = self._fleet_scan(x, y, th, self.world, self.lidar)[0]
-            ang = th[0] + self.lidar.beams
-            ends = np.column_stack((x[0] + ranges * np.cos(ang), y[0] + ranges * np.sin(ang)))
+            q = self.scans.nearest(t)  # the leader's last stored scan, from where it was taken
+            sx, sy, sth = self.scans.pose[q, b, 0]
+            ranges = np.asarray(self.scans.ranges[q, b, 0], dtype=np.float64)
+            ang = sth + self.beams
+            ends = np.column_stack((sx + ranges * np.cos(ang), sy + ranges * np.sin(ang)))
             ray_ends = ends[self.ray_beams]
-            starts = np.broadcast_to(np.array([x[0], y[0]]), ray_ends.shape)
+            starts = np.broadcast_to(np.array([sx, sy]), ray_ends.shape)
             self.rays.set_segments(list(np.stack((starts, ray_ends), axis=1)))
             hit = ranges < self.cfg.lidar.max_range
             self.returns.set_data(ends[hit, 0], ends[hit, 1])
@@ -437,9 +436,9 @@ def animate(
         Simulated seconds per second of playback: a frame every ``speed / fps``
         simulated seconds (see the module docstring and :func:`frame_count`).
     lidar_rays : bool
-        Draw the leader's LIDAR beams (at most 120 of them) and returns,
-        recomputed noise-free from the logged poses with
-        :func:`formnav.sensing.stage.fleet_ranges`.
+        Draw the leader's LIDAR beams (at most 120 of them) and returns: its last
+        scan stored in the log at or before each frame
+        (:class:`~formnav.results.log.ScanLog`, every ``lidar.log_period``).
     progress : bool
         A progress bar on stderr.
     dpi : float
@@ -453,8 +452,8 @@ def animate(
     Raises
     ------
     ValueError
-        For an unsupported suffix, a batch index out of range, or a
-        non-positive ``fps`` or ``speed``.
+        For an unsupported suffix, a batch index out of range, a
+        non-positive ``fps`` or ``speed``, or ``lidar_rays`` on a log without scans.
     """
     import matplotlib as mpl
     from tqdm.auto import tqdm

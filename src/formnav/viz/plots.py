@@ -276,32 +276,38 @@ def plot_lidar_scan(log: RunLog, b: int = 0, t: float | None = None) -> PlotHand
     """One LIDAR scan of every vehicle at time ``t`` with the obstacle ellipses perceived.
 
     ``t`` defaults to 4 s after the first activation of avoidance, when the
-    obstacle is well inside the range (else the middle of the run).  The scan is
-    recomputed from the logged poses and the scenario's world (a pure function of
-    both); the ellipses shown are what the perception mode hands to the
-    avoidance: the true enclosing ellipses (``oracle``) or the fleet's tracks at
-    the end of the run (``lidar``; they never shrink).
+    obstacle is well inside the range (else the middle of the run); the scan shown
+    is the last one the log stores at or before ``t`` (:class:`~formnav.results.log.ScanLog`,
+    every ``lidar.log_period``).  The ellipses shown are what the perception mode
+    hands to the avoidance: the true enclosing ellipses (``oracle``) or the fleet's
+    tracks at the end of the run (``lidar``; they never shrink).
+
+    Raises
+    ------
+    ValueError
+        The log stores no scans (``lidar.log_period: 0``, or a run kept without a log).
     """
-    from formnav.sensing.lidar import LidarSetup, beam_angles
-    from formnav.sensing.stage import fleet_ranges, member_ellipses, returns
+    from formnav.sensing.lidar import beam_angles
+    from formnav.sensing.stage import member_ellipses, returns
     from formnav.sensing.world import build_world, footprint_corners
 
     cfg = log.configs[b]
+    if log.scans is None:
+        raise ValueError(
+            "plot_lidar_scan: the run log stores no LIDAR scans; run the scenario with "
+            "lidar.log_period > 0 (default 0.25 s) and keep='log'"
+        )
     mode = log["mode"][:, b, 0]
     if t is None:
         on = np.flatnonzero(mode == 1)
         t = float(log.t[on[0]]) + 4.0 if on.size else float(log.t[len(log.t) // 2])
-    k = int(np.argmin(np.abs(log.t - t)))
+    q = log.scans.nearest(t)
     world = build_world(cfg.obstacles)
-    lidar = LidarSetup(
-        beams=beam_angles(cfg.lidar.fov, cfg.lidar.resolution),
-        spec=cfg.lidar,
-        perception=cfg.perception,
-        vehicle=cfg.vehicle,
-    )
-    x, y, th = log["x"][k, b, :], log["y"][k, b, :], log["theta"][k, b, :]
-    ranges = fleet_ranges(x, y, th, world, lidar)
-    pts = returns(x, y, th, lidar.beams, ranges, cfg.lidar.max_range)
+    beams = beam_angles(cfg.lidar.fov, cfg.lidar.resolution)
+    pose = log.scans.pose[q, b]
+    x, y, th = pose[:, 0], pose[:, 1], pose[:, 2]
+    ranges = np.asarray(log.scans.ranges[q, b], dtype=np.float64)
+    pts = returns(x, y, th, beams, ranges, cfg.lidar.max_range)
     fig = Figure(figsize=(8, 6), layout="constrained")
     ax = fig.subplots()
     handle = PlotHandle(fig, {"xy": ax})
@@ -324,7 +330,7 @@ def plot_lidar_scan(log: RunLog, b: int = 0, t: float | None = None) -> PlotHand
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(f"LIDAR scan at t = {log.t[k]:.2f} s (range {cfg.lidar.max_range:g} m)")
+    ax.set_title(f"LIDAR scan at t = {log.scans.t[q]:.2f} s (range {cfg.lidar.max_range:g} m)")
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     return handle
@@ -334,7 +340,8 @@ def save_figures(log: RunLog, out_dir: Path, b: int = 0, dpi: int = 120) -> list
     """Write the figures of member ``b`` as PNG.
 
     Always ``trajectory``, ``errors`` (Fig. 7) and ``commands`` (Fig. 10); with
-    followers also ``distances`` (Fig. 8) and ``formation`` (Fig. 11).
+    followers also ``distances`` (Fig. 8) and ``formation`` (Fig. 11); with obstacles
+    and stored scans ``lidar`` (:func:`plot_lidar_scan`).
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -346,7 +353,7 @@ def save_figures(log: RunLog, out_dir: Path, b: int = 0, dpi: int = 120) -> list
     ]
     if log.shape[2] > 1:
         figures += [("distances", plot_distances), ("formation", plot_formation_coordinates)]
-    if log.configs[b].obstacles:
+    if log.configs[b].obstacles and log.scans is not None:
         figures += [("lidar", plot_lidar_scan)]
     for name, fn in figures:
         handle = fn(log, b)
