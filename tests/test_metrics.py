@@ -57,6 +57,7 @@ TOP_KEYS = {
     "time_in_avoidance_s",
     "avoidance_on_s",
     "avoidance_off_s",
+    "outcome",
     "vehicles",
 }
 UNIT_SUFFIXES = ("_m", "_s", "_deg", "_mps")
@@ -70,7 +71,16 @@ DIMENSIONLESS_TOP_KEYS = {
     "collisions",
     "vehicle_obstacle_collisions",
     "vehicle_vehicle_collisions",
+    "outcome",
     "vehicles",
+}
+#: Keys of the ``outcome`` block without a unit.
+DIMENSIONLESS_OUTCOME_KEYS = {
+    "outcome",
+    "settled",
+    "closest_pair",
+    "vehicle_vehicle_contacts",
+    "vehicle_obstacle_contacts",
 }
 DIMENSIONLESS_VEHICLE_KEYS = {
     "gamma_saturated_fraction",
@@ -411,7 +421,10 @@ def test_compute_metrics_short_run_keys_carry_units(request, which, engine):
             else:
                 assert key.endswith(UNIT_SUFFIXES), key
         assert set(vehicle["d_at_s"]) == {"5", "10", "20", "40"}
+    for key in metrics["outcome"]:
+        assert key.endswith(UNIT_SUFFIXES) != (key in DIMENSIONLESS_OUTCOME_KEYS), key
     # the allow-lists name real keys, not stale ones
+    assert set(metrics["outcome"]) >= DIMENSIONLESS_OUTCOME_KEYS
     assert set(metrics) >= DIMENSIONLESS_TOP_KEYS
     assert set(metrics["vehicles"]["L"]) >= DIMENSIONLESS_VEHICLE_KEYS
 

@@ -2,7 +2,8 @@
 
 Subcommands: ``run``, ``animate``, ``validate``, ``scenarios``.  ``main(argv)``
 returns an exit code: 0 on success, 2 on a usage, scenario or run-directory
-error, 1 when outputs cannot be written.
+error, 1 when outputs cannot be written, 3 when ``run --fail-on`` names what the
+run's outcome shows (the outputs are written first).
 """
 
 from __future__ import annotations
@@ -58,8 +59,16 @@ def _parser() -> argparse.ArgumentParser:
         "--engine",
         choices=ENGINES,
         default="auto",
-        help="numba: compiled loop; numpy: the readable reference loop (debugging); "
-        "auto (default): numba unless the scenario needs numpy",
+        help="numba: the compiled loop; numpy: the same loop interpreted (debugging); "
+        "auto (default): numba",
+    )
+    run.add_argument(
+        "--fail-on",
+        type=_fail_on,
+        default=(),
+        metavar="WHAT[,WHAT…]",
+        help="exit with status 3 when the run's outcome is one of these (collision, deadlock, "
+        "timeout, non_finite; failure = all four) or it breached R_int (r_int)",
     )
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
 
@@ -133,6 +142,32 @@ def _summary(metrics: dict[str, Any], out_dir: Path, stream: TextIO) -> None:
     print(f"outputs in {out_dir}/", file=stream)
 
 
+#: What ``run --fail-on`` accepts: the failed outcomes, ``r_int`` and ``failure`` (all four).
+FAIL_ON = ("collision", "deadlock", "timeout", "non_finite", "r_int", "failure")
+
+
+def _fail_on(text: str) -> tuple[str, ...]:
+    items = tuple(w.strip() for w in text.split(",") if w.strip())
+    bad = [w for w in items if w not in FAIL_ON]
+    if bad or not items:
+        raise argparse.ArgumentTypeError(
+            f"unknown {', '.join(map(repr, bad)) or 'empty list'}; use a comma-separated "
+            f"list of {', '.join(FAIL_ON)}"
+        )
+    if "failure" in items:
+        items = tuple(dict.fromkeys([*items, "collision", "deadlock", "timeout", "non_finite"]))
+    return tuple(w for w in items if w != "failure")
+
+
+def _failed(outcome: dict[str, Any], fail_on: Sequence[str]) -> list[str]:
+    """The items of ``--fail-on`` that the run's outcome shows."""
+    hits = [outcome["outcome"]] if outcome["outcome"] in fail_on else []
+    margin = outcome.get("min_pair_margin_to_r_int_m")
+    if "r_int" in fail_on and margin is not None and margin < 0.0:
+        hits.append("r_int")
+    return hits
+
+
 def _cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     overrides = list(args.overrides)
     if args.seed is not None:
@@ -153,6 +188,14 @@ def _cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         )
     if not args.quiet:
         _summary(metrics, out_dir, sys.stdout)
+    hits = _failed(metrics["outcome"], args.fail_on)
+    if hits:
+        print(
+            f"formnav: --fail-on {','.join(args.fail_on)}: the run shows {', '.join(hits)} "
+            f"(outcome: {metrics['outcome']['outcome']}; details in {out_dir}/metrics.json)",
+            file=sys.stderr,
+        )
+        return 3
     return 0
 
 

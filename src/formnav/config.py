@@ -673,6 +673,26 @@ class AvoidanceConfig(_Model):
     )
 
 
+class OutcomeConfig(_Model):
+    """How a run's outcome is decided (success, collision, deadlock, timeout, non-finite).
+
+    Read by the run monitor only: the controllers never see it.
+    """
+
+    goal_tolerance: float = Field(
+        1.0, gt=0.0, description="the leader has arrived within this distance of its goal [m]"
+    )
+    node_tolerance: float = Field(
+        1.0, gt=0.0, description="a follower is settled within this distance of its node [m]"
+    )
+    deadlock_window: float = Field(
+        10.0,
+        gt=0.0,
+        description="a vehicle neither settled nor moved `progress` for this long is stalled [s]",
+    )
+    progress: float = Field(0.1, gt=0.0, description="the displacement that counts as progress [m]")
+
+
 class ScenarioConfig(_Model):
     """A whole scenario file, validated, in SI units and radians."""
 
@@ -702,6 +722,9 @@ class ScenarioConfig(_Model):
     )
     avoidance: AvoidanceConfig = Field(
         default_factory=AvoidanceConfig, description="limit-cycle obstacle avoidance"
+    )
+    outcome: OutcomeConfig = Field(
+        default_factory=OutcomeConfig, description="how the run's outcome is decided"
     )
 
     @model_validator(mode="after")
@@ -766,6 +789,15 @@ class ScenarioConfig(_Model):
                 path = "fleet.leader.id" if k == 0 else f"fleet.followers.vehicles.{k - 1}.id"
                 raise field_error(path, f"vehicle id '{vid}' is used twice; ids must be unique")
             seen.add(vid)
+        stop = self.stop_rule
+        for key in ("goal_tolerance", "node_tolerance"):
+            tol = getattr(self.outcome, key)
+            if stop.enabled and tol <= stop.d_stop and (key == "goal_tolerance" or n):
+                raise field_error(
+                    f"outcome.{key}",
+                    f"{tol} m is within the stop rule's d_stop = {stop.d_stop} m, so a vehicle "
+                    "the stop rule halted would never count as arrived; give more than d_stop",
+                )
         radii = self.r_int
         if n and self.penalty.enabled and max(radii) >= self.penalty.r_ext:
             raise field_error(

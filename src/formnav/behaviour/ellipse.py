@@ -92,13 +92,26 @@ def blocked(start: float, deepest: float) -> bool:
 
 
 @jit(inline=True)
-def _newton_distance(px: float, py: float, a: float, b: float, t: float) -> float:
-    for _ in range(NEWTON_ITERATIONS):
+def newton_point(
+    px: float, py: float, a: float, b: float, t: float, iterations: int
+) -> tuple[float, float]:
+    """Nearest point ``(a cos t, b sin t)`` of the ellipse to ``(px, py)`` (first quadrant).
+
+    ``iterations`` Newton steps on the nearest-point condition from the start ``t``;
+    returns ``(t, distance)``.  A start near the answer (the previous step's, for a
+    point that moved little) needs few steps.
+    """
+    for _ in range(iterations):
         ct, st = np.cos(t), np.sin(t)
         f = (a * a - b * b) * st * ct - px * a * st + py * b * ct
         df = (a * a - b * b) * (ct * ct - st * st) - px * a * ct - py * b * st
         t = min(max(t - f / (df if abs(df) > 1e-300 else 1e-300), 0.0), HALF_PI)
-    return float(np.hypot(px - a * np.cos(t), py - b * np.sin(t)))
+    return t, float(np.hypot(px - a * np.cos(t), py - b * np.sin(t)))
+
+
+@jit(inline=True)
+def _newton_distance(px: float, py: float, a: float, b: float, t: float) -> float:
+    return newton_point(px, py, a, b, t, NEWTON_ITERATIONS)[1]
 
 
 @jit(inline=True)

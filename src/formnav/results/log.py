@@ -18,6 +18,8 @@ provenance.  Nothing downstream reaches back into the simulation.
     (:func:`~formnav.scenario.dump_scenario`).
 ``final/t``, ``final/k``, ``final/<field>``, ``final/formation/<field>``, ``final/avoid/<field>``
     The final :class:`~formnav.sim.records.FleetState` and its sub-states.
+``final/stats/<field>``
+    What the run monitor accumulated (:class:`~formnav.sim.monitor.RunStats`).
 ``final/store/<field>``
     The fleets' track stores (:class:`~formnav.sensing.perception.TrackStore`, ``(B, K, …)``;
     ``K = 0`` without LIDAR perception), from which ``final.tracks`` are read.
@@ -44,6 +46,7 @@ from formnav.behaviour.selection import AvoidState
 from formnav.behaviour.switching import FormationState
 from formnav.config import ScenarioConfig
 from formnav.sensing.perception import TrackStore
+from formnav.sim.monitor import RunStats
 from formnav.sim.records import FleetState, StepRecord
 
 __all__ = ["LOG_FORMAT", "RECORD_FIELDS", "LogError", "RunLog", "ScanLog"]
@@ -51,7 +54,7 @@ __all__ = ["LOG_FORMAT", "RECORD_FIELDS", "LogError", "RunLog", "ScanLog"]
 #: Recorded quantities, in the order of :class:`~formnav.sim.records.StepRecord`.
 RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(StepRecord))
 #: Layout version of the ``.npz`` files written by :meth:`RunLog.save`.
-LOG_FORMAT = 3
+LOG_FORMAT = 4
 #: ``(B, N)`` array fields of :class:`~formnav.sim.records.FleetState` stored in a log file.
 _FLEET_ARRAYS = ("x", "y", "theta", "v", "gamma", "stopped")
 _RERUN = "re-run the scenario with `formnav run SCENARIO -o DIR` to write DIR/log.npz again"
@@ -74,6 +77,8 @@ def _final_arrays(final: FleetState) -> dict[str, np.ndarray]:
         out[f"final/avoid/{name}"] = np.asarray(value)
     for name, value in final.store._asdict().items():  # the fleets' tracks, exactly
         out[f"final/store/{name}"] = np.asarray(value)
+    for name, value in final.stats._asdict().items():
+        out[f"final/stats/{name}"] = np.asarray(value)
     return out
 
 
@@ -87,6 +92,7 @@ def _load_final(z: Any, b_size: int) -> FleetState:
         formation=formation,
         avoid=avoid,
         store=TrackStore(*(z[f"final/store/{name}"] for name in TrackStore._fields)),
+        stats=RunStats(*(z[f"final/stats/{name}"] for name in RunStats._fields)),
     )
 
 

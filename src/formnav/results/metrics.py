@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from formnav.results.log import RunLog
+from formnav.results.outcomes import classify
 
 #: Convergence band used by ``time_to_converge_s`` (SPEC §8.1): d < 0.1 m and |eθ| < 1°.
 CONVERGED_D_M = 0.1
@@ -188,6 +189,7 @@ def compute_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
         "reconfigurations": int(log.final.formation.switches[b]),
         "settling_time_s": settling_times(log, b) if n > 1 else {},
         **obstacle_metrics(log, b),
+        "outcome": classify(log, b),
         "vehicles": {vid: vehicle_metrics(log, b, i) for i, vid in enumerate(ids)},
     }
 

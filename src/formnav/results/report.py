@@ -22,6 +22,12 @@ def summary_table(metrics: dict[str, Any]) -> str:
     x: 1.00 s simulated
     """
     lines = [f"{metrics['scenario']}: {metrics['duration_s']:.2f} s simulated"]
+    outcome = metrics.get("outcome")
+    if outcome is not None:
+        from formnav.results.outcomes import warnings
+
+        lines.append(f"  outcome: {outcome['outcome'].upper()}")
+        lines += [f"  WARNING: {text}" for text in warnings(outcome)]
     vehicles = metrics["vehicles"]
     leader = next(iter(vehicles))
     stop = vehicles[leader].get("stop_time_s")

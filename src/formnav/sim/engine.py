@@ -32,6 +32,7 @@ from formnav.sensing.stage import (
     scan_noise,
 )
 from formnav.sim import loop as fe
+from formnav.sim.monitor import monitor_world
 from formnav.sim.records import FleetState
 from formnav.sim.state import Setup
 
@@ -109,6 +110,9 @@ def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
         "sto": stores,
         "noise": np.zeros((b_size, 0, 2, rows, n_beams)),
         "refs": np.zeros((b_size, 0, 5)),
+        "stats": state.stats.copy(), "mworld": monitor_world(setup.worlds),
+        "mparams": setup.monitor,
+        "mwork": (np.zeros((b_size, n, 4, 2)), np.full((b_size, n), -1, dtype=np.int64)),
     }  # fmt: skip
 
 
@@ -250,6 +254,7 @@ def unpack(packed: dict[str, Any], state: FleetState, k: int, dt: float) -> Flee
     return replace(
         state, t=k * dt, k=k, x=x, y=y, theta=th, v=v, gamma=gam, stopped=stopped,
         formation=packed["fs"], avoid=packed["avoid"], store=packed["sto"],
+        stats=packed["stats"],
     )  # fmt: skip
 
 

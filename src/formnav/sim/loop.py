@@ -59,6 +59,7 @@ from formnav.model.penalty import fleet_penalty_into
 from formnav.model.targets import TargetState, TargetTrack, motion_state
 from formnav.model.vehicle import integrate_arc, postprocess_speed
 from formnav.sensing.stage import fleet_scan_member, sense_member
+from formnav.sim.monitor import RunStats, monitor_poses, monitor_progress
 
 #: The engine's tuples of state, parameter and work arrays.
 Arrays = tuple[Any, ...]
@@ -99,7 +100,7 @@ INT_FIELDS = ("mode", "shape")
 #: Order of the packed arrays (:func:`formnav.sim.engine.pack`) in the compiled loop's ``batch``.
 BATCH_FIELDS = ("st", "fs", "avoid", "aparams", "params", "scan", "lim", "ctrl", "stop",
                 "track", "shape_nodes", "switch_times", "switch_to", "obstacles", "work", "lid",
-                "sto", "noise", "refs")  # fmt: skip
+                "sto", "noise", "refs", "stats", "mworld", "mparams", "mwork")  # fmt: skip
 BOOL_FIELDS = ("stopped", "feasible")
 NRF = len(FLOAT_FIELDS)
 
@@ -136,7 +137,8 @@ def _member_steps(
     ``batch`` holds the packed arrays in the order of :data:`BATCH_FIELDS`.
     """
     (st, fs, avoid, aparams, params, scan, lim_all, ctrl_all, stop_rule, tracks, shape_nodes,
-     switch_times, switch_to, obstacles, work, lid, sto, noise, refs) = batch  # fmt: skip
+     switch_times, switch_to, obstacles, work, lid, sto, noise, refs, stats, mworld, mparams,
+     mwork) = batch  # fmt: skip
     x, y, th, v, gam, stopped = st
     cycle = avoid.cycle
     rf, ri, rb, rcyc, rm, rscan, rpose = rec
@@ -172,8 +174,42 @@ def _member_steps(
     xb, yb, thb = x[b], y[b], th[b]
     keys_b, order_b = keys[b], order[b]
     next_t = next_switch_time(b, switch_times, fs)
+    # the monitor's rows of member b, bound once (a compiled function pays for every
+    # record field access; numba 0.68 also loses ``record.field[b, i] = …`` stores here)
+    fp, fp_step = mwork[0][b], mwork[1][b]
+    goal_d = stats.goal_d[b]
+    pair_min, pair_touching, pair_contacts = (
+        stats.pair_min[b],
+        stats.pair_touching[b],
+        stats.pair_contacts[b],
+    )
+    touching, obstacle_contacts = stats.touching[b], stats.obstacle_contacts[b]
+    min_clearance, travelled = stats.min_clearance[b], stats.travelled[b]
+    next_check, near_t = stats.next_check[b], stats.near_t[b]
+    progress_x, progress_y, progress_t = (
+        stats.progress_x[b],
+        stats.progress_y[b],
+        stats.progress_t[b],
+    )
+    stalled_s, settled = stats.stalled_s[b], stats.settled[b]
+    t_collision, below_r_int_s = stats.t_collision[b], stats.below_r_int_s[b]
+    below_margin_s, min_pair_margin = stats.below_margin_s[b], stats.min_pair_margin[b]
+    t_non_finite, t_deadlock, deadlock_s = (
+        stats.t_non_finite[b],
+        stats.t_deadlock[b],
+        stats.deadlock_s[b],
+    )
+    enclosing, rot, prim = mworld.enclosing[b], mworld.rot[b], mworld.prim[b]
+    ellipses_w, edges_w, n_world = mworld.ellipses[b], mworld.edges[b], mworld.n_obstacles[b]
     for k in range(k0, k1):
         t = k * dt
+        # 0 monitor: pairs, contacts and clearances at the poses of t
+        t_collision, below_r_int_s, below_margin_s, min_pair_margin = monitor_poses(
+            k, t, dt, xb, yb, thb, r_int, pair_min, pair_touching, pair_contacts, touching,
+            obstacle_contacts, min_clearance, travelled, next_check, near_t, t_collision,
+            below_r_int_s, below_margin_s, min_pair_margin, enclosing, rot, n_world, prim,
+            ellipses_w, edges_w, mparams, fp, fp_step,
+        )  # fmt: skip
         # 1 sense: oracle ellipses (ids = indices), or the tracks of the fleet's scans
         width = avoid.free_width[b]
         if scanning and k % scan_every == 0:
@@ -182,7 +218,7 @@ def _member_steps(
                 aparams.corridor_probe, lid, sto, noise[b], j_scan, width,
             )  # fmt: skip
             if lid.status[b] != 0:
-                return  # exceptions do not cross prange threads: the status array reports it
+                return  # the status array reports it (the run starts again with more room)
             j_scan += 1
             if perceiving:
                 n_obs = sto.meta[b, 0]
@@ -235,6 +271,7 @@ def _member_steps(
         # 4 leader law
         ctrl, lim = ctrls[0], lims[0]
         err = tracking_errors(x[b, 0], y[b, 0], th[b, 0], tx, ty, tth, ctrl.xi)
+        goal_d[0] = np.hypot(ref.x - x[b, 0], ref.y - y[b, 0])  # to its own goal
         law = target_reaching_law(err, tv, tc, ctrl, lim)
         # 5 penalty from the positions at t; leader's final command
         if params.penalty_enabled:
@@ -280,6 +317,7 @@ def _member_steps(
                 node_v = node_speed_sfr(v_l, h, li, c_l, h_dot)
             ctrl, lim = ctrls[i], lims[i]
             err = tracking_errors(x[b, i], y[b, i], th[b, i], node.x, node.y, node.theta, ctrl.xi)
+            goal_d[i] = err.d
             law = target_reaching_law(err, node_v, node.c, ctrl, lim)
             stop_i = stop_latch(
                 stop_rule.enabled, node_v == 0.0, stopped[b, i], err, stop_rule.d_stop[b, i],
@@ -303,6 +341,28 @@ def _member_steps(
             xl, yl, thl, v_l, lead_gamma, lims[0].wheelbase, dt
         )
         v[b, 0], gam[b, 0], stopped[b, 0] = v_l, lead_gamma, stop
+        # 9 monitor: progress, settling, deadlock, non-finite values
+        t_non_finite, t_deadlock, deadlock_s = monitor_progress(
+            t, dt, xb, yb, thb, v[b], gam[b], goal_d, travelled, progress_x, progress_y,
+            progress_t, stalled_s, settled, t_non_finite, t_deadlock, deadlock_s, mparams,
+        )  # fmt: skip
+    _store_sums(b, stats, t_collision, below_r_int_s, below_margin_s, min_pair_margin,
+                t_non_finite, t_deadlock, deadlock_s)  # fmt: skip
+
+
+@jit(inline=True)
+def _store_sums(
+    b: int, stats: RunStats, t_collision: float, below_r_int_s: float, below_margin_s: float,
+    min_pair_margin: float, t_non_finite: float, t_deadlock: float, deadlock_s: float,
+) -> None:  # fmt: skip
+    """Member ``b``'s scalar monitor fields back into the record after its steps."""
+    stats.t_collision[b], stats.below_r_int_s[b] = t_collision, below_r_int_s
+    stats.below_margin_s[b], stats.min_pair_margin[b] = below_margin_s, min_pair_margin
+    stats.t_non_finite[b], stats.t_deadlock[b], stats.deadlock_s[b] = (
+        t_non_finite,
+        t_deadlock,
+        deadlock_s,
+    )
 
 
 @jit(inline=True)

@@ -16,6 +16,7 @@ from formnav.behaviour.selection import AvoidState
 from formnav.behaviour.switching import FormationState
 from formnav.sensing.perception import TrackedObstacle, TrackStore
 from formnav.sensing.stage import member_tracks
+from formnav.sim.monitor import RunStats
 
 
 class Mode(IntEnum):
@@ -91,6 +92,9 @@ class FleetState:
     store : TrackStore
         The fleets' tracks ``(B, K, …)`` (``lidar`` perception; ``K = 0`` otherwise),
         updated by :func:`formnav.sensing.stage.sense_member` in both engines.
+    stats : RunStats
+        What the run monitor has accumulated so far (outcomes and safety margins,
+        :mod:`formnav.sim.monitor`).
     """
 
     t: float
@@ -104,6 +108,7 @@ class FleetState:
     formation: FormationState
     avoid: AvoidState
     store: TrackStore
+    stats: RunStats
 
     @property
     def tracks(self) -> tuple[tuple[TrackedObstacle, ...], ...]:

@@ -37,6 +37,7 @@ from formnav.sensing.lidar import LidarSetup, beam_angles
 from formnav.sensing.stage import empty_stores, store_capacity
 from formnav.sensing.world import World, build_world
 from formnav.sim.layout import initial_poses, shape_nodes
+from formnav.sim.monitor import MonitorParams, RunStats, footprint_radius
 from formnav.sim.records import FleetState
 
 
@@ -107,6 +108,8 @@ class Setup:
         Steps between the fleet scans stored in the run log (``lidar.log_period``;
         a multiple of ``lidar.scan_every`` with lidar perception, so a stored scan is
         the one perceived at that step); 0: none.
+    monitor : MonitorParams
+        The run monitor's settings (``outcome.*``, ``avoidance.margin``, the footprint).
     avoid : AvoidParams
     v_max_vehicle : (B, 1) float array
         The vehicle's ``v_max`` (without the leader's cap): avoidance runs at a fraction of it.
@@ -140,6 +143,7 @@ class Setup:
     lidar: LidarSetup
     perception_lidar: bool
     scan_log_every: int
+    monitor: MonitorParams
     avoid: AvoidParams
     v_max_vehicle: FloatArray
     rngs: tuple[np.random.Generator, ...]
@@ -180,6 +184,7 @@ def batch_shape(configs: Sequence[ScenarioConfig]) -> tuple[int, int]:
             "lidar",
             "perception",
             "avoidance",
+            "outcome",
         ):
             a, b = first, cfg
             for part in key.split("."):
@@ -386,6 +391,19 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         ),
         perception_lidar=first.perception.mode == "lidar",
         scan_log_every=scan_log_every(first),
+        monitor=MonitorParams(
+            goal_tolerance=first.outcome.goal_tolerance,
+            node_tolerance=first.outcome.node_tolerance,
+            deadlock_window=first.outcome.deadlock_window,
+            progress=first.outcome.progress,
+            margin=first.avoidance.margin,
+            length=first.vehicle.length,
+            width=first.vehicle.width,
+            rear_overhang=first.vehicle.rear_overhang,
+            fp_radius=footprint_radius(
+                first.vehicle.length, first.vehicle.width, first.vehicle.rear_overhang
+            ),
+        ),
         avoid=avoid,
         v_max_vehicle=np.asarray([[c.vehicle.v_max] for c in configs]),
         rngs=tuple(np.random.default_rng(sq) for sq in seeds),
@@ -424,6 +442,9 @@ def initial_state(configs: Sequence[ScenarioConfig], max_tracks: int | None = No
         avoid=AvoidState.initial(b_size),
         store=empty_stores(
             b_size, _store_capacity(configs, max_tracks), configs[0].perception.max_points
+        ),
+        stats=RunStats.initial(
+            starts[..., 0], starts[..., 1], max(len(c.obstacles) for c in configs)
         ),
     )
 

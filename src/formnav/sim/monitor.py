@@ -1,0 +1,402 @@
+"""The run monitor: outcomes and safety margins accumulated inside the time loop.
+
+Every step, before the vehicles move, :func:`monitor_poses` looks at the poses at ``t``
+(the poses the run log records): the distance of every pair of vehicles against the
+pair's smaller ``R_int``, footprint contacts between vehicles and with the true
+obstacles (exact tests, :mod:`formnav.sensing.contact`), and each reference point's
+clearance to the obstacles' enclosing ellipses against the avoidance margin ``M_v``.
+After the commands are known, :func:`monitor_progress` updates each vehicle's progress
+(has it moved ``outcome.progress`` since it last did?), whether it is settled on its
+goal (the leader) or node (a follower) within ``outcome.goal_tolerance`` /
+``node_tolerance``, and the fleet's deadlock state: every vehicle settled or stalled
+(not settled and without progress for ``outcome.deadlock_window``), at least one
+stalled.  :func:`formnav.results.outcomes.classify` turns the final :class:`RunStats`
+into the run's outcome.
+
+Clearances are only computed where they can matter: each vehicle keeps the distance it
+has travelled, and after a look at an obstacle it skips that obstacle until it has
+travelled far enough to come within reach of its smallest clearance so far, of ``M_v``
+or of a contact (the footprint lies within ``fp_radius`` of the reference point).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+
+from formnav._jit import jit
+from formnav._typing import BoolArray, FloatArray, IntArray
+from formnav.behaviour.ellipse import ellipse_signed_distance, newton_point
+from formnav.model.geometry import NEWTON_ITERATIONS
+from formnav.sensing.contact import (
+    footprint_into,
+    quad_hits_ellipse,
+    quad_hits_polygon,
+    quads_touch,
+)
+from formnav.sensing.world import World
+
+#: Newton steps of a clearance from the previous step's nearest point (the point moved
+#: by at most ``v dt``; quadratic convergence from there).
+WARM_ITERATIONS = 3
+
+#: Obstacle primitive kinds in :attr:`MonitorWorld.prim` (column 0).
+PRIM_ELLIPSE, PRIM_POLYGON = 0, 1
+
+
+class RunStats(NamedTuple):
+    """What the monitor has accumulated for each batch member (updated in place).
+
+    Times in seconds, distances in metres; ``inf`` stands for "never" (times) or
+    "nothing seen" (distances).
+
+    Attributes
+    ----------
+    t_non_finite, t_collision : (B,) float arrays
+        First step time with a non-finite pose or command / with a footprint contact.
+    t_deadlock : (B,) float array
+        Time the fleet's current deadlock was detected (``inf``: not deadlocked now).
+    deadlock_s, below_r_int_s, below_margin_s : (B,) float arrays
+        Time deadlocked, time with some pair closer than the pair's smaller ``R_int``,
+        time with some reference point closer than ``M_v`` to an obstacle's ellipse.
+    min_pair_margin : (B,) float array
+        Smallest ``d_ij − min(R_int,i, R_int,j)`` over pairs and steps.
+    pair_min : (B, N, N) float array
+        Smallest distance between the reference points of ``i < j`` (upper triangle).
+    pair_contacts : (B, N, N) int array
+        Footprint contact episodes of each pair (upper triangle).
+    pair_touching : (B, N, N) bool array
+        Contact at the last step.
+    obstacle_contacts : (B, N) int array
+        Footprint contact episodes with the obstacles.
+    touching : (B, N) bool array
+        Contact with an obstacle at the last step.
+    min_clearance : (B, N) float array
+        Smallest signed distance of the reference point to an obstacle's enclosing ellipse.
+    travelled : (B, N) float array
+        Path length so far.
+    next_check, near_t : (B, N, K) float arrays
+        Path length at which obstacle ``k`` is looked at again; the parameter of the
+        nearest point of its ellipse at the last look (NaN: none yet).
+    progress_x, progress_y, progress_t : (B, N) float arrays
+        Where and when the vehicle last made progress.
+    stalled_s : (B, N) float array
+        Time not settled and without progress for ``outcome.deadlock_window``.
+    goal_d : (B, N) float array
+        Last distance to the goal (leader) or node (follower).
+    settled : (B, N) bool array
+        ``goal_d`` within the tolerance at the last step.
+    """
+
+    t_non_finite: FloatArray
+    t_collision: FloatArray
+    t_deadlock: FloatArray
+    deadlock_s: FloatArray
+    below_r_int_s: FloatArray
+    below_margin_s: FloatArray
+    min_pair_margin: FloatArray
+    pair_min: FloatArray
+    pair_contacts: IntArray
+    pair_touching: BoolArray
+    obstacle_contacts: IntArray
+    touching: BoolArray
+    min_clearance: FloatArray
+    travelled: FloatArray
+    next_check: FloatArray
+    near_t: FloatArray
+    progress_x: FloatArray
+    progress_y: FloatArray
+    progress_t: FloatArray
+    stalled_s: FloatArray
+    goal_d: FloatArray
+    settled: BoolArray
+
+    @staticmethod
+    def initial(x: FloatArray, y: FloatArray, n_obstacles: int) -> RunStats:
+        """Nothing seen yet, for vehicles starting at ``x, y`` ``(B, N)`` among ``K`` obstacles."""
+        b_size, n = x.shape
+        inf_b = np.full(b_size, np.inf)
+        return RunStats(
+            t_non_finite=inf_b.copy(),
+            t_collision=inf_b.copy(),
+            t_deadlock=inf_b.copy(),
+            deadlock_s=np.zeros(b_size),
+            below_r_int_s=np.zeros(b_size),
+            below_margin_s=np.zeros(b_size),
+            min_pair_margin=inf_b.copy(),
+            pair_min=np.full((b_size, n, n), np.inf),
+            pair_contacts=np.zeros((b_size, n, n), dtype=np.int64),
+            pair_touching=np.zeros((b_size, n, n), dtype=bool),
+            obstacle_contacts=np.zeros((b_size, n), dtype=np.int64),
+            touching=np.zeros((b_size, n), dtype=bool),
+            min_clearance=np.full((b_size, n), np.inf),
+            travelled=np.zeros((b_size, n)),
+            next_check=np.zeros((b_size, n, max(n_obstacles, 1))),
+            near_t=np.full((b_size, n, max(n_obstacles, 1)), np.nan),
+            progress_x=np.array(x, dtype=np.float64),
+            progress_y=np.array(y, dtype=np.float64),
+            progress_t=np.zeros((b_size, n)),
+            stalled_s=np.zeros((b_size, n)),
+            goal_d=np.full((b_size, n), np.inf),
+            settled=np.zeros((b_size, n), dtype=bool),
+        )
+
+    def copy(self) -> RunStats:
+        """A copy of every array."""
+        return self._replace(**{k: v.copy() for k, v in self._asdict().items()})
+
+
+class MonitorWorld(NamedTuple):
+    """The true obstacles as the monitor sees them, per member.
+
+    ``enclosing`` ``(B, K, 5)`` enclosing ellipses (``a ≥ b``; culling and clearances)
+    with ``rot`` ``(B, K, 2)`` the cosine and sine of their orientation, ``count``
+    ``(B,)``; ``prim`` ``(B, K, 3)`` the exact primitive of obstacle ``k``:
+    kind (:data:`PRIM_ELLIPSE` / :data:`PRIM_POLYGON`), first index and count in
+    ``ellipses`` ``(B, Me, 5)`` or ``edges`` ``(B, Ms, 4)``.
+    """
+
+    enclosing: FloatArray
+    rot: FloatArray
+    n_obstacles: IntArray
+    prim: IntArray
+    ellipses: FloatArray
+    edges: FloatArray
+
+
+class MonitorParams(NamedTuple):
+    """The monitor's settings (``outcome.*``, the footprint and ``M_v``)."""
+
+    goal_tolerance: float
+    node_tolerance: float
+    deadlock_window: float
+    progress: float
+    margin: float
+    length: float
+    width: float
+    rear_overhang: float
+    fp_radius: float
+
+
+def monitor_world(worlds: Sequence[World]) -> MonitorWorld:
+    """The batch's obstacles as :class:`MonitorWorld` (zero-padded to the largest member)."""
+    b_size = len(worlds)
+    k_max = max([w.enclosing.shape[0] for w in worlds] + [1])
+    e_max = max([w.ellipses.shape[0] for w in worlds] + [1])
+    s_max = max([w.segments.shape[0] for w in worlds] + [1])
+    enclosing = np.zeros((b_size, k_max, 5))
+    enclosing[..., 2:4] = 1.0  # padding: unit circles, never read (count)
+    prim = np.zeros((b_size, k_max, 3), dtype=np.int64)
+    ellipses, edges = np.zeros((b_size, e_max, 5)), np.zeros((b_size, s_max, 4))
+    for b, world in enumerate(worlds):
+        n_k = world.enclosing.shape[0]
+        enclosing[b, :n_k] = world.enclosing
+        ellipses[b, : world.ellipses.shape[0]] = world.ellipses
+        edges[b, : world.segments.shape[0]] = world.segments
+        e_idx = 0
+        for k in range(n_k):
+            own = np.flatnonzero(world.segment_group == k)
+            if own.size:  # a rectangle or polygon: its edges, in order
+                prim[b, k] = (PRIM_POLYGON, own[0], own.size)
+            else:  # a circle or ellipse: the next analytic ellipse
+                prim[b, k] = (PRIM_ELLIPSE, e_idx, 1)
+                e_idx += 1
+    count = np.asarray([w.enclosing.shape[0] for w in worlds], dtype=np.int64)
+    rot = np.stack((np.cos(enclosing[..., 4]), np.sin(enclosing[..., 4])), axis=-1)
+    return MonitorWorld(enclosing, rot, count, prim, ellipses, edges)
+
+
+def footprint_radius(length: float, width: float, rear_overhang: float) -> float:
+    """Radius around the reference point that holds the whole footprint [m]."""
+    return float(np.hypot(max(length - rear_overhang, rear_overhang), 0.5 * width))
+
+
+@jit(inline=True)
+def _quad(
+    fp: FloatArray, fp_step: IntArray, k: int, i: int, x: float, y: float, th: float,
+    mp: MonitorParams,
+) -> np.ndarray:  # fmt: skip
+    """Vehicle ``i``'s footprint at step ``k`` in ``fp[i]`` (computed once per step)."""
+    if fp_step[i] != k:
+        footprint_into(fp[i], x, y, th, mp.length, mp.width, mp.rear_overhang)
+        fp_step[i] = k
+    quad: np.ndarray = fp[i]
+    return quad
+
+
+@jit(inline=True)
+def monitor_poses(
+    k: int,
+    t: float,
+    dt: float,
+    x: FloatArray,
+    y: FloatArray,
+    th: FloatArray,
+    r_int: FloatArray,
+    pair_min: FloatArray,
+    pair_touching: BoolArray,
+    pair_contacts: IntArray,
+    touching: BoolArray,
+    obstacle_contacts: IntArray,
+    min_clearance: FloatArray,
+    travelled: FloatArray,
+    next_check: FloatArray,
+    near_t: FloatArray,
+    t_collision: float,
+    below_r_int_s: float,
+    below_margin_s: float,
+    min_pair_margin: float,
+    enclosing: FloatArray,
+    rot: FloatArray,
+    n_obs: int,
+    prim: IntArray,
+    ellipses: FloatArray,
+    edges: FloatArray,
+    mp: MonitorParams,
+    fp: FloatArray,
+    fp_step: IntArray,
+) -> tuple[float, float, float, float]:
+    """Pairs, contacts and clearances of one member at the poses of step ``k`` (time ``t``).
+
+    Every array is the member's row of a :class:`RunStats` / :class:`MonitorWorld` field
+    (``x, y, th, r_int`` ``(N,)``, ``pair_*`` ``(N, N)``, …), taken by name: a compiled
+    function reading record fields at every step pays for each access.  The member's
+    scalar fields come in and go out as values: returns ``(t_collision, below_r_int_s,
+    below_margin_s, min_pair_margin)``.  ``fp`` ``(N, 4, 2)`` / ``fp_step`` ``(N,)``
+    hold this step's footprints.
+    """
+    n = x.shape[0]
+    contact = False
+    below = False
+    reach = 2.0 * mp.fp_radius
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx, dy = x[j] - x[i], y[j] - y[i]
+            d2 = dx * dx + dy * dy  # square roots only where a minimum can change
+            r = min(r_int[i], r_int[j])
+            if d2 < pair_min[i, j] * pair_min[i, j]:
+                pair_min[i, j] = np.sqrt(d2)
+            lim = r + min_pair_margin
+            if lim == np.inf or (lim > 0.0 and d2 < lim * lim):
+                min_pair_margin = min(min_pair_margin, np.sqrt(d2) - r)
+            if d2 < r * r:
+                below = True
+            touch = False
+            if d2 <= reach * reach:
+                touch = quads_touch(
+                    _quad(fp, fp_step, k, i, x[i], y[i], th[i], mp),
+                    _quad(fp, fp_step, k, j, x[j], y[j], th[j], mp),
+                )
+            if touch and not pair_touching[i, j]:
+                pair_contacts[i, j] += 1
+            pair_touching[i, j] = touch
+            contact = contact or touch
+    if below:
+        below_r_int_s += dt
+    near_margin = False
+    for i in range(n):
+        xi, yi = x[i], y[i]
+        touch = False
+        for o in range(n_obs):
+            if travelled[i] < next_check[i, o]:
+                continue  # cannot have come within reach of this obstacle yet
+            cx, cy, a, b = enclosing[o, 0], enclosing[o, 1], enclosing[o, 2], enclosing[o, 3]
+            c, s = rot[o, 0], rot[o, 1]
+            du, dw = (xi - cx) * c + (yi - cy) * s, -(xi - cx) * s + (yi - cy) * c
+            rho = np.sqrt((du / a) ** 2 + (dw / b) ** 2)
+            # two lower bounds of the distance to the ellipse: the centre's (a ≥ b), and the
+            # normalised radius (the map to the unit circle stretches by at most 1/b)
+            lb = max(np.sqrt(du * du + dw * dw) - a, b * (rho - 1.0))
+            reach = max(min_clearance[i], mp.margin, mp.fp_radius)
+            if lb >= reach:
+                next_check[i, o] = travelled[i] + (lb - reach)
+                continue
+            next_check[i, o] = travelled[i]
+            if rho > 1.0:  # outside: Newton from the last answer, or from the usual start
+                warm = near_t[i, o] == near_t[i, o]
+                start = near_t[i, o] if warm else np.arctan2(a * abs(dw), b * abs(du))
+                near_t[i, o], dist = newton_point(
+                    abs(du), abs(dw), a, b, start, WARM_ITERATIONS if warm else NEWTON_ITERATIONS
+                )
+            else:  # inside (a collision course): every start, as the selection does
+                dist = ellipse_signed_distance(xi, yi, (cx, cy, a, b, enclosing[o, 4]), True)
+                near_t[i, o] = np.nan
+            if dist < min_clearance[i]:
+                min_clearance[i] = dist
+            if dist < mp.margin:
+                near_margin = True
+            if lb <= mp.fp_radius and not touch:
+                quad = _quad(fp, fp_step, k, i, xi, yi, th[i], mp)
+                if prim[o, 0] == PRIM_ELLIPSE:
+                    touch = quad_hits_ellipse(quad, ellipses[prim[o, 1]])
+                else:
+                    touch = quad_hits_polygon(quad, edges, prim[o, 1], prim[o, 2])
+        if touch and not touching[i]:
+            obstacle_contacts[i] += 1
+        touching[i] = touch
+        contact = contact or touch
+    if near_margin:
+        below_margin_s += dt
+    if contact and t_collision == np.inf:
+        t_collision = t
+    return t_collision, below_r_int_s, below_margin_s, min_pair_margin
+
+
+@jit(inline=True)
+def monitor_progress(
+    t: float,
+    dt: float,
+    x: FloatArray,
+    y: FloatArray,
+    th: FloatArray,
+    v: FloatArray,
+    gam: FloatArray,
+    goal_d: FloatArray,
+    travelled: FloatArray,
+    progress_x: FloatArray,
+    progress_y: FloatArray,
+    progress_t: FloatArray,
+    stalled_s: FloatArray,
+    settled: BoolArray,
+    t_non_finite: float,
+    t_deadlock: float,
+    deadlock_s: float,
+    mp: MonitorParams,
+) -> tuple[float, float, float]:
+    """Progress, settling and the fleet's deadlock state of one member after step ``t``.
+
+    ``x, y, th, v, gam`` ``(N,)`` are the poses at ``t + dt`` and the commands applied
+    over the step, ``goal_d`` this step's distances to goal and nodes; the other
+    arrays are the member's rows of the :class:`RunStats` fields of the same names.
+    Returns the member's ``(t_non_finite, t_deadlock, deadlock_s)``.
+    """
+    n = x.shape[0]
+    quiet = True
+    stalled_any = False
+    finite = True
+    for i in range(n):
+        finite = finite and np.isfinite(x[i]) and np.isfinite(y[i]) and np.isfinite(th[i])
+        finite = finite and np.isfinite(v[i]) and np.isfinite(gam[i]) and np.isfinite(goal_d[i])
+        travelled[i] += abs(v[i]) * dt
+        ex, ey = x[i] - progress_x[i], y[i] - progress_y[i]
+        if ex * ex + ey * ey >= mp.progress * mp.progress:
+            progress_x[i], progress_y[i], progress_t[i] = x[i], y[i], t
+        tol = mp.goal_tolerance if i == 0 else mp.node_tolerance
+        now_settled = goal_d[i] < tol
+        settled[i] = now_settled
+        stalled = not now_settled and t + dt - progress_t[i] >= mp.deadlock_window
+        if stalled:
+            stalled_s[i] += dt
+        quiet = quiet and (now_settled or stalled)
+        stalled_any = stalled_any or stalled
+    if not finite and t_non_finite == np.inf:
+        t_non_finite = t
+    if quiet and stalled_any:
+        deadlock_s += dt
+        if t_deadlock == np.inf:
+            t_deadlock = t + dt
+    else:
+        t_deadlock = np.inf
+    return t_non_finite, t_deadlock, deadlock_s

@@ -1,0 +1,84 @@
+"""The compiled contact tests (formnav.sensing.contact) against shapely on random shapes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from formnav.sensing.contact import (
+    footprint_into,
+    quad_hits_ellipse,
+    quad_hits_polygon,
+    quads_touch,
+)
+from formnav.sensing.world import ellipse_polygon, footprint_corners
+
+shapely = pytest.importorskip("shapely", minversion="2.0")
+
+
+class _Car:
+    length, width, rear_overhang = 1.4, 0.8, 0.3
+
+
+coord = st.floats(-4.0, 4.0)
+angle = st.floats(-np.pi, np.pi)
+
+
+def _quad(x: float, y: float, th: float) -> np.ndarray:
+    out = np.empty((4, 2))
+    footprint_into(out, x, y, th, _Car.length, _Car.width, _Car.rear_overhang)
+    return out
+
+
+@settings(max_examples=300, deadline=None)
+@given(x=coord, y=coord, th=angle)
+def test_footprint_corners_match_the_world_layer(x: float, y: float, th: float) -> None:
+    np.testing.assert_allclose(_quad(x, y, th), footprint_corners(x, y, th, _Car), atol=1e-12)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    x=coord, y=coord, th=angle, a=st.floats(0.3, 3.0), b=st.floats(0.3, 3.0), om=angle,
+)  # fmt: skip
+def test_quad_against_ellipse_matches_shapely(
+    x: float, y: float, th: float, a: float, b: float, om: float
+) -> None:
+    quad = _quad(x, y, th)
+    ellipse = np.array([0.5, -0.2, max(a, b), min(a, b), om])
+    poly = ellipse_polygon(*ellipse)  # inscribed 512-gon: within 2e-5·a of the ellipse
+    gap = shapely.distance(shapely.Polygon(quad), poly)
+    if gap > 1e-3 or (gap == 0.0 and shapely.Polygon(quad).intersection(poly).area > 1e-6):
+        assert quad_hits_ellipse(quad, ellipse) == (gap == 0.0)
+
+
+@settings(max_examples=400, deadline=None)
+@given(x=coord, y=coord, th=angle, rot=angle)
+def test_quad_against_polygon_matches_shapely(x: float, y: float, th: float, rot: float) -> None:
+    c, s = np.cos(rot), np.sin(rot)
+    verts = np.array([(-1.5, -1.0), (1.5, -1.0), (1.5, 1.2), (0.0, 0.1), (-1.5, 1.2)])  # a notch
+    verts = verts @ np.array([[c, s], [-s, c]])
+    edges = np.column_stack((verts, np.roll(verts, -1, axis=0)))
+    quad = _quad(x, y, th)
+    expected = bool(shapely.intersects(shapely.Polygon(quad), shapely.Polygon(verts)))
+    assert quad_hits_polygon(quad, edges, 0, edges.shape[0]) == expected
+
+
+@settings(max_examples=400, deadline=None)
+@given(x=coord, y=coord, th=angle, th2=angle)
+def test_two_footprints_match_shapely(x: float, y: float, th: float, th2: float) -> None:
+    p, q = _quad(0.0, 0.0, th2), _quad(x / 2, y / 2, th)
+    expected = bool(shapely.intersects(shapely.Polygon(p), shapely.Polygon(q)))
+    assert quads_touch(p, q) == expected
+    assert quads_touch(q, p) == expected
+
+
+def test_contained_shapes_touch() -> None:
+    quad = _quad(0.0, 0.0, 0.3)
+    assert quad_hits_ellipse(quad, np.array([0.2, 0.0, 5.0, 4.0, 0.0]))  # car inside
+    assert quad_hits_ellipse(quad, np.array([0.2, 0.0, 0.1, 0.05, 0.0]))  # ellipse inside
+    square = np.array([(-9, -9), (9, -9), (9, 9), (-9, 9)], dtype=float)
+    edges = np.column_stack((square, np.roll(square, -1, axis=0)))
+    assert quad_hits_polygon(quad, edges, 0, 4)  # car inside the polygon
+    assert not quad_hits_ellipse(quad, np.array([5.0, 5.0, 1.0, 1.0, 0.0]))

@@ -1,0 +1,154 @@
+"""Run outcomes and safety margins from the run monitor (formnav.sim.monitor, results.outcomes).
+
+Constructed cases of each outcome, the runs that merely wait (follower 1 in ``paper``),
+the monitor's figures against the shapely metrics of the same runs on both engines, the
+summary's warnings and ``formnav run --fail-on``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from formnav import load_scenario, simulate
+from formnav.cli import main
+from formnav.results.log import RunLog
+from formnav.results.metrics import compute_metrics
+from formnav.results.outcomes import OUTCOMES, classify, warnings
+from formnav.results.report import summary_table
+from formnav.sim.state import build_setup, initial_state
+from formnav.sim.step import step
+
+FM = "formation.shapes.Fm={kind: explicit, nodes: [[-4.0, 2.0], [-4.0, -2.0]]}"
+SIDE_SWAP = [FM, "formation.switches=[{at_s: 20, to: Fm}]"]
+CASES = {
+    # the paper's run: follower 1 waits behind follower 2 (psi = 0) and arrives
+    "paper": ("paper", [], "success"),
+    "paper-short": ("paper", ["time.duration=30"], "timeout"),
+    # followers swap sides, meet and stall for good while the leader tracks its sine
+    "side-swap": ("formation-switch", ["time.duration=120", *SIDE_SWAP], "deadlock"),
+    # the same crossing without the penalty: their footprints touch
+    "crossing": (
+        "formation-switch",
+        ["time.duration=40", *SIDE_SWAP, "penalty.enabled=false"],
+        "collision",
+    ),
+    # no avoidance: the leader drives through the obstacle
+    "no-avoidance": ("avoid-single", ["avoidance.enabled=false"], "collision"),
+}
+
+
+@pytest.fixture(scope="module", params=list(CASES))
+def case(request: pytest.FixtureRequest, engine: str) -> tuple[str, RunLog]:
+    scenario, overrides, expected = CASES[request.param]
+    return expected, simulate(load_scenario(scenario, overrides), engine=engine)
+
+
+def test_outcome_of_each_constructed_case(case: tuple[str, RunLog]) -> None:
+    expected, log = case
+    out = classify(log)
+    assert out["outcome"] == expected
+    assert out["outcome"] in OUTCOMES
+    if expected == "success":
+        assert all(out["settled"].values())
+        assert out["first_collision_s"] is None
+    if expected == "deadlock":
+        assert not out["settled"]["F1"]
+        assert not out["settled"]["F2"]
+        assert out["settled"][
+            "L"
+        ]  # the leader tracks its reference: it is the formation that froze
+        assert 20.0 < out["deadlocked_since_s"] < 40.0
+        assert out["stalled_time_s"]["F1"] > 60.0
+    if expected == "collision":
+        assert out["first_collision_s"] is not None
+        assert out["vehicle_obstacle_contacts"] + out["vehicle_vehicle_contacts"] >= 1
+
+
+def test_monitor_agrees_with_the_shapely_metrics(case: tuple[str, RunLog]) -> None:
+    """Online contacts, pair distances and clearances equal the log-based metrics."""
+    _, log = case
+    out, metrics = classify(log), compute_metrics(log)
+    assert out["vehicle_obstacle_contacts"] == metrics["vehicle_obstacle_collisions"]
+    assert out["vehicle_vehicle_contacts"] == metrics["vehicle_vehicle_collisions"]
+    if metrics["min_distance_any_pair_m"] is None:  # a single vehicle
+        assert out["min_pair_distance_m"] is None
+    else:
+        assert out["min_pair_distance_m"] == pytest.approx(
+            metrics["min_distance_any_pair_m"], rel=0, abs=1e-9
+        )
+    for pair, dist in metrics["min_distance_m"].items():
+        a, b = (log.vehicle_ids().index(v) for v in pair.split("-"))
+        assert log.final.stats.pair_min[0, a, b] == pytest.approx(dist, rel=0, abs=1e-9)
+    for i, vid in enumerate(log.vehicle_ids()):
+        expected = metrics["min_point_clearance_m"].get(vid)
+        if expected is not None and expected > 0.0:
+            got = log.final.stats.min_clearance[0, i]
+            assert got == pytest.approx(expected, rel=0, abs=1e-7)
+    radii = np.asarray(log.configs[0].r_int)
+    x, y = log["x"][:, 0], log["y"][:, 0]
+    below = np.zeros(x.shape[0], dtype=bool)
+    for i in range(len(radii)):
+        for j in range(i + 1, len(radii)):
+            below |= np.hypot(x[:, i] - x[:, j], y[:, i] - y[:, j]) < min(radii[i], radii[j])
+    assert out["time_below_r_int_s"] == pytest.approx(below.sum() * log.dt, abs=1e-9)
+
+
+def test_waiting_is_not_a_deadlock() -> None:
+    """Follower 1 in ``paper`` waits with psi = 0 while the leader drives on: no stall."""
+    log = simulate("paper")
+    assert (log["psi"][:, 0, 1] == 0.0).sum() * log.dt > 5.0  # it did wait
+    out = classify(log)
+    assert out["outcome"] == "success"
+    assert out["stalled_time_s"] == {}
+    assert out["deadlock_time_s"] == 0.0
+    # a window shorter than its wait reports the stall, but the run still succeeds
+    short = classify(simulate(load_scenario("paper", ["outcome.deadlock_window=2"])))
+    assert short["outcome"] == "success"
+    assert short["stalled_time_s"].get("F1", 0.0) > 0.0
+    assert any("F1 was stalled" in w for w in warnings(short))
+
+
+def test_non_finite_state_is_flagged() -> None:
+    cfg = load_scenario("paper", ["time.duration=1"])
+    setup, state = build_setup([cfg]), initial_state([cfg])
+    bad = state.x.copy()
+    bad[0, 2] = np.nan
+    new, _ = step(replace(state, x=bad), setup)
+    assert new.stats.t_non_finite[0] == 0.0
+
+
+def test_summary_warns_and_fail_on_exits_3(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["run", "formation-switch", "--no-figures", "--set", "time.duration=40"]
+    args += [f"--set={o}" for o in (*SIDE_SWAP, "penalty.enabled=false")]
+    assert main([*args, "-o", str(tmp_path / "a"), "--fail-on", "deadlock"]) == 0
+    text = capsys.readouterr().out
+    assert "outcome: COLLISION" in text
+    assert "WARNING: collision at t =" in text
+    assert "WARNING: R_int breached: pair F1-F2" in text
+    assert main([*args, "-o", str(tmp_path / "b"), "--fail-on", "collision", "-q"]) == 3
+    err = capsys.readouterr().err
+    assert "--fail-on collision: the run shows collision" in err
+    assert (tmp_path / "b" / "metrics.json").is_file()  # the outputs are written first
+    assert main([*args, "-o", str(tmp_path / "c"), "--fail-on", "r_int", "-q"]) == 3
+    with pytest.raises(SystemExit):
+        main([*args, "-o", str(tmp_path / "d"), "--fail-on", "crash"])
+    assert "unknown 'crash'" in capsys.readouterr().err
+
+
+def test_tolerance_within_d_stop_is_refused() -> None:
+    from formnav.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"outcome\.goal_tolerance.*d_stop"):
+        load_scenario("paper", ["outcome.goal_tolerance=0.3"])
+
+
+def test_summary_of_a_success_has_no_warning() -> None:
+    text = summary_table(compute_metrics(simulate("paper")))
+    assert "outcome: SUCCESS" in text
+    assert "WARNING" not in text
