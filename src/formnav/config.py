@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import difflib
 import math
+import types as types_mod
+import typing
 from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -117,10 +119,30 @@ class _Model(BaseModel):
             _check_degree_bounds(cls, name, key, float(value))
             data[name] = math.radians(value)
         allowed = list(cls.model_fields) + [f"{n}_deg" for n in cls.angle_fields]
-        for key in data:
+        for key, value in data.items():
             if key not in cls.model_fields:
                 raise field_error(str(key), "unknown key" + _did_you_mean(str(key), allowed))
+            if isinstance(value, bool) and _numeric_only(cls.model_fields[key].annotation):
+                raise field_error(
+                    str(key), f"expected a number, got {str(value).lower()}; write the number"
+                )
         return data
+
+
+def _numeric_only(annotation: Any) -> bool:
+    """Whether a field takes numbers but not booleans (YAML's true/false must not become 1/0)."""
+    types: set[Any] = set()
+    todo = [annotation]
+    while todo:
+        ann = todo.pop()
+        args = typing.get_args(ann)
+        if typing.get_origin(ann) is Annotated:
+            todo.append(args[0])
+        elif args and typing.get_origin(ann) in (typing.Union, types_mod.UnionType):
+            todo.extend(args)
+        else:
+            types.add(ann)
+    return bool(types & {int, float}) and bool not in types
 
 
 Angle = Annotated[float, Field(ge=-4 * math.pi, le=4 * math.pi)]
@@ -216,6 +238,13 @@ class TimeConfig(_Model):
 
     @model_validator(mode="after")
     def _step_count(self) -> TimeConfig:
+        ratio = self.duration / self.dt
+        if not math.isfinite(ratio) or ratio > MAX_STEPS:
+            raise field_error(
+                "duration",
+                f"duration/dt = {ratio:.3g} steps is more than {MAX_STEPS:,}; shorten the run "
+                "or raise dt",
+            )
         if self.steps < 1:
             raise field_error("duration", "duration must be at least one step dt")
         if self.steps > MAX_STEPS:
@@ -352,7 +381,7 @@ class FollowersConfig(_Model):
     """The followers: a count with common settings, or an explicit list."""
 
     count: int | None = Field(
-        None, ge=0, le=100_000, description="number of followers (ids F1, F2, …)"
+        None, ge=0, le=10_000, description="number of followers (ids F1, F2, …)"
     )
     vehicles: list[FollowerSpec] = Field(
         default_factory=list, description="explicit followers (id, r_int, offset)"

@@ -142,6 +142,90 @@ def packaged_scenarios() -> dict[str, str]:
     return out
 
 
+#: Largest number of YAML nodes a scenario may expand to through aliases (a "billion
+#: laughs" file of a few hundred bytes would otherwise grow to gigabytes).
+MAX_YAML_NODES = 1_000_000
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """YAML's safe loader that refuses a key given twice in one mapping."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None,
+                    f"key '{key}' given twice in one mapping (lines {seen[key] + 1} and "
+                    f"{key_node.start_mark.line + 1}); keep one",
+                    key_node.start_mark,
+                )  # fmt: skip
+            seen[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep=deep)
+
+
+def _expanded_size(node: yaml.Node, memo: dict[int, int]) -> int:
+    """Nodes of ``node`` with every alias expanded (shared sub-trees counted each time)."""
+    done = memo.get(id(node))
+    if done is not None:
+        return done
+    size = 1
+    if isinstance(node, yaml.SequenceNode):
+        for child in node.value:
+            size += _expanded_size(child, memo)
+    elif isinstance(node, yaml.MappingNode):
+        for key, value in node.value:
+            size += _expanded_size(key, memo) + _expanded_size(value, memo)
+    size = min(size, MAX_YAML_NODES + 1)
+    memo[id(node)] = size
+    return size
+
+
+def parse_yaml(text: str, label: str) -> Any:
+    """Scenario data from YAML text: safe types, no key twice, a bounded alias expansion.
+
+    Raises
+    ------
+    ScenarioError
+        On a syntax error (with its line and column), a duplicate key, or a document
+        whose aliases expand to more than :data:`MAX_YAML_NODES` nodes.
+    """
+    try:
+        node = yaml.compose(text, Loader=_StrictLoader)
+        if node is not None and _expanded_size(node, {}) > MAX_YAML_NODES:
+            raise ScenarioError(
+                [f"(top level): the YAML expands to more than {MAX_YAML_NODES:,} nodes through "
+                 "its aliases (&anchor / *alias); write the values out"], label,
+            )  # fmt: skip
+        return yaml.load(text, Loader=_StrictLoader)  # a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
+        kind = "error" if isinstance(exc, yaml.constructor.ConstructorError) else "syntax error"
+        raise ScenarioError(
+            [f"YAML {kind} at {where}: {getattr(exc, 'problem', None) or exc}"], label
+        ) from None
+
+
+def _decode(raw: bytes, label: str) -> str:
+    """Scenario text from file bytes: UTF-8 (a BOM allowed), or UTF-16/32 with their BOM."""
+    for bom, codec in (
+        (b"\xef\xbb\xbf", "utf-8-sig"), (b"\xff\xfe\x00\x00", "utf-32"),
+        (b"\x00\x00\xfe\xff", "utf-32"), (b"\xff\xfe", "utf-16"), (b"\xfe\xff", "utf-16"),
+    ):  # fmt: skip
+        if raw.startswith(bom):
+            return raw.decode(codec)
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ScenarioError(
+            [f"(file): not UTF-8 text (byte 0x{raw[exc.start]:02x} on line {line}); save the "
+             "file as UTF-8"], label,
+        ) from None  # fmt: skip
+
+
 def read_scenario_text(source: str | Path) -> tuple[str, str]:
     """Text of a scenario given as a file path or a packaged name.
 
@@ -152,7 +236,7 @@ def read_scenario_text(source: str | Path) -> tuple[str, str]:
     """
     path = Path(source)
     if path.is_file():
-        return path.read_text(encoding="utf-8"), str(path)
+        return _decode(path.read_bytes(), str(path)), str(path)
     name = str(source)
     packaged = packaged_scenarios()
     if name in packaged:
@@ -280,14 +364,7 @@ def load_scenario(
         data: Any = source
     else:
         text, label = read_scenario_text(source)
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
-            raise ScenarioError(
-                [f"YAML syntax error at {where}: {getattr(exc, 'problem', exc)}"], label
-            ) from None
+        data = parse_yaml(text, label)
     if not isinstance(data, Mapping):
         raise ScenarioError(
             ["(top level): a scenario must be a mapping of keys (name, fleet, ...)"], label
@@ -309,9 +386,29 @@ def load_scenario(
         else "fleet.followers.offset" for k in range(cfg.n_vehicles - 1)
     ]  # fmt: skip
     problems = start_problems(cfg.obstacles, cfg.vehicle, initial_poses(cfg), cfg.vehicle_ids, keys)
+    problems += goal_problems(cfg)
     if problems:
         raise ScenarioError(problems, label)
     return cfg
+
+
+def goal_problems(cfg: ScenarioConfig) -> list[str]:
+    """A static goal of the leader that lies inside an obstacle (the run would end in it)."""
+    import shapely
+
+    from formnav.config import StaticTarget
+    from formnav.sensing.world import build_world
+
+    tgt = cfg.fleet.leader.target
+    if not isinstance(tgt, StaticTarget) or not cfg.obstacles:
+        return []
+    point = shapely.Point(tgt.x, tgt.y)
+    return [
+        f"fleet.leader.target: the goal ({tgt.x:g}, {tgt.y:g}) lies inside obstacles[{k}]; "
+        "move the goal or the obstacle"
+        for k, geom in enumerate(build_world(cfg.obstacles).geometries)
+        if geom.intersects(point)
+    ]
 
 
 def dump_scenario(cfg: ScenarioConfig) -> str:

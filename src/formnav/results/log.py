@@ -251,6 +251,16 @@ class RunLog:
                         f"run log '{path}' lacks the recorded fields {', '.join(missing)} "
                         f"(written by formnav {z['version']}?); {_RERUN}"
                     )
+                t_len, b_size = z["t"].shape[0], len(configs)
+                n_veh = configs[0].n_vehicles
+                for name, arr in data.items():
+                    tail = {"cycle": (b_size, 5), "m": (b_size,)}.get(name, (b_size, n_veh))
+                    if arr.shape != (t_len, *tail):
+                        raise LogError(
+                            f"run log '{path}' is inconsistent: data/{name} has shape "
+                            f"{arr.shape}, expected {(t_len, *tail)} for {t_len} samples of "
+                            f"{b_size} member(s) × {n_veh} vehicle(s); {_RERUN}"
+                        )
                 scans = None
                 if "scans/t" in keys:
                     scans = ScanLog(t=z["scans/t"], pose=z["scans/pose"], ranges=z["scans/ranges"])
