@@ -100,3 +100,23 @@ def test_log_with_arrays_of_different_lengths_is_refused(tmp_path: Path) -> None
         RunLog.load(path)
     assert main(["animate", str(run_dir)]) == 2  # a message, not an IndexError
     assert simulate("target-line").save(tmp_path / "ok.npz").is_file()
+
+
+def test_dot_dot_cannot_bypass_the_run_directory_check(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from formnav.cli import main
+
+    user = tmp_path / "user"
+    user.mkdir()
+    (user / "metrics.json").write_text("mine", encoding="utf-8")
+    args = ["run", "paper", "--set", "time.duration=1", "--no-figures", "-q"]
+    assert main([*args, "-o", str(user / "missing" / "..")]) == 1
+    assert "is not empty and is not a formnav run directory" in capsys.readouterr().err
+    assert (user / "metrics.json").read_text(encoding="utf-8") == "mine"
+    assert sorted(p.name for p in user.iterdir()) == ["metrics.json"]  # nothing created
+    monkeypatch.chdir(user / ".")
+    (user / "out").mkdir()
+    assert main([*args, "--set", "name=.."]) == 2  # out/.. would be the user's folder
+    assert "name" in capsys.readouterr().err
+    assert (user / "metrics.json").read_text(encoding="utf-8") == "mine"

@@ -725,7 +725,9 @@ class OutcomeConfig(_Model):
 class ScenarioConfig(_Model):
     """A whole scenario file, validated, in SI units and radians."""
 
-    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", description="scenario name (output folder)")
+    name: str = Field(
+        pattern=r"^[A-Za-z0-9_.-]+$", description="scenario name (output folder; not '.' or '..')"
+    )
     description: str = Field("", description="one-line purpose")
     seed: int = Field(0, ge=0, description="seed of every random generator of the run")
     time: TimeConfig = Field(default_factory=TimeConfig, description="time base")
@@ -758,6 +760,10 @@ class ScenarioConfig(_Model):
 
     @model_validator(mode="after")
     def _consistency(self) -> ScenarioConfig:
+        if self.name in (".", ".."):
+            raise field_error(
+                "name", f"'{self.name}' is not a folder name of its own; give the scenario a name"
+            )
         v0 = self.fleet.leader.start.v
         if v0 > self.vehicle.v_max:
             raise field_error(

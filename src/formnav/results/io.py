@@ -89,9 +89,11 @@ class OutputError(RuntimeError):
 def prepare_run_dir(out_dir: Path, create: bool = True) -> Path:
     """Create ``out_dir``, refusing a non-empty directory that is not a run directory.
 
-    With ``create=False`` only the check is made (the CLI checks before a run).
+    With ``create=False`` only the check is made (the CLI checks before a run).  The
+    path is resolved first (``..``, symbolic links), so ``some/missing/..`` is checked
+    as the directory it names.  Returns the resolved path.
     """
-    out_dir = Path(out_dir)
+    out_dir = Path(out_dir).expanduser().resolve()
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError(
             f"output path '{out_dir}' exists and is not a directory; choose another -o"
