@@ -318,41 +318,6 @@ def select(
     return new, requests
 
 
-def corridor_update(
-    avoid: AvoidState,
-    x: FloatArray,
-    y: FloatArray,
-    theta: FloatArray,
-    width: FloatArray,
-    shape: IntArray,
-    params: AvoidParams,
-) -> tuple[AvoidState, IntArray]:
-    """:func:`corridor_member` for every batch member.
-
-    Parameters
-    ----------
-    avoid : AvoidState
-    x, y, theta : (B, N) float arrays
-    width : (B,) float array
-        Free width ahead of each leader [m].
-    shape : (B,) int array
-        Shape in force.
-    params : AvoidParams
-
-    Returns
-    -------
-    tuple
-        ``(AvoidState, requests)``: requests[b] is a shape index or −1.
-    """
-    new = avoid.copy()
-    requests = np.full(x.shape[0], -1, dtype=np.int64)
-    x, y = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
-    theta = np.ascontiguousarray(theta, dtype=np.float64)
-    for b in range(x.shape[0]):
-        requests[b] = corridor_member(b, float(width[b]), x, y, theta, int(shape[b]), new, params)
-    return new, requests
-
-
 def cycle_setpoint(
     x: FloatArray,
     y: FloatArray,
