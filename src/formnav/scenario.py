@@ -191,14 +191,17 @@ def parse_yaml(text: str, label: str) -> Any:
         On a syntax error (with its line and column), a duplicate key, or a document
         whose aliases expand to more than :data:`MAX_YAML_NODES` nodes.
     """
+    loader = _StrictLoader(text)  # parsed once: composed, measured, then constructed
     try:
-        node = yaml.compose(text, Loader=_StrictLoader)
-        if node is not None and _expanded_size(node, {}) > MAX_YAML_NODES:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        if _expanded_size(node, {}) > MAX_YAML_NODES:
             raise ScenarioError(
                 [f"(top level): the YAML expands to more than {MAX_YAML_NODES:,} nodes through "
                  "its aliases (&anchor / *alias); write the values out"], label,
             )  # fmt: skip
-        return yaml.load(text, Loader=_StrictLoader)  # a SafeLoader subclass
+        return loader.construct_document(node)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
@@ -206,6 +209,8 @@ def parse_yaml(text: str, label: str) -> Any:
         raise ScenarioError(
             [f"YAML {kind} at {where}: {getattr(exc, 'problem', None) or exc}"], label
         ) from None
+    finally:
+        loader.dispose()
 
 
 def _decode(raw: bytes, label: str) -> str:

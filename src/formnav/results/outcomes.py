@@ -31,11 +31,8 @@ from formnav.results.log import RunLog
 OUTCOMES = ("non_finite", "collision", "deadlock", "success", "timeout")
 
 
-def _time(value: float) -> float | None:
-    return None if math.isinf(value) else float(value)
-
-
-def _dist(value: float) -> float | None:
+def _seen(value: float) -> float | None:
+    """A monitor figure, or ``None`` where it holds ``inf`` ("never" / "nothing seen")."""
     return None if math.isinf(value) else float(value)
 
 
@@ -65,24 +62,20 @@ def classify(log: RunLog, b: int = 0) -> dict[str, Any]:
     stalled = {vid: float(st.stalled_s[b, i]) for i, vid in enumerate(ids) if st.stalled_s[b, i]}
     return {
         "outcome": outcome,
-        "non_finite_at_s": _time(st.t_non_finite[b]),
-        "first_collision_s": _time(st.t_collision[b]),
-        "deadlocked_since_s": (
-            _time(st.t_deadlock[b] - cfg.outcome.deadlock_window)
-            if not math.isinf(st.t_deadlock[b])
-            else None
-        ),
+        "non_finite_at_s": _seen(st.t_non_finite[b]),
+        "first_collision_s": _seen(st.t_collision[b]),
+        "deadlocked_since_s": _seen(st.t_deadlock[b] - cfg.outcome.deadlock_window),
         "deadlock_time_s": float(st.deadlock_s[b]),
         "settled": {vid: bool(settled[i]) for i, vid in enumerate(ids)},
-        "final_goal_distance_m": {vid: _dist(st.goal_d[b, i]) for i, vid in enumerate(ids)},
+        "final_goal_distance_m": {vid: _seen(st.goal_d[b, i]) for i, vid in enumerate(ids)},
         "stalled_time_s": stalled,
         "vehicle_vehicle_contacts": int(st.pair_contacts[b].sum()),
         "vehicle_obstacle_contacts": int(st.obstacle_contacts[b].sum()),
         "min_pair_distance_m": float(pair_min.min()) if pair_min.size else None,
-        "min_pair_margin_to_r_int_m": _dist(st.min_pair_margin[b]) if n > 1 else None,
+        "min_pair_margin_to_r_int_m": _seen(st.min_pair_margin[b]) if n > 1 else None,
         "closest_pair": (f"{ids[upper[0][worst]]}-{ids[upper[1][worst]]}" if worst >= 0 else None),
         "time_below_r_int_s": float(st.below_r_int_s[b]),
-        "min_clearance_to_ellipse_m": _dist(float(clearance.min())) if cfg.obstacles else None,
+        "min_clearance_to_ellipse_m": _seen(float(clearance.min())) if cfg.obstacles else None,
         "margin_m": float(cfg.avoidance.margin),
         "time_below_margin_s": float(st.below_margin_s[b]),
     }
