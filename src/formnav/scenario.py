@@ -18,7 +18,7 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
-from formnav.config import ScenarioConfig
+from formnav.config import ScenarioConfig, StaticTarget
 
 __all__ = [
     "ScenarioError",
@@ -383,37 +383,21 @@ def load_scenario(
         problems += [p for p in _format_errors(exc) if p.split(":", 1)[0] not in flagged]
     if problems:
         raise ScenarioError(problems, label)
-    from formnav.sensing.world import start_problems  # geometry needs the fleet layout
-    from formnav.sim.layout import initial_poses
+    from formnav.sensing.world import build_world, goal_problems, start_problems
+    from formnav.sim.layout import initial_poses  # geometry needs the fleet layout
 
     keys = ["fleet.leader.start"] + [
         f"fleet.followers.vehicles[{k}].offset" if cfg.fleet.followers.vehicles
         else "fleet.followers.offset" for k in range(cfg.n_vehicles - 1)
     ]  # fmt: skip
-    problems = start_problems(cfg.obstacles, cfg.vehicle, initial_poses(cfg), cfg.vehicle_ids, keys)
-    problems += goal_problems(cfg)
+    world = build_world(cfg.obstacles)
+    problems = start_problems(world, cfg.vehicle, initial_poses(cfg), cfg.vehicle_ids, keys)
+    goal = cfg.fleet.leader.target
+    if isinstance(goal, StaticTarget):
+        problems += goal_problems(world, goal.x, goal.y, "fleet.leader.target")
     if problems:
         raise ScenarioError(problems, label)
     return cfg
-
-
-def goal_problems(cfg: ScenarioConfig) -> list[str]:
-    """A static goal of the leader that lies inside an obstacle (the run would end in it)."""
-    import shapely
-
-    from formnav.config import StaticTarget
-    from formnav.sensing.world import build_world
-
-    tgt = cfg.fleet.leader.target
-    if not isinstance(tgt, StaticTarget) or not cfg.obstacles:
-        return []
-    point = shapely.Point(tgt.x, tgt.y)
-    return [
-        f"fleet.leader.target: the goal ({tgt.x:g}, {tgt.y:g}) lies inside obstacles[{k}]; "
-        "move the goal or the obstacle"
-        for k, geom in enumerate(build_world(cfg.obstacles).geometries)
-        if geom.intersects(point)
-    ]
 
 
 def dump_scenario(cfg: ScenarioConfig) -> str:

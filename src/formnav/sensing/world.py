@@ -203,13 +203,13 @@ def point_clearance_to_ellipses(x: FloatArray, y: FloatArray, ellipses: FloatArr
 
 
 def start_problems(
-    obstacles: Sequence[ObstacleSpec],
+    world: World,
     vehicle: Footprint,
     starts: FloatArray,
     ids: Sequence[str],
     keys: Sequence[str],
 ) -> list[str]:
-    """Vehicles that start inside an obstacle or overlapping another vehicle, as messages.
+    """Vehicles that start inside an obstacle of ``world`` or overlapping another, as messages.
 
     ``starts`` ``(N, 4)``: the start poses (:func:`formnav.sim.layout.initial_poses`);
     ``ids`` the vehicles' labels and ``keys`` the scenario key that places each one
@@ -217,7 +217,6 @@ def start_problems(
     """
     feet = footprint_polygons(starts[:, 0], starts[:, 1], starts[:, 2], vehicle)
     problems = []
-    world = build_world(obstacles)
     for i, foot in enumerate(feet):
         for k, geom in enumerate(world.geometries):
             if foot.intersects(geom):
@@ -232,3 +231,13 @@ def start_problems(
                     "increase the formation spacing or change the offset"
                 )
     return problems
+
+
+def goal_problems(world: World, x: float, y: float, key: str) -> list[str]:
+    """A static goal ``(x, y)`` inside an obstacle of ``world`` (the run would end in it)."""
+    point = shapely.Point(x, y)
+    return [
+        f"{key}: the goal ({x:g}, {y:g}) lies inside obstacles[{k}]; move the goal or the obstacle"
+        for k, geom in enumerate(world.geometries)
+        if geom.intersects(point)
+    ]
