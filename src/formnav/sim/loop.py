@@ -240,7 +240,8 @@ def _member_steps(
             narrow = corridor_member(b, width, x, y, th, fs.shape[b], avoid, aparams)
         nodes = shape_nodes
         due = t + SWITCH_TIME_TOL >= next_t
-        if params.optimal_assignment and (due or narrow >= 0):
+        assigned = params.optimal_assignment and (due or narrow >= 0)
+        if assigned:  # once per step: the poses do not change before the selection's switch
             nodes = assigned_nodes(b, x, y, th, shape_nodes)
         if due:
             scheduled_member(b, t, switch_times, switch_to, nodes, k_r, fs)
@@ -255,7 +256,7 @@ def _member_steps(
                 aparams.formation_margin, aparams.detect_range, dist[0], dist[1],
             )  # fmt: skip
             if req >= 0:
-                if params.optimal_assignment:
+                if params.optimal_assignment and not assigned:
                     nodes = assigned_nodes(b, x, y, th, shape_nodes)
                 apply_switch(b, req, t, nodes, k_r, fs)
         # 3 leader set-point
