@@ -232,8 +232,9 @@ def _min_footprint_clearance(
     """
     import shapely
 
-    radius = float(np.hypot(max(vehicle.length - vehicle.rear_overhang, vehicle.rear_overhang),
-                            vehicle.width / 2))  # fmt: skip
+    from formnav.sensing.world import footprint_radius
+
+    radius = footprint_radius(vehicle)
     d_point = np.asarray(shapely.distance(shapely.points(x, y), union))  # (T, N)
     out = np.empty(x.shape[1])
     for i in range(x.shape[1]):
@@ -251,7 +252,12 @@ def obstacle_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
     """
     import shapely
 
-    from formnav.sensing.world import build_world, footprint_polygons, point_clearance_to_ellipses
+    from formnav.sensing.world import (
+        build_world,
+        footprint_polygons,
+        footprint_radius,
+        point_clearance_to_ellipses,
+    )
 
     cfg = log.configs[b]
     world = build_world(cfg.obstacles)
@@ -276,10 +282,8 @@ def obstacle_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
         per_vehicle[vid] = entry
     vehicle_hits = 0
     n = len(ids)
-    veh = cfg.vehicle
     # every footprint lies within this radius of its reference point: farther apart, no contact
-    radius = float(np.hypot(max(veh.length - veh.rear_overhang, veh.rear_overhang), veh.width / 2))
-    reach = 2.0 * radius
+    reach = 2.0 * footprint_radius(cfg.vehicle)
     for i in range(n):
         for j in range(i + 1, n):
             near = np.hypot(x[:, i] - x[:, j], y[:, i] - y[:, j]) < reach

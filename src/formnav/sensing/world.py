@@ -177,6 +177,12 @@ def footprint_corners(
     return np.stack((xs, ys), axis=-1)
 
 
+def footprint_radius(vehicle: Footprint) -> float:
+    """Radius around the reference point that holds the whole footprint [m]."""
+    front = vehicle.length - vehicle.rear_overhang
+    return float(np.hypot(max(front, vehicle.rear_overhang), 0.5 * vehicle.width))
+
+
 def footprint_segments(
     x: FloatArray, y: FloatArray, theta: FloatArray, vehicle: Footprint
 ) -> FloatArray:

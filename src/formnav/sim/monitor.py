@@ -208,11 +208,6 @@ def monitor_world(worlds: Sequence[World]) -> MonitorWorld:
     return MonitorWorld(enclosing, rot, count, prim, ellipses, edges)
 
 
-def footprint_radius(length: float, width: float, rear_overhang: float) -> float:
-    """Radius around the reference point that holds the whole footprint [m]."""
-    return float(np.hypot(max(length - rear_overhang, rear_overhang), 0.5 * width))
-
-
 @jit(inline=True)
 def _quad(
     fp: FloatArray, fp_step: IntArray, k: int, i: int, x: float, y: float, th: float,

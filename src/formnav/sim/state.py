@@ -35,9 +35,9 @@ from formnav.model.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE
 from formnav.model.targets import CIRCLE, LINE, PATH, SINE, STATIC, TargetTrack
 from formnav.sensing.lidar import LidarSetup, beam_angles
 from formnav.sensing.stage import empty_stores, store_capacity
-from formnav.sensing.world import World, build_world
+from formnav.sensing.world import World, build_world, footprint_radius
 from formnav.sim.layout import initial_poses, shape_nodes
-from formnav.sim.monitor import MonitorParams, RunStats, footprint_radius
+from formnav.sim.monitor import MonitorParams, RunStats
 from formnav.sim.records import FleetState
 
 
@@ -400,9 +400,7 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
             length=first.vehicle.length,
             width=first.vehicle.width,
             rear_overhang=first.vehicle.rear_overhang,
-            fp_radius=footprint_radius(
-                first.vehicle.length, first.vehicle.width, first.vehicle.rear_overhang
-            ),
+            fp_radius=footprint_radius(first.vehicle),
         ),
         avoid=avoid,
         v_max_vehicle=np.asarray([[c.vehicle.v_max] for c in configs]),

@@ -190,12 +190,10 @@ class _CanvasFFMpegWriter(FFMpegWriter):
 
 def _extent(log: RunLog, b: int) -> tuple[float, float, float, float]:
     """Axis limits covering every pose, target, obstacle and limit cycle of member ``b``."""
-    from formnav.sensing.world import build_world
+    from formnav.sensing.world import build_world, footprint_radius
 
     cfg = log.configs[b]
-    veh = cfg.vehicle
-    # every footprint lies within this radius of its reference point
-    reach = float(np.hypot(max(veh.length - veh.rear_overhang, veh.rear_overhang), veh.width / 2))
+    reach = footprint_radius(cfg.vehicle)  # every footprint lies within it of its reference point
     xs = [log["x"][:, b, :], log["target_x"][:, b, :], log.final.x[b]]
     ys = [log["y"][:, b, :], log["target_y"][:, b, :], log.final.y[b]]
     x = np.concatenate([np.ravel(a) for a in xs])
