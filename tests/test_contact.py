@@ -9,8 +9,10 @@ from hypothesis import strategies as st
 
 from formnav.sensing.contact import (
     footprint_into,
+    quad_ellipse_distance,
     quad_hits_ellipse,
     quad_hits_polygon,
+    quad_polygon_distance,
     quads_touch,
 )
 from formnav.sensing.world import ellipse_polygon, footprint_corners
@@ -51,6 +53,40 @@ def test_quad_against_ellipse_matches_shapely(
     gap = shapely.distance(shapely.Polygon(quad), poly)
     if gap > 1e-3 or (gap == 0.0 and shapely.Polygon(quad).intersection(poly).area > 1e-6):
         assert quad_hits_ellipse(quad, ellipse) == (gap == 0.0)
+
+
+@settings(max_examples=600, deadline=None)
+@given(
+    x=st.floats(-8.0, 8.0), y=st.floats(-8.0, 8.0), th=angle, a=st.floats(0.3, 3.0),
+    b=st.floats(0.3, 3.0), om=angle,
+)  # fmt: skip
+def test_quad_to_ellipse_distance_matches_shapely(
+    x: float, y: float, th: float, a: float, b: float, om: float
+) -> None:
+    """The footprint clearance to an ellipse, bracketed by shapely's inscribed 512-gon."""
+    quad = _quad(x, y, th)
+    ellipse = np.array([0.5, -0.2, max(a, b), min(a, b), om])
+    gap = float(shapely.distance(shapely.Polygon(quad), ellipse_polygon(*ellipse)))
+    dist = quad_ellipse_distance(quad, ellipse)
+    # the 512-gon lies inside the ellipse, within 2e-5·a of it
+    assert gap - 2e-5 * max(a, b) - 1e-9 <= dist <= gap + 1e-9
+    assert (dist == 0.0) == quad_hits_ellipse(quad, ellipse)
+
+
+@settings(max_examples=400, deadline=None)
+@given(x=st.floats(-8.0, 8.0), y=st.floats(-8.0, 8.0), th=angle, rot=angle)
+def test_quad_to_polygon_distance_matches_shapely(
+    x: float, y: float, th: float, rot: float
+) -> None:
+    c, s = np.cos(rot), np.sin(rot)
+    verts = np.array([(-1.5, -1.0), (1.5, -1.0), (1.5, 1.2), (0.0, 0.1), (-1.5, 1.2)])  # a notch
+    verts = verts @ np.array([[c, s], [-s, c]])
+    edges = np.column_stack((verts, np.roll(verts, -1, axis=0)))
+    quad = _quad(x, y, th)
+    expected = float(shapely.distance(shapely.Polygon(quad), shapely.Polygon(verts)))
+    assert quad_polygon_distance(quad, edges, 0, edges.shape[0]) == pytest.approx(
+        expected, abs=1e-12
+    )
 
 
 @settings(max_examples=400, deadline=None)

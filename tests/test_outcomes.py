@@ -2,6 +2,7 @@
 
 Constructed cases of each outcome, the runs that merely wait (follower 1 in ``paper``),
 the monitor's figures against the shapely metrics of the same runs on both engines, the
+loop's metrics (:func:`run_metrics`) equal to the log's (:func:`compute_metrics`), the
 summary's warnings and ``formnav run --fail-on``.
 """
 
@@ -16,7 +17,7 @@ import pytest
 from formnav import load_scenario, simulate
 from formnav.cli import main
 from formnav.results.log import RunLog
-from formnav.results.metrics import compute_metrics
+from formnav.results.metrics import compute_metrics, run_metrics
 from formnav.results.outcomes import OUTCOMES, classify, warnings
 from formnav.results.report import summary_table
 from formnav.sim.state import build_setup, initial_state
@@ -38,6 +39,8 @@ CASES = {
     ),
     # no avoidance: the leader drives through the obstacle
     "no-avoidance": ("avoid-single", ["avoidance.enabled=false"], "collision"),
+    # ellipses, rectangles and a polygon; reconfigurations and avoidance on and off
+    "cluttered": ("cluttered", [], "success"),
 }
 
 
@@ -95,6 +98,58 @@ def test_monitor_agrees_with_the_shapely_metrics(case: tuple[str, RunLog]) -> No
         for j in range(i + 1, len(radii)):
             below |= np.hypot(x[:, i] - x[:, j], y[:, i] - y[:, j]) < min(radii[i], radii[j])
     assert out["time_below_r_int_s"] == pytest.approx(below.sum() * log.dt, abs=1e-9)
+
+
+#: Shapely sees circles and ellipses as inscribed 512-gons (within 2e-5·a of the curve):
+#: its footprint clearances may exceed the loop's exact ones by that much.
+POLYGON_SAGITTA = 2e-5
+
+
+def _assert_same(online: object, logged: object, path: str, clearance_tol: float) -> None:
+    """``run_metrics`` against ``compute_metrics``, key by key (floats to rounding)."""
+    if isinstance(logged, dict):
+        assert isinstance(online, dict)
+        for key, value in logged.items():
+            assert key in online, f"{path}{key} missing from run_metrics"
+            _assert_same(online[key], value, f"{path}{key}.", clearance_tol)
+    elif isinstance(logged, list):
+        assert isinstance(online, list), path
+        assert len(online) == len(logged), path
+        for j, (p, q) in enumerate(zip(online, logged, strict=True)):
+            _assert_same(p, q, f"{path}{j}.", clearance_tol)
+    elif isinstance(logged, float) and path.startswith("min_clearance_m."):
+        assert isinstance(online, float)
+        assert logged - clearance_tol <= online <= logged + 1e-9, path
+    elif isinstance(logged, float):
+        assert online == pytest.approx(logged, rel=1e-9, abs=1e-9), path
+    else:
+        assert online == logged, path
+
+
+def test_loop_metrics_equal_the_logged_metrics(case: tuple[str, RunLog]) -> None:
+    """Every figure the loop accumulates equals the same figure from the log's samples."""
+    _, log = case
+    cfg = log.configs[0]
+    radii = [getattr(o, "radius", None) or getattr(o, "a", 0.0) for o in cfg.obstacles]
+    tol = POLYGON_SAGITTA * max([*radii, 0.0]) + 1e-9
+    online, logged = run_metrics(log), compute_metrics(log)
+    _assert_same(online, logged, "", tol)
+    assert online["events_truncated"] is False
+
+
+def test_loop_metrics_do_not_depend_on_the_log() -> None:
+    """Without samples (``keep="none"``) or with sparse ones, the loop's metrics are the same."""
+    cfg = load_scenario("cluttered", ["time.duration=60"])
+    full = run_metrics(simulate(cfg))
+    sparse = run_metrics(
+        simulate(load_scenario("cluttered", ["time.duration=60", "time.log_every=7"]))
+    )
+    bare = simulate(cfg, keep="none")
+    assert bare.t.size == 0
+    assert run_metrics(bare) == full
+    assert sparse == full
+    assert full["reconfigurations"] >= 1
+    assert full["avoidance_on_s"]
 
 
 def test_waiting_is_not_a_deadlock() -> None:

@@ -17,7 +17,7 @@ from __future__ import annotations
 from formnav._version import __version__
 from formnav.config import ScenarioConfig
 from formnav.results.log import RunLog
-from formnav.results.metrics import compute_metrics
+from formnav.results.metrics import compute_metrics, run_metrics
 from formnav.scenario import ScenarioError, load_scenario, packaged_scenarios
 from formnav.sim.run import EngineError, batch_metrics, simulate, simulate_batch
 
@@ -31,6 +31,7 @@ __all__ = [
     "compute_metrics",
     "load_scenario",
     "packaged_scenarios",
+    "run_metrics",
     "simulate",
     "simulate_batch",
 ]

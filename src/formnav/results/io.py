@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from formnav.results.log import RunLog
-from formnav.results.metrics import compute_metrics
+from formnav.results.metrics import run_metrics
 from formnav.scenario import dump_scenario
 from formnav.sim.layout import initial_poses
 from formnav.sim.records import Mode
@@ -202,7 +202,7 @@ def write_run_dir(
     :func:`formnav.viz.animate.animate`).
     """
     out_dir = prepare_run_dir(Path(out_dir))
-    metrics = compute_metrics(log, b)
+    metrics = run_metrics(log, b)
     write_trajectory_csv(log, out_dir / "trajectory.csv", b)
     _atomic_write(out_dir / "scenario.resolved.yaml", dump_scenario(log.configs[b]))
     _atomic_write(out_dir / "metrics.json", json.dumps(metrics, indent=2) + "\n")

@@ -1,7 +1,18 @@
-"""Named, unit-suffixed figures computed from a :class:`~formnav.results.log.RunLog`.
+"""Named, unit-suffixed figures of a run, from a :class:`~formnav.results.log.RunLog`.
 
-Metrics only read the log.  Each key carries its unit (``_m``, ``_s``,
-``_deg``, ``_mps``); fractions and counts have none.
+Two readings of the same definitions:
+
+* :func:`run_metrics` — what the time loop accumulated at every step
+  (:class:`~formnav.sim.monitor.RunStats` in ``log.final.stats``): available when the
+  run kept no samples (``keep="none"``), independent of ``time.log_every``, and cheap.
+  ``formnav run`` writes these to ``metrics.json``; :func:`formnav.batch_metrics`
+  returns them.
+* :func:`compute_metrics` — the same figures from the log's recorded samples (numpy
+  and shapely).  With ``time.log_every = 1`` both agree (the tests hold them
+  together); with sparser samples this one sees only the samples.
+
+Each key carries its unit (``_m``, ``_s``, ``_deg``, ``_mps``); fractions and counts
+have none.
 """
 
 from __future__ import annotations
@@ -13,14 +24,23 @@ import numpy as np
 
 from formnav.results.log import RunLog
 from formnav.results.outcomes import classify
+from formnav.sim.monitor import (
+    CONVERGED_D_M,
+    CONVERGED_ETHETA_DEG,
+    D_SAMPLE_TIMES_S,
+    EVENT_CAPACITY,
+)
 
-#: Convergence band used by ``time_to_converge_s`` (SPEC §8.1): d < 0.1 m and |eθ| < 1°.
-CONVERGED_D_M = 0.1
-CONVERGED_ETHETA_DEG = 1.0
+__all__ = [
+    "CONVERGED_D_M",
+    "CONVERGED_ETHETA_DEG",
+    "D_SAMPLE_TIMES_S",
+    "compute_metrics",
+    "run_metrics",
+]
+
 #: Fleets up to this size get every pair's minimum distance in ``min_distance_m``.
 MAX_PAIRS_VEHICLES = 12
-#: Times at which ``d_at_s`` samples the distance error [s].
-D_SAMPLE_TIMES_S = (5.0, 10.0, 20.0, 40.0)
 
 
 def time_to_converge(
@@ -312,3 +332,119 @@ def obstacle_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
 def _finite_min(values: np.ndarray) -> float | None:
     finite = values[np.isfinite(values)]
     return float(finite.min()) if finite.size else None
+
+
+def _value(x: float) -> float | None:
+    """A finite figure as a float; ``None`` for NaN / inf ("not reached", "never")."""
+    return float(x) if np.isfinite(x) else None
+
+
+def run_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
+    """All metrics of batch member ``b`` from what the time loop accumulated, JSON-ready.
+
+    The keys of :func:`compute_metrics`, plus ``events_truncated`` (more than
+    ``EVENT_CAPACITY`` reconfigurations or avoidance switches: the lists keep the
+    first ones).  ``min_distance_any_pair_m`` is the smallest distance of any pair,
+    for every fleet size.
+    """
+    st = log.final.stats
+    cfg = log.configs[b]
+    ids = log.vehicle_ids(b)
+    n = len(ids)
+    dt = log.dt
+    steps = max(int(st.n_steps[b]), 1)
+    upper = np.triu_indices(n, 1)
+    pair_min = st.pair_min[b]
+    pairs = (
+        {f"{ids[i]}-{ids[j]}": float(pair_min[i, j]) for i, j in zip(*upper, strict=True)}
+        if n <= MAX_PAIRS_VEHICLES
+        else {}
+    )
+    has_obstacles = bool(cfg.obstacles)
+    vehicles = {}
+    for i, vid in enumerate(ids):
+        after = bool(st.after[b, i])
+        n_after = int(st.after_n[b, i])
+        vehicles[vid] = {
+            "final_d_m": float(st.last_d[b, i]),
+            "final_etheta_deg": float(np.degrees(abs(st.last_etheta[b, i]))),
+            "final_ey_m": float(abs(st.last_ey[b, i])),
+            "d_at_s": {f"{w:g}": _value(st.d_at[b, i, j]) for j, w in enumerate(D_SAMPLE_TIMES_S)},
+            "max_d_m": float(st.max_d[b, i]),
+            "time_to_converge_s": float(st.conv_from[b, i]) if st.inside[b, i] else None,
+            "stop_time_s": _value(st.stop_t[b, i]),
+            "max_abs_gamma_deg": float(np.degrees(st.max_gamma[b, i])),
+            "gamma_saturated_fraction": float(st.gamma_sat[b, i] / steps),
+            "max_gamma_step_deg": float(np.degrees(st.max_gamma_step[b, i])),
+            "v_saturated_fraction": float(st.v_sat[b, i] / steps),
+            "max_v_mps": float(st.max_v[b, i]),
+            "distance_travelled_m": float(st.path[b, i]),
+            "penalty_stop_time_s": float(st.psi_zero[b, i] * dt),
+            "min_psi": float(st.min_psi[b, i]),
+            "rms_d_after_converge_m": (
+                float(np.sqrt(st.after_d2[b, i] / n_after)) if n_after else None
+            ),
+            "max_d_after_converge_m": float(st.after_dmax[b, i]) if after else None,
+            "rms_etheta_after_converge_deg": (
+                float(np.degrees(np.sqrt(st.after_e2[b, i] / n_after))) if n_after else None
+            ),
+            "max_etheta_after_converge_deg": (
+                float(np.degrees(st.after_emax[b, i])) if after else None
+            ),
+            "node_infeasible_steps": int(st.infeasible[b, i]),
+        }
+    obstacle_hits = int(st.obstacle_contacts[b].sum())
+    vehicle_hits = int(st.pair_contacts[b][upper].sum())
+    kept = min(int(st.n_events[b]), EVENT_CAPACITY)
+    on = st.event_on[b, :kept]
+    times = st.event_t[b, :kept]
+    return {
+        "scenario": cfg.name,
+        "duration_s": float(cfg.time.steps * cfg.time.dt),
+        "steps": int(cfg.time.steps),
+        "vehicles_count": n,
+        "non_finite_values": bool(np.isfinite(st.t_non_finite[b])),
+        "min_distance_m": pairs,
+        "min_distance_any_pair_m": float(pair_min[upper].min()) if n > 1 else None,
+        "r_int_m": dict(zip(ids, cfg.r_int, strict=True)),
+        "r_ext_m": cfg.penalty.r_ext,
+        "reconfigurations": int(log.final.formation.switches[b]),
+        "settling_time_s": _settling_from_stats(log, b) if n > 1 else {},
+        "collisions": obstacle_hits + vehicle_hits,
+        "vehicle_obstacle_collisions": obstacle_hits,
+        "vehicle_vehicle_collisions": vehicle_hits,
+        "min_clearance_m": {
+            vid: float(st.min_fp[b, i]) if has_obstacles else None for i, vid in enumerate(ids)
+        },
+        "min_point_clearance_m": {
+            vid: float(st.min_clearance[b, i]) if has_obstacles else None
+            for i, vid in enumerate(ids)
+        },
+        "time_in_avoidance_s": float(st.avoid_s[b]),
+        "avoidance_on_s": [float(t) for t in times[on]],
+        "avoidance_off_s": [float(t) for t in times[~on]],
+        "events_truncated": bool(
+            st.n_events[b] > EVENT_CAPACITY or st.n_windows[b] >= EVENT_CAPACITY
+        ),
+        "outcome": classify(log, b),
+        "vehicles": vehicles,
+    }
+
+
+def _settling_from_stats(log: RunLog, b: int) -> dict[str, list[float | None]]:
+    """:func:`settling_times` from the loop's closed windows and the open one."""
+    st = log.final.stats
+    ids = log.vehicle_ids(b)
+    kept = min(int(st.n_windows[b]), EVENT_CAPACITY)
+    open_window = bool(np.isfinite(st.window_t[b]))
+    out: dict[str, list[float | None]] = {}
+    for i in range(1, len(ids)):
+        row = [_value(st.settle[b, w, i]) for w in range(kept)]
+        if open_window:
+            row.append(
+                float(st.settle_from[b, i] - st.window_t[b])
+                if st.last_d[b, i] < CONVERGED_D_M
+                else None
+            )
+        out[ids[i]] = row
+    return out

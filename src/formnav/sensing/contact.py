@@ -10,7 +10,9 @@ edges ``(x1, y1, x2, y2)`` of rectangles and polygons.  Closed sets: touching co
   keeps intersections), then the distance from the origin to the mapped parallelogram;
 * :func:`quad_hits_polygon` — any edge pair crossing, or one shape holding a vertex of
   the other (crossing-number test), for simple polygons, convex or not;
-* :func:`quads_touch` — two footprints, the same test.
+* :func:`quads_touch` — two footprints, the same test;
+* :func:`quad_ellipse_distance`, :func:`quad_polygon_distance` — the distance between a
+  footprint and an obstacle (0 on contact), for the footprint clearance.
 
 They are compiled and called by the run monitor (:mod:`formnav.sim.monitor`) inside the
 time loop; the metrics' shapely tests (:func:`formnav.results.metrics.obstacle_metrics`)
@@ -23,6 +25,8 @@ import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import FloatArray
+from formnav.behaviour.ellipse import newton_point
+from formnav.model.geometry import NEWTON_ITERATIONS
 
 
 @jit(inline=True)
@@ -161,3 +165,86 @@ def quads_touch(p: FloatArray, q: FloatArray) -> bool:
             ):
                 return True
     return point_in_quad(p[0, 0], p[0, 1], q) or point_in_quad(q[0, 0], q[0, 1], p)
+
+
+@jit(inline=True)
+def _point_segment_sq(
+    px: float, py: float, ax: float, ay: float, bx: float, by: float
+) -> float:  # fmt: skip
+    """Squared distance from ``P`` to the segment ``AB``."""
+    return _segment_origin_sq(ax - px, ay - py, bx - px, by - py)
+
+
+@jit(inline=True)
+def quad_ellipse_distance(quad: FloatArray, e: FloatArray) -> float:
+    """Distance between the footprint ``quad`` ``(4, 2)`` and the closed ellipse ``e`` (0: contact).
+
+    Two disjoint convex sets are closest either at a vertex of the footprint (the
+    point's distance to the ellipse, by Newton's method unless a cheap lower bound
+    rules the vertex out; exact for circles) or at an interior point of an edge facing
+    the ellipse's support point along the edge's normal (the gap between the edge's
+    line and that point, when its foot lies on the edge).  In the ellipse's frame.
+    """
+    if quad_hits_ellipse(quad, e):
+        return 0.0
+    cx, cy, a, b, om = e[0], e[1], e[2], e[3], e[4]
+    c, s = np.cos(om), np.sin(om)
+    u = np.empty((4, 2))
+    for k in range(4):
+        dx, dy = quad[k, 0] - cx, quad[k, 1] - cy
+        u[k, 0], u[k, 1] = c * dx + s * dy, -s * dx + c * dy
+    best = np.inf
+    for k in range(4):
+        j = (k + 1) % 4
+        ex, ey = u[j, 0] - u[k, 0], u[j, 1] - u[k, 1]
+        length = np.hypot(ex, ey)
+        if length == 0.0:
+            continue
+        nx, ny = -ey / length, ex / length
+        side = -(nx * u[k, 0] + ny * u[k, 1])  # the centre's signed offset from the edge's line
+        if side < 0.0:
+            nx, ny, side = -nx, -ny, -side
+        h = np.sqrt(a * a * nx * nx + b * b * ny * ny)  # support function along the normal
+        gap = side - h
+        if gap <= 0.0:
+            continue  # the ellipse straddles the line: a vertex is closest
+        # the ellipse's point nearest the line, and its foot's parameter along the edge
+        qx, qy = -a * a * nx / h, -b * b * ny / h
+        f = ((qx - u[k, 0]) * ex + (qy - u[k, 1]) * ey) / (length * length)
+        if 0.0 <= f <= 1.0:
+            best = min(best, gap)
+    for k in range(4):
+        pu, pw = abs(u[k, 0]), abs(u[k, 1])
+        r = np.hypot(pu, pw)
+        if a == b:
+            best = min(best, r - a)
+            continue
+        lb = max(r - max(a, b), min(a, b) * (np.sqrt((pu / a) ** 2 + (pw / b) ** 2) - 1.0))
+        if lb < best:
+            dist = newton_point(pu, pw, a, b, np.arctan2(a * pw, b * pu), NEWTON_ITERATIONS)[1]
+            best = min(best, dist)
+    return best
+
+
+@jit(inline=True)
+def quad_polygon_distance(quad: FloatArray, edges: FloatArray, first: int, count: int) -> float:
+    """Distance between the footprint ``quad`` and the closed polygon ``edges[first:first+count]``.
+
+    0 on contact; otherwise the smallest distance between an edge of each (for two
+    disjoint segments, the smallest of the four endpoint-to-segment distances).
+    """
+    if quad_hits_polygon(quad, edges, first, count):
+        return 0.0
+    best = np.inf
+    for k in range(4):
+        j = (k + 1) % 4
+        ax, ay, bx, by = quad[k, 0], quad[k, 1], quad[j, 0], quad[j, 1]
+        for m in range(first, first + count):
+            x1, y1, x2, y2 = edges[m, 0], edges[m, 1], edges[m, 2], edges[m, 3]
+            best = min(
+                best,
+                _point_segment_sq(ax, ay, x1, y1, x2, y2),
+                _point_segment_sq(x1, y1, ax, ay, bx, by),
+                _point_segment_sq(x2, y2, ax, ay, bx, by),
+            )
+    return float(np.sqrt(best))

@@ -46,8 +46,12 @@ INTERPRETED_CHUNK_STEPS = 200
 NOISE_BYTES = 64 * 2**20
 
 
-def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
-    """The set-up and the state as the compiled loop's records (copies of the state)."""
+def pack(setup: Setup, state: FleetState, monitor: bool = True) -> dict[str, Any]:
+    """The set-up and the state as the compiled loop's records (copies of the state).
+
+    ``monitor=False`` switches the run monitor and metrics off (to time the bare
+    simulation; the stats stay at their initial values).
+    """
     b_size, n = state.shape
     shape = (b_size, n)
     lim, ctrl, stop = setup.limits, setup.control, setup.stop
@@ -74,6 +78,7 @@ def pack(setup: Setup, state: FleetState) -> dict[str, Any]:
         path_target=bool(np.any(np.asarray(tr.kind) == PATH)),
         optimal_assignment=bool(setup.optimal_assignment),
         scan_log_every=int(setup.scan_log_every),
+        monitor=bool(monitor),
         k_r=np.asarray(setup.k_r, dtype=np.float64).reshape(b_size).copy(),
         v_max_vehicle=np.asarray(setup.v_max_vehicle, dtype=np.float64).reshape(b_size).copy(),
         r_int=full(setup.r_int),

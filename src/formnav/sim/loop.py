@@ -59,7 +59,14 @@ from formnav.model.penalty import fleet_penalty_into
 from formnav.model.targets import TargetState, TargetTrack, motion_state
 from formnav.model.vehicle import integrate_arc, postprocess_speed
 from formnav.sensing.stage import fleet_scan_member, sense_member
-from formnav.sim.monitor import RunStats, monitor_poses, monitor_progress
+from formnav.sim.monitor import (
+    RunStats,
+    monitor_poses,
+    monitor_progress,
+    tally_member,
+    tally_vehicle,
+    vehicle_tally,
+)
 
 #: The engine's tuples of state, parameter and work arrays.
 Arrays = tuple[Any, ...]
@@ -73,6 +80,8 @@ class LoopParams(NamedTuple):
     (oracle ellipses of each world) are per member.  ``path_target``: the leaders'
     references are tabled per chunk (rounded routes stay in Python).
     ``scan_log_every``: steps between the fleet scans stored in the log (0: none).
+    ``monitor``: run the run monitor and the metrics (:mod:`formnav.sim.monitor`);
+    off only to time the simulation without them (the stats then stay as packed).
     """
 
     dt: float
@@ -86,6 +95,7 @@ class LoopParams(NamedTuple):
     path_target: bool
     optimal_assignment: bool
     scan_log_every: int
+    monitor: bool
     k_r: FloatArray
     v_max_vehicle: FloatArray
     r_int: FloatArray
@@ -199,17 +209,25 @@ def _member_steps(
         stats.t_deadlock[b],
         stats.deadlock_s[b],
     )
+    min_fp, vt = stats.min_fp[b], vehicle_tally(stats, b)
+    settle, event_t, event_on = stats.settle[b], stats.event_t[b], stats.event_on[b]
+    n_steps, shape_prev, mode_prev = stats.n_steps[b], stats.shape_prev[b], stats.mode_prev[b]
+    window_t, n_windows = stats.window_t[b], stats.n_windows[b]
+    n_events, avoid_s = stats.n_events[b], stats.avoid_s[b]
+    settle_from = vt.settle_from
     enclosing, rot, prim = mworld.enclosing[b], mworld.rot[b], mworld.prim[b]
     ellipses_w, edges_w, n_world = mworld.ellipses[b], mworld.edges[b], mworld.n_obstacles[b]
+    monitoring = params.monitor
     for k in range(k0, k1):
         t = k * dt
         # 0 monitor: pairs, contacts and clearances at the poses of t
-        t_collision, below_r_int_s, below_margin_s, min_pair_margin = monitor_poses(
-            k, t, dt, xb, yb, thb, r_int, pair_min, pair_touching, pair_contacts, touching,
-            obstacle_contacts, min_clearance, travelled, next_check, near_t, t_collision,
-            below_r_int_s, below_margin_s, min_pair_margin, enclosing, rot, n_world, prim,
-            ellipses_w, edges_w, mparams, fp, fp_step,
-        )  # fmt: skip
+        if monitoring:
+            t_collision, below_r_int_s, below_margin_s, min_pair_margin = monitor_poses(
+                k, t, dt, xb, yb, thb, r_int, pair_min, pair_touching, pair_contacts, touching,
+                obstacle_contacts, min_clearance, min_fp, travelled, next_check, near_t,
+                t_collision, below_r_int_s, below_margin_s, min_pair_margin, enclosing, rot,
+                n_world, prim, ellipses_w, edges_w, mparams, fp, fp_step,
+            )  # fmt: skip
         # 1 sense: oracle ellipses (ids = indices), or the tracks of the fleet's scans
         width = avoid.free_width[b]
         if scanning and k % scan_every == 0:
@@ -261,6 +279,13 @@ def _member_steps(
                 apply_switch(b, req, t, nodes, k_r, fs)
         # 3 leader set-point
         on = avoid.active[b]
+        if monitoring:
+            shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s = tally_member(
+                k, t, dt, fs.shape[b], 1 if on else 0, goal_d, settle, settle_from, event_t,
+                event_on, shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s,
+                mparams,
+            )  # fmt: skip
+            n_steps += 1
         tx, ty, tth, tv, tc = ref.x, ref.y, ref.theta, ref.v, ref.c
         if on:
             tx, ty = x[b, 0], y[b, 0]
@@ -293,6 +318,13 @@ def _member_steps(
         if k > 0 and params.beta_rate:
             c_l_rate = (c_l - np.tan(gam[b, 0]) / lim.wheelbase) / dt
         lead_gamma = law.gamma
+        if monitoring:  # float()/bool(): the interpreted engine's kernels return 0-d arrays
+            t_non_finite = tally_vehicle(
+                0, k, t, dt, x[b, 0], y[b, 0], float(err.d), float(err.etheta), float(err.ey),
+                float(law.gamma), float(law.gamma_raw), float(v_l), float(law.v_raw), psi[0],
+                bool(stop), True, lim.gamma_max, lim.v_min, lim.v_max, vt, mparams,
+                t_non_finite,
+            )  # fmt: skip
         rec_now = every > 0 and k % every == 0
         s = k // every - s0 if every > 0 else 0
         if rec_now:
@@ -325,6 +357,13 @@ def _member_steps(
                 stop_rule.d_pass[b, i],
             )  # fmt: skip
             v_i = postprocess_speed(law.v, v[b, i], psi[i], stop_i, lim, dt)
+            if monitoring:
+                t_non_finite = tally_vehicle(
+                    i, k, t, dt, x[b, i], y[b, i], float(err.d), float(err.etheta),
+                    float(err.ey), float(law.gamma), float(law.gamma_raw), float(v_i),
+                    float(law.v_raw), psi[i], bool(stop_i), bool(node.feasible), lim.gamma_max,
+                    lim.v_min, lim.v_max, vt, mparams, t_non_finite,
+                )  # fmt: skip
             if rec_now:
                 _record(rf, s, b, i, (x[b, i], y[b, i], th[b, i], v_i, law.gamma, law.v_raw,
                         law.gamma_raw, node.x, node.y, node.theta, node_v, node.c, err.ex,
@@ -343,12 +382,25 @@ def _member_steps(
         )
         v[b, 0], gam[b, 0], stopped[b, 0] = v_l, lead_gamma, stop
         # 9 monitor: progress, settling, deadlock, non-finite values
-        t_non_finite, t_deadlock, deadlock_s = monitor_progress(
-            t, dt, xb, yb, thb, v[b], gam[b], goal_d, travelled, progress_x, progress_y,
-            progress_t, stalled_s, settled, t_non_finite, t_deadlock, deadlock_s, mparams,
-        )  # fmt: skip
+        if monitoring:
+            t_non_finite, t_deadlock, deadlock_s = monitor_progress(
+                t, dt, xb, yb, thb, v[b], gam[b], goal_d, travelled, progress_x, progress_y,
+                progress_t, stalled_s, settled, t_non_finite, t_deadlock, deadlock_s, mparams,
+            )  # fmt: skip
     _store_sums(b, stats, t_collision, below_r_int_s, below_margin_s, min_pair_margin,
                 t_non_finite, t_deadlock, deadlock_s)  # fmt: skip
+    _store_tally(b, stats, n_steps, shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s)
+
+
+@jit(inline=True)
+def _store_tally(
+    b: int, stats: RunStats, n_steps: int, shape_prev: int, mode_prev: int, window_t: float,
+    n_windows: int, n_events: int, avoid_s: float,
+) -> None:  # fmt: skip
+    """Member ``b``'s scalar metric fields back into the record after its steps."""
+    stats.n_steps[b], stats.shape_prev[b], stats.mode_prev[b] = n_steps, shape_prev, mode_prev
+    stats.window_t[b], stats.n_windows[b] = window_t, n_windows
+    stats.n_events[b], stats.avoid_s[b] = n_events, avoid_s
 
 
 @jit(inline=True)

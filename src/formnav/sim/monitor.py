@@ -32,8 +32,10 @@ from formnav.behaviour.ellipse import ellipse_signed_distance, newton_point
 from formnav.model.geometry import NEWTON_ITERATIONS
 from formnav.sensing.contact import (
     footprint_into,
+    quad_ellipse_distance,
     quad_hits_ellipse,
     quad_hits_polygon,
+    quad_polygon_distance,
     quads_touch,
 )
 from formnav.sensing.world import World
@@ -44,6 +46,15 @@ WARM_ITERATIONS = 3
 
 #: Obstacle primitive kinds in :attr:`MonitorWorld.prim` (column 0).
 PRIM_ELLIPSE, PRIM_POLYGON = 0, 1
+
+#: Convergence band of ``time_to_converge_s`` and the "after convergence" figures:
+#: d < 0.1 m and |eθ| < 1°; ``settling_time_s`` uses the same distance.
+CONVERGED_D_M = 0.1
+CONVERGED_ETHETA_DEG = 1.0
+#: Times at which ``d_at_s`` samples the distance error [s].
+D_SAMPLE_TIMES_S = (5.0, 10.0, 20.0, 40.0)
+#: Reconfiguration windows (settling times) and avoidance events kept per member.
+EVENT_CAPACITY = 64
 
 
 class RunStats(NamedTuple):
@@ -88,6 +99,49 @@ class RunStats(NamedTuple):
         Last distance to the goal (leader) or node (follower).
     settled : (B, N) bool array
         ``goal_d`` within the tolerance at the last step.
+
+    The remaining fields are the run's metrics (:mod:`formnav.results.metrics`),
+    accumulated at every step from the values the run log records:
+
+    n_steps : (B,) int array
+        Steps monitored.
+    shape_prev, mode_prev : (B,) int arrays
+        The shape in force and the leader's mode (1: avoiding) at the last step.
+    avoid_s : (B,) float array
+        Time the leader spent avoiding.
+    window_t : (B,) float array
+        Start of the open reconfiguration window (NaN: no reconfiguration yet).
+    n_windows : (B,) int array
+        Reconfiguration windows closed (at most :data:`EVENT_CAPACITY` are kept).
+    settle : (B, W, N) float array
+        Each follower's settling time in each closed window (NaN: not settled).
+    n_events, event_t, event_on : (B,), (B, E), (B, E)
+        The leader's avoidance switches: times and direction (on / off).
+    last_d, last_etheta, last_ey : (B, N) float arrays
+        The errors at the last step.
+    max_d, max_gamma, max_gamma_step, max_v, min_psi : (B, N) float arrays
+        Running extremes of ``d``, ``|γ|``, ``|Δγ|`` between steps, ``v``, ``ψ``.
+    gamma_sat, v_sat, psi_zero, infeasible : (B, N) int arrays
+        Steps with ``|γ_raw| ≥ γ_max``; ``v_raw`` at a speed limit; ``ψ = 0``; an
+        infeasible node.
+    prev_gamma, last_x, last_y : (B, N) float arrays
+        The last step's ``γ`` and position (NaN before the first step).
+    path : (B, N) float array
+        Chord length between the positions of successive steps.
+    inside, conv_from : (B, N)
+        Within the convergence band at the last step; the time after the last step
+        outside it.
+    stop_t : (B, N) float array
+        First time stopped (latched stop and ``v = 0``).
+    after, after_n, after_d2, after_dmax, after_e2, after_emax : (B, N)
+        From the first entry into the convergence band on: whether entered, steps,
+        sums of ``d²`` and ``eθ²``, maxima of ``d`` and ``|eθ|``.
+    settle_from : (B, N) float array
+        Time after the last step with ``d ≥`` :data:`CONVERGED_D_M` in the open window.
+    d_at : (B, N, 4) float array
+        ``d`` at the steps nearest :data:`D_SAMPLE_TIMES_S` (NaN: not reached).
+    min_fp : (B, N) float array
+        Smallest distance between the footprint and an obstacle (0: contact).
     """
 
     t_non_finite: FloatArray
@@ -112,12 +166,58 @@ class RunStats(NamedTuple):
     stalled_s: FloatArray
     goal_d: FloatArray
     settled: BoolArray
+    n_steps: IntArray
+    shape_prev: IntArray
+    mode_prev: IntArray
+    avoid_s: FloatArray
+    window_t: FloatArray
+    n_windows: IntArray
+    settle: FloatArray
+    n_events: IntArray
+    event_t: FloatArray
+    event_on: BoolArray
+    last_d: FloatArray
+    last_etheta: FloatArray
+    last_ey: FloatArray
+    max_d: FloatArray
+    max_gamma: FloatArray
+    max_gamma_step: FloatArray
+    max_v: FloatArray
+    min_psi: FloatArray
+    gamma_sat: IntArray
+    v_sat: IntArray
+    psi_zero: IntArray
+    infeasible: IntArray
+    prev_gamma: FloatArray
+    last_x: FloatArray
+    last_y: FloatArray
+    path: FloatArray
+    inside: BoolArray
+    conv_from: FloatArray
+    stop_t: FloatArray
+    after: BoolArray
+    after_n: IntArray
+    after_d2: FloatArray
+    after_dmax: FloatArray
+    after_e2: FloatArray
+    after_emax: FloatArray
+    settle_from: FloatArray
+    d_at: FloatArray
+    min_fp: FloatArray
 
     @staticmethod
     def initial(x: FloatArray, y: FloatArray, n_obstacles: int) -> RunStats:
         """Nothing seen yet, for vehicles starting at ``x, y`` ``(B, N)`` among ``K`` obstacles."""
         b_size, n = x.shape
         inf_b = np.full(b_size, np.inf)
+        shape = (b_size, n)
+
+        def full(value: float) -> FloatArray:
+            return np.full(shape, value)
+
+        def count() -> IntArray:
+            return np.zeros(shape, dtype=np.int64)
+
         return RunStats(
             t_non_finite=inf_b.copy(),
             t_collision=inf_b.copy(),
@@ -141,11 +241,119 @@ class RunStats(NamedTuple):
             stalled_s=np.zeros((b_size, n)),
             goal_d=np.full((b_size, n), np.inf),
             settled=np.zeros((b_size, n), dtype=bool),
+            n_steps=np.zeros(b_size, dtype=np.int64),
+            shape_prev=np.full(b_size, -1, dtype=np.int64),
+            mode_prev=np.zeros(b_size, dtype=np.int64),
+            avoid_s=np.zeros(b_size),
+            window_t=np.full(b_size, np.nan),
+            n_windows=np.zeros(b_size, dtype=np.int64),
+            settle=np.full((b_size, EVENT_CAPACITY, n), np.nan),
+            n_events=np.zeros(b_size, dtype=np.int64),
+            event_t=np.full((b_size, EVENT_CAPACITY), np.nan),
+            event_on=np.zeros((b_size, EVENT_CAPACITY), dtype=bool),
+            last_d=full(np.nan),
+            last_etheta=full(np.nan),
+            last_ey=full(np.nan),
+            max_d=full(-np.inf),
+            max_gamma=full(0.0),
+            max_gamma_step=full(0.0),
+            max_v=full(-np.inf),
+            min_psi=full(np.inf),
+            gamma_sat=count(),
+            v_sat=count(),
+            psi_zero=count(),
+            infeasible=count(),
+            prev_gamma=full(np.nan),
+            last_x=full(np.nan),
+            last_y=full(np.nan),
+            path=full(0.0),
+            inside=np.zeros(shape, dtype=bool),
+            conv_from=full(0.0),
+            stop_t=full(np.inf),
+            after=np.zeros(shape, dtype=bool),
+            after_n=count(),
+            after_d2=full(0.0),
+            after_dmax=full(0.0),
+            after_e2=full(0.0),
+            after_emax=full(0.0),
+            settle_from=full(0.0),
+            d_at=np.full((b_size, n, len(D_SAMPLE_TIMES_S)), np.nan),
+            min_fp=full(np.inf),
         )
 
     def copy(self) -> RunStats:
         """A copy of every array."""
         return self._replace(**{k: v.copy() for k, v in self._asdict().items()})
+
+
+class VehicleTally(NamedTuple):
+    """One member's rows of the per-vehicle metric fields of :class:`RunStats`.
+
+    ``(N,)`` arrays (``d_at`` ``(N, 4)``), bound once before the time loop
+    (:func:`vehicle_tally`): views, so the loop's stores land in the record.
+    """
+
+    last_d: FloatArray
+    last_etheta: FloatArray
+    last_ey: FloatArray
+    max_d: FloatArray
+    max_gamma: FloatArray
+    max_gamma_step: FloatArray
+    max_v: FloatArray
+    min_psi: FloatArray
+    gamma_sat: IntArray
+    v_sat: IntArray
+    psi_zero: IntArray
+    infeasible: IntArray
+    prev_gamma: FloatArray
+    last_x: FloatArray
+    last_y: FloatArray
+    path: FloatArray
+    inside: BoolArray
+    conv_from: FloatArray
+    stop_t: FloatArray
+    after: BoolArray
+    after_n: IntArray
+    after_d2: FloatArray
+    after_dmax: FloatArray
+    after_e2: FloatArray
+    after_emax: FloatArray
+    settle_from: FloatArray
+    d_at: FloatArray
+
+
+@jit(inline=True)
+def vehicle_tally(st: RunStats, b: int) -> VehicleTally:
+    """Member ``b``'s :class:`VehicleTally` (views of the :class:`RunStats` arrays)."""
+    return VehicleTally(
+        st.last_d[b],
+        st.last_etheta[b],
+        st.last_ey[b],
+        st.max_d[b],
+        st.max_gamma[b],
+        st.max_gamma_step[b],
+        st.max_v[b],
+        st.min_psi[b],
+        st.gamma_sat[b],
+        st.v_sat[b],
+        st.psi_zero[b],
+        st.infeasible[b],
+        st.prev_gamma[b],
+        st.last_x[b],
+        st.last_y[b],
+        st.path[b],
+        st.inside[b],
+        st.conv_from[b],
+        st.stop_t[b],
+        st.after[b],
+        st.after_n[b],
+        st.after_d2[b],
+        st.after_dmax[b],
+        st.after_e2[b],
+        st.after_emax[b],
+        st.settle_from[b],
+        st.d_at[b],
+    )
 
 
 class MonitorWorld(NamedTuple):
@@ -167,7 +375,11 @@ class MonitorWorld(NamedTuple):
 
 
 class MonitorParams(NamedTuple):
-    """The monitor's settings (``outcome.*``, the footprint and ``M_v``)."""
+    """The monitor's settings (``outcome.*``, the footprint and ``M_v``).
+
+    ``conv_d``, ``conv_etheta``: the convergence band [m, rad]; ``d_at_k`` the steps
+    at which ``d_at`` samples ``d`` (−1: after the run's end).
+    """
 
     goal_tolerance: float
     node_tolerance: float
@@ -178,6 +390,9 @@ class MonitorParams(NamedTuple):
     width: float
     rear_overhang: float
     fp_radius: float
+    conv_d: float
+    conv_etheta: float
+    d_at_k: IntArray
 
 
 def monitor_world(worlds: Sequence[World]) -> MonitorWorld:
@@ -236,6 +451,7 @@ def monitor_poses(
     touching: BoolArray,
     obstacle_contacts: IntArray,
     min_clearance: FloatArray,
+    min_fp: FloatArray,
     travelled: FloatArray,
     next_check: FloatArray,
     near_t: FloatArray,
@@ -304,7 +520,7 @@ def monitor_poses(
             # two lower bounds of the distance to the ellipse: the centre's (a ≥ b), and the
             # normalised radius (the map to the unit circle stretches by at most 1/b)
             lb = max(np.sqrt(du * du + dw * dw) - a, b * (rho - 1.0))
-            reach = max(min_clearance[i], mp.margin, mp.fp_radius)
+            reach = max(min_clearance[i], mp.margin, mp.fp_radius, min_fp[i] + mp.fp_radius)
             if lb >= reach:
                 next_check[i, o] = travelled[i] + (lb - reach)
                 continue
@@ -322,7 +538,15 @@ def monitor_poses(
                 min_clearance[i] = dist
             if dist < mp.margin:
                 near_margin = True
-            if lb <= mp.fp_radius and not touch:
+            if lb - mp.fp_radius < min_fp[i]:  # the footprint may come closer than ever
+                quad = _quad(fp, fp_step, k, i, xi, yi, th[i], mp)
+                if prim[o, 0] == PRIM_ELLIPSE:
+                    gap = quad_ellipse_distance(quad, ellipses[prim[o, 1]])
+                else:
+                    gap = quad_polygon_distance(quad, edges, prim[o, 1], prim[o, 2])
+                min_fp[i] = min(min_fp[i], gap)
+                touch = touch or gap == 0.0
+            elif lb <= mp.fp_radius and not touch:
                 quad = _quad(fp, fp_step, k, i, xi, yi, th[i], mp)
                 if prim[o, 0] == PRIM_ELLIPSE:
                     touch = quad_hits_ellipse(quad, ellipses[prim[o, 1]])
@@ -395,3 +619,141 @@ def monitor_progress(
     else:
         t_deadlock = np.inf
     return t_non_finite, t_deadlock, deadlock_s
+
+
+@jit(inline=True)
+def tally_member(
+    k: int,
+    t: float,
+    dt: float,
+    shape: int,
+    mode: int,
+    goal_d: FloatArray,
+    settle: FloatArray,
+    settle_from: FloatArray,
+    event_t: FloatArray,
+    event_on: BoolArray,
+    shape_prev: int,
+    mode_prev: int,
+    window_t: float,
+    n_windows: int,
+    n_events: int,
+    avoid_s: float,
+    mp: MonitorParams,
+) -> tuple[int, int, float, int, int, float]:
+    """A member's reconfiguration windows and avoidance events at step ``k`` (time ``t``).
+
+    ``shape`` / ``mode``: the shape in force and the leader's mode after this step's
+    behaviour stage (what the log records); ``goal_d`` still holds the last step's
+    distances.  A change of shape closes the open window — each follower's settling
+    time is its last entry into ``d < mp.conv_d`` for good, NaN if it is
+    outside at the window's end — and opens one at ``t``.  Returns the member's
+    ``(shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s)``.
+    """
+    if k > 0 and shape != shape_prev:
+        if window_t == window_t:
+            close_window(goal_d, settle, settle_from, window_t, n_windows, mp.conv_d)
+            n_windows += 1
+        window_t = t
+        for i in range(settle_from.shape[0]):
+            settle_from[i] = t
+    if mode != mode_prev:
+        if n_events < event_t.shape[0]:
+            event_t[n_events], event_on[n_events] = t, mode == 1
+        n_events += 1
+    if mode == 1:
+        avoid_s += dt
+    return shape, mode, window_t, n_windows, n_events, avoid_s
+
+
+@jit(inline=True)
+def close_window(
+    goal_d: FloatArray,
+    settle: FloatArray,
+    settle_from: FloatArray,
+    window_t: float,
+    w: int,
+    tol: float,
+) -> None:
+    """Settling times of the window opened at ``window_t`` into ``settle[w]`` (if it has room)."""
+    if w >= settle.shape[0]:
+        return
+    for i in range(1, goal_d.shape[0]):
+        settle[w, i] = settle_from[i] - window_t if goal_d[i] < tol else np.nan
+
+
+@jit(inline=True)
+def tally_vehicle(
+    i: int,
+    k: int,
+    t: float,
+    dt: float,
+    x: float,
+    y: float,
+    d: float,
+    etheta: float,
+    ey: float,
+    gamma: float,
+    gamma_raw: float,
+    v: float,
+    v_raw: float,
+    psi: float,
+    stopped: bool,
+    feasible: bool,
+    g_max: float,
+    v_min: float,
+    v_max: float,
+    vt: VehicleTally,
+    mp: MonitorParams,
+    t_non_finite: float,
+) -> float:
+    """Vehicle ``i``'s metrics at step ``k`` from the values the run log records for it.
+
+    Returns the member's ``t_non_finite`` (set at the first non-finite value).
+    """
+    if not (
+        np.isfinite(d) and np.isfinite(etheta) and np.isfinite(ey) and np.isfinite(gamma_raw)
+        and np.isfinite(v_raw) and np.isfinite(psi)
+    ):  # fmt: skip
+        t_non_finite = min(t_non_finite, t)
+    vt.last_d[i], vt.last_etheta[i], vt.last_ey[i] = d, etheta, ey
+    vt.max_d[i] = max(vt.max_d[i], d)
+    vt.max_gamma[i] = max(vt.max_gamma[i], abs(gamma))
+    pg = vt.prev_gamma[i]
+    if pg == pg:
+        vt.max_gamma_step[i] = max(vt.max_gamma_step[i], abs(gamma - pg))
+    vt.prev_gamma[i] = gamma
+    vt.max_v[i] = max(vt.max_v[i], v)
+    vt.min_psi[i] = min(vt.min_psi[i], psi)
+    if abs(gamma_raw) >= g_max:
+        vt.gamma_sat[i] += 1
+    if v_raw <= v_min or v_raw >= v_max:
+        vt.v_sat[i] += 1
+    if psi == 0.0:
+        vt.psi_zero[i] += 1
+    if not feasible:
+        vt.infeasible[i] += 1
+    lx = vt.last_x[i]
+    if lx == lx:
+        vt.path[i] += np.hypot(x - lx, y - vt.last_y[i])
+    vt.last_x[i], vt.last_y[i] = x, y
+    inside = d < mp.conv_d and abs(etheta) < mp.conv_etheta
+    vt.inside[i] = inside
+    if not inside:
+        vt.conv_from[i] = (k + 1) * dt
+    if stopped and v == 0.0 and vt.stop_t[i] == np.inf:
+        vt.stop_t[i] = t
+    if inside and not vt.after[i]:
+        vt.after[i] = True
+    if vt.after[i]:
+        vt.after_n[i] += 1
+        vt.after_d2[i] += d * d
+        vt.after_e2[i] += etheta * etheta
+        vt.after_dmax[i] = max(vt.after_dmax[i], d)
+        vt.after_emax[i] = max(vt.after_emax[i], abs(etheta))
+    if d >= mp.conv_d:
+        vt.settle_from[i] = (k + 1) * dt
+    for w in range(mp.d_at_k.shape[0]):
+        if k == mp.d_at_k[w]:
+            vt.d_at[i, w] = d
+    return t_non_finite

@@ -174,12 +174,12 @@ def batch_metrics(
     group: int = 64,
     progress: bool = False,
 ) -> list[dict[str, Any]]:
-    """Metrics of every batch member, keeping no run log beyond ``group`` members.
+    """Metrics of every batch member, keeping no run log.
 
     The members run ``group`` at a time (one batch each, in parallel on the
-    compiled engine); each group's log is reduced to
-    :func:`formnav.results.metrics.compute_metrics` and dropped, so memory follows the
-    group size and ``time.log_every``, not the number of runs.
+    compiled engine), recording no samples: the metrics and outcomes accumulate
+    inside the time loop (:func:`formnav.results.metrics.run_metrics`), so memory
+    follows the group size, not the run length or the number of runs.
 
     Parameters
     ----------
@@ -196,7 +196,7 @@ def batch_metrics(
     list of dict
         One metrics dictionary per member, in order.
     """
-    from formnav.results.metrics import compute_metrics
+    from formnav.results.metrics import run_metrics
 
     if group < 1:
         raise EngineError(f"group: must be at least 1, got {group}")
@@ -205,8 +205,8 @@ def batch_metrics(
     with tqdm(total=len(configs), disable=not progress, desc="runs", unit="run") as bar:
         for start in range(0, len(configs), group):
             members = configs[start : start + group]
-            log = _simulate(tuple(members), False, None, engine, "log", scans=False)
-            out += [compute_metrics(log, b) for b in range(len(members))]
+            log = _simulate(tuple(members), False, None, engine, "none", scans=False)
+            out += [run_metrics(log, b) for b in range(len(members))]
             del log
             bar.update(len(members))
     return out

@@ -37,7 +37,13 @@ from formnav.sensing.lidar import LidarSetup, beam_angles
 from formnav.sensing.stage import empty_stores, store_capacity
 from formnav.sensing.world import World, build_world, footprint_radius
 from formnav.sim.layout import initial_poses, shape_nodes
-from formnav.sim.monitor import MonitorParams, RunStats
+from formnav.sim.monitor import (
+    CONVERGED_D_M,
+    CONVERGED_ETHETA_DEG,
+    D_SAMPLE_TIMES_S,
+    MonitorParams,
+    RunStats,
+)
 from formnav.sim.records import FleetState
 
 
@@ -401,6 +407,9 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
             width=first.vehicle.width,
             rear_overhang=first.vehicle.rear_overhang,
             fp_radius=footprint_radius(first.vehicle),
+            conv_d=CONVERGED_D_M,
+            conv_etheta=float(np.radians(CONVERGED_ETHETA_DEG)),
+            d_at_k=sample_steps(D_SAMPLE_TIMES_S, first.time.steps, first.time.dt),
         ),
         avoid=avoid,
         v_max_vehicle=np.asarray([[c.vehicle.v_max] for c in configs]),
@@ -444,6 +453,15 @@ def initial_state(configs: Sequence[ScenarioConfig], max_tracks: int | None = No
         stats=RunStats.initial(
             starts[..., 0], starts[..., 1], max(len(c.obstacles) for c in configs)
         ),
+    )
+
+
+def sample_steps(times: Sequence[float], steps: int, dt: float) -> IntArray:
+    """The step nearest each of ``times`` (the first of a tie), −1 outside the run's steps."""
+    t = np.arange(steps) * dt
+    return np.asarray(
+        [int(np.argmin(np.abs(t - w))) if t[0] <= w <= t[-1] else -1 for w in times],
+        dtype=np.int64,
     )
 
 
