@@ -3,19 +3,29 @@
 Subcommands: ``run``, ``animate``, ``validate``, ``scenarios``.  ``main(argv)``
 returns an exit code: 0 on success, 2 on a usage, scenario or run-directory
 error, 1 when outputs cannot be written, 3 when ``run --fail-on`` names what the
-run's outcome shows (the outputs are written first).
+run's outcome shows (the outputs are written first), 130 / 143 when interrupted by
+Ctrl-C / SIGTERM (one line on stderr; the output directory is left as it was).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TextIO
 
 from formnav._version import __version__
-from formnav.results.io import ANIMATION_NAME, LOG_NAME, OutputError, prepare_run_dir, write_run_dir
+from formnav.results.io import (
+    ANIMATION_NAME,
+    LOG_NAME,
+    TRAJECTORY_FORMATS,
+    OutputError,
+    check_writable,
+    write_run_dir,
+)
 from formnav.results.log import LogError, RunLog
 from formnav.results.report import summary_table
 from formnav.scenario import (
@@ -50,6 +60,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--seed", type=int, help="override the scenario's seed")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument(
+        "--trajectory",
+        choices=TRAJECTORY_FORMATS,
+        default="csv",
+        help="trajectory.csv (default), trajectory.parquet (needs pyarrow) or both",
+    )
     run.add_argument(
         "--animate",
         action="store_true",
@@ -137,6 +153,37 @@ class RunDirError(ValueError):
     """A path given as a run directory is not one (or has no saved log)."""
 
 
+class Interrupted(Exception):
+    """Ctrl-C or SIGTERM: ``args = (message, exit status)``."""
+
+
+class _Terminated(Exception):
+    """Raised by the SIGTERM handler (so that cleanup runs as for Ctrl-C)."""
+
+
+@contextmanager
+def _terminate_as_exception() -> Iterator[None]:
+    """Turn SIGTERM into :class:`_Terminated` while the command runs (main thread only)."""
+
+    def handler(signum: int, frame: object) -> None:
+        raise _Terminated
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave the signal alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupted(exc: BaseException, doing: str, result: str) -> Interrupted:
+    name, status = ("SIGTERM", 143) if isinstance(exc, _Terminated) else ("Ctrl-C", 130)
+    return Interrupted(f"interrupted ({name}) {doing}; {result}", status)
+
+
 def _summary(metrics: dict[str, Any], out_dir: Path, stream: TextIO) -> None:
     print(summary_table(metrics), file=stream)
     print(f"outputs in {out_dir}/", file=stream)
@@ -174,18 +221,42 @@ def _cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         overrides.append(f"seed={args.seed}")
     cfg = load_scenario(args.scenario, overrides)
     out_dir = args.out if args.out is not None else Path("out") / cfg.name
-    prepare_run_dir(out_dir, create=False)  # refuse an unsafe directory before the run, not after
-    log = simulate(cfg, progress=not args.quiet, engine=args.engine)
-    metrics = write_run_dir(log, out_dir, figures=not args.no_figures, argv=["formnav", *argv])
-    if args.animate:
+    # refuse an unsafe or unwritable directory before the run, not after it
+    out_dir = check_writable(out_dir)
+    if args.trajectory != "csv":
+        _need_pyarrow()
+    try:
+        log = simulate(cfg, progress=not args.quiet, engine=args.engine)
+    except (KeyboardInterrupt, _Terminated) as exc:
+        raise _interrupted(
+            exc, "during the simulation", f"nothing was written and '{out_dir}' is as it was"
+        ) from None
+
+    def animation(folder: Path) -> None:
         from formnav.viz.animate import animate
 
         animate(
             log,
-            out_dir / ANIMATION_NAME,
+            folder / ANIMATION_NAME,
             speed=default_speed(cfg.time.duration),
             progress=not args.quiet,
         )
+
+    try:
+        metrics = write_run_dir(
+            log,
+            out_dir,
+            figures=not args.no_figures,
+            argv=["formnav", *argv],
+            trajectory=args.trajectory,
+            extra=animation if args.animate else None,
+        )
+    except (KeyboardInterrupt, _Terminated) as exc:
+        raise _interrupted(
+            exc,
+            "while writing the outputs",
+            f"the partial outputs were removed and '{out_dir}' is as it was",
+        ) from None
     if not args.quiet:
         _summary(metrics, out_dir, sys.stdout)
     hits = _failed(metrics["outcome"], args.fail_on)
@@ -197,6 +268,16 @@ def _cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         )
         return 3
     return 0
+
+
+def _need_pyarrow() -> None:
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        raise OutputError(
+            "--trajectory parquet needs pyarrow: pip install 'formnav[tables]', or use "
+            "--trajectory csv"
+        ) from None
 
 
 def _load_run_dir(run_dir: Path) -> RunLog:
@@ -277,13 +358,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
     try:
-        if args.command == "run":
-            return _cmd_run(args, argv)
-        if args.command == "animate":
-            return _cmd_animate(args)
-        if args.command == "validate":
-            return _cmd_validate(args)
-        return _cmd_scenarios()
+        with _terminate_as_exception():
+            try:
+                return _command(args, argv)
+            except (KeyboardInterrupt, _Terminated) as exc:  # outside a run's own handling
+                raise _interrupted(exc, f"during `formnav {args.command}`", "stopped") from None
+    except Interrupted as exc:
+        print(f"formnav: {exc.args[0]}", file=sys.stderr)
+        return int(exc.args[1])
     except (ScenarioError, LogError, RunDirError, EngineError) as exc:
         print(f"formnav: {exc}", file=sys.stderr)
         return 2
@@ -295,6 +377,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"formnav: cannot write the animation: {exc}", file=sys.stderr)
         return 1
+
+
+def _command(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    if args.command == "run":
+        return _cmd_run(args, argv)
+    if args.command == "animate":
+        return _cmd_animate(args)
+    if args.command == "validate":
+        return _cmd_validate(args)
+    return _cmd_scenarios()
 
 
 if __name__ == "__main__":  # pragma: no cover

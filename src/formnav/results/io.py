@@ -1,21 +1,34 @@
 """Writers of a run directory.  They only read the :class:`~formnav.results.log.RunLog`.
 
-A run directory holds ``trajectory.csv``, ``run.json``, ``metrics.json``,
-``scenario.resolved.yaml``, ``log.npz`` (the whole :class:`~formnav.results.log.RunLog`,
-read back with :meth:`~formnav.results.log.RunLog.load`), ``figures/`` and, on request,
-``animation.gif``.  Writing never destroys what a
-user made: an existing directory is reused only if it is a formnav run
-directory (it has a ``run.json``), and only formnav's own files are replaced.
+A run directory holds ``trajectory.csv`` (and/or ``trajectory.parquet``), ``run.json``,
+``metrics.json``, ``scenario.resolved.yaml``, ``log.npz`` (the whole
+:class:`~formnav.results.log.RunLog`, read back with
+:meth:`~formnav.results.log.RunLog.load`), ``figures/`` and, on request, ``animation.gif``.
+
+Writing never destroys what a user made and a folder never mixes two runs:
+
+* an existing directory is replaced only if it is empty or a formnav run directory (it
+  has a ``run.json``); files a user added to a run directory are carried over;
+* every output is first written to a hidden sibling, ``.<name>.formnav-partial/``,
+  marked ``UNFINISHED``; only when all of them are written does it take the place of
+  the directory (the previous run moves aside and is then deleted).  An interrupt, a
+  full disk or any error removes the partial folder and leaves the directory as it was;
+  a folder left by a killed process is marked ``UNFINISHED`` and the next run to the
+  same directory replaces it;
+* :func:`check_writable` tries the location before a simulation starts.
 """
 
 from __future__ import annotations
 
 import csv
+import errno
 import json
 import os
 import platform
+import shutil
 import sys
-from collections.abc import Sequence
+import tempfile
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,10 +44,15 @@ __all__ = [
     "ANIMATION_NAME",
     "LOG_NAME",
     "OWN_FILES",
+    "TRAJECTORY_FORMATS",
+    "UNFINISHED_NAME",
     "OutputError",
+    "check_writable",
     "prepare_run_dir",
+    "staging_dir",
     "write_run_dir",
     "write_trajectory_csv",
+    "write_trajectory_parquet",
 ]
 
 #: File name of the saved :class:`~formnav.results.log.RunLog` in a run directory.
@@ -46,12 +64,17 @@ ANIMATION_NAME = "animation.gif"
 #: ``formnav run --animate`` (or ``formnav animate``).
 OWN_FILES: tuple[str, ...] = (
     "trajectory.csv",
+    "trajectory.parquet",
     "scenario.resolved.yaml",
     "metrics.json",
     LOG_NAME,
     ANIMATION_NAME,
     "run.json",
 )
+#: Marker file of a run directory whose outputs are still being written.
+UNFINISHED_NAME = "UNFINISHED"
+#: What ``formnav run --trajectory`` writes: ``trajectory.csv``, ``.parquet`` or both.
+TRAJECTORY_FORMATS = ("csv", "parquet", "both")
 
 #: Columns of ``trajectory.csv``, after ``t`` and ``vehicle``.
 CSV_COLUMNS: tuple[str, ...] = (
@@ -86,12 +109,22 @@ class OutputError(RuntimeError):
     """An output directory cannot be written without losing a user's files."""
 
 
-def prepare_run_dir(out_dir: Path, create: bool = True) -> Path:
-    """Create ``out_dir``, refusing a non-empty directory that is not a run directory.
+def staging_dir(out_dir: Path) -> Path:
+    """The hidden sibling where the outputs of ``out_dir`` are written before they replace it."""
+    return out_dir.parent / f".{out_dir.name}.formnav-partial"
 
-    With ``create=False`` only the check is made (the CLI checks before a run).  The
-    path is resolved first (``..``, symbolic links), so ``some/missing/..`` is checked
-    as the directory it names.  Returns the resolved path.
+
+def _aside_dir(out_dir: Path) -> Path:
+    return out_dir.parent / f".{out_dir.name}.formnav-old"
+
+
+def prepare_run_dir(out_dir: Path, create: bool = False) -> Path:
+    """Check that ``out_dir`` may be (re)written; return its resolved path.
+
+    Refuses a path that is a file, and a non-empty directory that is not a formnav run
+    directory (no ``run.json``).  The path is resolved first (``..``, symbolic links),
+    so ``some/missing/..`` is checked as the directory it names.  ``create`` makes the
+    directory (and its ``figures/``) when it is missing.
     """
     out_dir = Path(out_dir).expanduser().resolve()
     if out_dir.exists() and not out_dir.is_dir():
@@ -103,9 +136,92 @@ def prepare_run_dir(out_dir: Path, create: bool = True) -> Path:
             f"output directory '{out_dir}' is not empty and is not a formnav run directory; "
             "choose another -o so that nothing in it is overwritten"
         )
+    if out_dir.parent == out_dir:
+        raise OutputError(f"cannot write a run into the root directory '{out_dir}'; use -o")
     if create:
         (out_dir / "figures").mkdir(parents=True, exist_ok=True)
     return out_dir
+
+
+def check_writable(out_dir: Path) -> Path:
+    """:func:`prepare_run_dir`, then try writing beside ``out_dir``; return its resolved path.
+
+    Called before a simulation, so a read-only or missing location is reported before
+    the work, not after it.  Creates the missing parent directories.
+    """
+    out_dir = prepare_run_dir(out_dir)
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".formnav-probe-", dir=out_dir.parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputError(
+            f"cannot write to '{out_dir.parent}' ({exc.strerror or exc}); choose another -o"
+        ) from None
+    return out_dir
+
+
+def _clear_staging(stage: Path) -> None:
+    """Remove a partial folder of an earlier, unfinished run (or refuse a stranger's)."""
+    if not stage.exists():
+        return
+    if not (stage / UNFINISHED_NAME).is_file():
+        raise OutputError(
+            f"'{stage}' exists and is not an unfinished formnav run; move it away and rerun"
+        )
+    shutil.rmtree(stage)
+
+
+def _carry_over(old: Path, new: Path) -> None:
+    """Move the files a user added to the run directory ``old`` into ``new``."""
+    from formnav.viz.plots import FIGURE_NAMES
+
+    own = {*OWN_FILES, "figures", UNFINISHED_NAME}
+    own_figures = {f"{name}.png" for name in FIGURE_NAMES}
+    for entry in old.iterdir():
+        if entry.name not in own:
+            os.replace(entry, new / entry.name)
+    figures = old / "figures"
+    if figures.is_dir():
+        for entry in figures.iterdir():
+            if entry.name not in own_figures and not (new / "figures" / entry.name).exists():
+                os.replace(entry, new / "figures" / entry.name)
+
+
+def _swap_in(stage: Path, out_dir: Path) -> None:
+    """Put the finished ``stage`` in the place of ``out_dir``.
+
+    An earlier run moves aside, the new one takes its name, the files a user added to
+    the earlier one are carried over, and the earlier one is deleted.
+    """
+    (stage / UNFINISHED_NAME).unlink()
+    if out_dir.is_dir() and not any(out_dir.iterdir()):
+        out_dir.rmdir()
+    if not out_dir.exists():
+        os.replace(stage, out_dir)
+        return
+    aside = _aside_dir(out_dir)
+    os.replace(out_dir, aside)
+    try:
+        os.replace(stage, out_dir)
+    except BaseException:
+        os.replace(aside, out_dir)
+        raise
+    _carry_over(aside, out_dir)
+    shutil.rmtree(aside)
+
+
+def _recover(out_dir: Path) -> None:
+    """Finish a replacement that a killed process left half done (``.<name>.formnav-old``)."""
+    aside = _aside_dir(out_dir)
+    if not aside.is_dir():
+        return
+    if not out_dir.exists():  # stopped between the two renames: the earlier run comes back
+        os.replace(aside, out_dir)
+        return
+    _carry_over(aside, out_dir)
+    shutil.rmtree(aside)
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -186,6 +302,65 @@ def run_info(log: RunLog, b: int = 0, argv: Sequence[str] | None = None) -> dict
     }
 
 
+def write_trajectory_parquet(log: RunLog, path: Path, b: int = 0, rows: int = 200_000) -> None:
+    """The columns of ``trajectory.csv`` as a typed Parquet table (pyarrow), ``rows`` per group.
+
+    ``mode``, ``vehicle`` and ``formation`` are dictionary-encoded strings, ``stopped`` a
+    boolean; written a row group at a time, so memory does not grow with the run.
+    """
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise OutputError(
+            "trajectory.parquet needs pyarrow: pip install 'formnav[tables]' (or use "
+            "--trajectory csv)"
+        ) from None
+    ids = log.vehicle_ids(b)
+    t_len, _, n = log.shape
+    names = list(log.configs[b].formation.shapes)
+    modes = np.array([_MODE_NAMES.get(k, str(k)) for k in range(max(_MODE_NAMES) + 1)])
+    tmp = path.with_name(f".{path.name}.tmp")
+    per = max(1, rows // max(n, 1))
+    writer = None
+    try:
+        for k0 in range(0, max(t_len, 1), per):
+            k1 = min(t_len, k0 + per)
+            cols: dict[str, Any] = {
+                "t": np.repeat(log.t[k0:k1], n),
+                "vehicle": pa.DictionaryArray.from_arrays(
+                    np.tile(np.arange(n, dtype=np.int32), k1 - k0), ids
+                ),
+            }
+            for name in CSV_COLUMNS:
+                if name == "formation":
+                    shape = log["shape"][k0:k1, b, :].reshape(-1).astype(np.int32)
+                    cols[name] = pa.DictionaryArray.from_arrays(
+                        shape if n > 1 else np.zeros_like(shape), names if n > 1 else [""]
+                    )
+                elif name == "mode":
+                    code = log["mode"][k0:k1, b, :].reshape(-1).astype(np.int32)
+                    cols[name] = pa.DictionaryArray.from_arrays(code, modes)
+                elif name == "stopped":
+                    cols[name] = log["stopped"][k0:k1, b, :].reshape(-1).astype(bool)
+                else:
+                    cols[name] = log[name][k0:k1, b, :].reshape(-1).astype(np.float64)
+            table = pa.table(cols)
+            if writer is None:
+                writer = pq.ParquetWriter(tmp, table.schema)
+            writer.write_table(table)
+            if t_len == 0:
+                break
+        if writer is not None:
+            writer.close()
+            writer = None
+        os.replace(tmp, path)
+    finally:
+        if writer is not None:
+            writer.close()
+        tmp.unlink(missing_ok=True)
+
+
 def write_run_dir(
     log: RunLog,
     out_dir: Path,
@@ -193,27 +368,69 @@ def write_run_dir(
     b: int = 0,
     figures: bool = True,
     argv: Sequence[str] | None = None,
+    trajectory: str = "csv",
+    extra: Callable[[Path], Any] | None = None,
 ) -> dict[str, Any]:
     """Write every output of batch member ``b`` into ``out_dir``; return its metrics.
 
-    ``log.npz`` holds the whole log (every batch member); the CSV, metrics,
-    figures and ``run.json`` describe member ``b``.  An ``animation.gif`` of an
-    earlier run in the directory is removed (write a new one with
-    :func:`formnav.viz.animate.animate`).
+    ``log.npz`` holds the whole log (every batch member); the trajectory, metrics,
+    figures and ``run.json`` describe member ``b``.  ``trajectory``: ``csv``,
+    ``parquet`` or ``both``.  ``extra(folder)`` writes more outputs (the CLI's
+    animation) into the folder before it is finished.  Everything is written to
+    :func:`staging_dir` first and then replaces ``out_dir`` (an earlier run's outputs,
+    animation included, never linger beside the new ones).
+
+    Raises
+    ------
+    OutputError
+        ``out_dir`` may not be written, or writing failed (a full disk, a read-only
+        file system); ``out_dir`` is then as it was.
     """
+    if trajectory not in TRAJECTORY_FORMATS:
+        raise OutputError(
+            f"trajectory: unknown format {trajectory!r}; use one of {', '.join(TRAJECTORY_FORMATS)}"
+        )
     out_dir = prepare_run_dir(Path(out_dir))
     metrics = run_metrics(log, b)
-    write_trajectory_csv(log, out_dir / "trajectory.csv", b)
-    _atomic_write(out_dir / "scenario.resolved.yaml", dump_scenario(log.configs[b]))
-    _atomic_write(out_dir / "metrics.json", json.dumps(metrics, indent=2) + "\n")
-    log.save(out_dir / LOG_NAME)  # atomic (temporary name, then rename)
-    from formnav.viz.plots import FIGURE_NAMES, save_figures
+    stage = staging_dir(out_dir)
+    ours = False  # remove the staging folder on failure only once it is ours
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        _recover(out_dir)
+        _clear_staging(stage)
+        (stage / "figures").mkdir(parents=True)
+        ours = True
+        (stage / UNFINISHED_NAME).write_text(
+            "formnav is writing this run, or was stopped while writing it; the next "
+            f"`formnav run` to '{out_dir}' replaces this folder.\n",
+            encoding="utf-8",
+        )
+        if trajectory in ("csv", "both"):
+            write_trajectory_csv(log, stage / "trajectory.csv", b)
+        if trajectory in ("parquet", "both"):
+            write_trajectory_parquet(log, stage / "trajectory.parquet", b)
+        _atomic_write(stage / "scenario.resolved.yaml", dump_scenario(log.configs[b]))
+        _atomic_write(stage / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+        log.save(stage / LOG_NAME)
+        if figures:
+            from formnav.viz.plots import save_figures
 
-    for name in FIGURE_NAMES:  # formnav's own figures of an earlier run must not linger
-        (out_dir / "figures" / f"{name}.png").unlink(missing_ok=True)
-    (out_dir / ANIMATION_NAME).unlink(missing_ok=True)  # nor its animation
-    if figures:
-        save_figures(log, out_dir / "figures", b=b)
-    # run.json last: its presence marks a complete run directory.
-    _atomic_write(out_dir / "run.json", json.dumps(run_info(log, b, argv), indent=2) + "\n")
+            save_figures(log, stage / "figures", b=b)
+        if extra is not None:
+            extra(stage)
+        _atomic_write(stage / "run.json", json.dumps(run_info(log, b, argv), indent=2) + "\n")
+        _swap_in(stage, out_dir)
+    except OSError as exc:
+        if ours:
+            shutil.rmtree(stage, ignore_errors=True)
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        hint = "free some space" if exc.errno == errno.ENOSPC else "check the location"
+        raise OutputError(
+            f"cannot write the outputs to '{out_dir}': {exc.strerror or exc}{where}; "
+            f"'{out_dir}' is as it was; {hint} or choose another -o"
+        ) from None
+    except BaseException:
+        if ours:
+            shutil.rmtree(stage, ignore_errors=True)
+        raise
     return metrics

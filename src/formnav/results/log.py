@@ -33,7 +33,7 @@ from __future__ import annotations
 import os
 import pickle
 import zipfile
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -168,6 +168,14 @@ class RunLog:
     def dt(self) -> float:
         """Control step [s]."""
         return self.configs[0].time.dt
+
+    def every(self, stride: int) -> RunLog:
+        """Every ``stride``-th sample (views of the arrays, no copy; scans and final kept)."""
+        if stride <= 1:
+            return self
+        return replace(
+            self, t=self.t[::stride], data={k: v[::stride] for k, v in self.data.items()}
+        )
 
     def vehicle_ids(self, b: int = 0) -> list[str]:
         """Vehicle labels of batch member ``b``, leader first."""

@@ -178,6 +178,30 @@ def record_buffers(
     )
 
 
+def log_extent(
+    configs: tuple[ScenarioConfig, ...], setup: Setup, keep: str, scans: bool
+) -> tuple[int, int, int, int]:
+    """``(every, samples, scan_every, n_scans)`` of a batch's run log (0: nothing recorded)."""
+    steps = configs[0].time.steps
+    every = configs[0].time.log_every if keep == "log" else 0
+    samples = (steps + every - 1) // every if every else 0
+    scan_every = setup.scan_log_every if (every and scans) else 0
+    n_scans = (steps + scan_every - 1) // scan_every if scan_every else 0
+    return every, samples, scan_every, n_scans
+
+
+def log_bytes(
+    configs: tuple[ScenarioConfig, ...], setup: Setup, keep: str, scans: bool
+) -> tuple[int, int]:
+    """Bytes of the record arrays :func:`simulate_packed` allocates: ``(samples, scans)``."""
+    _, samples, _, n_scans = log_extent(configs, setup, keep, scans)
+    b_size, n = len(configs), configs[0].n_vehicles
+    per_sample = b_size * n * (8 * fe.NRF + 8 * len(fe.INT_FIELDS) + len(fe.BOOL_FIELDS))
+    per_sample += b_size * 8 * 6  # cycle, m
+    per_scan = b_size * n * (4 * setup.lidar.beams.shape[0] + 8 * 3)
+    return int(samples * per_sample), int(n_scans * per_scan)
+
+
 def run_steps(
     packed: dict[str, Any],
     k0: int,
@@ -304,12 +328,9 @@ def simulate_packed(
         a chunk; :func:`formnav.sim.run.simulate_batch` runs again with more room).
     """
     steps = configs[0].time.steps
-    every = configs[0].time.log_every if keep == "log" else 0
-    samples = (steps + every - 1) // every if every else 0
+    every, samples, scan_every, n_scans = log_extent(configs, setup, keep, scans)
     b_size, n = state.shape
     packed = pack(setup, state)
-    scan_every = setup.scan_log_every if (every and scans) else 0
-    n_scans = (steps + scan_every - 1) // scan_every if scan_every else 0
     rec = record_buffers(samples, b_size, n, n_scans, setup.lidar.beams.shape[0])
     chunk = INTERPRETED_CHUNK_STEPS if interpret else CHUNK_STEPS
     spec = setup.lidar.spec

@@ -6,6 +6,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from tqdm.auto import tqdm
 
 from formnav.config import ScenarioConfig
@@ -118,8 +119,9 @@ def _run(
     label = configs[0].name if len(configs) == 1 else f"batch of {len(configs)}"
     interpret = choose_engine(engine) == "numpy"
     from formnav._jit import ready
-    from formnav.sim.engine import simulate_packed
+    from formnav.sim.engine import log_bytes, simulate_packed
 
+    check_memory(log_bytes(configs, setup, keep, scans), configs)
     ready()  # the compile cache (both engines call compiled stages)
     with tqdm(
         total=steps, disable=not progress, desc=label, unit="step", unit_scale=True, leave=False
@@ -134,6 +136,67 @@ def _run(
         return simulate_packed(
             configs, setup, state, keep=keep, tick=tick, interpret=interpret, scans=scans
         )
+
+
+#: A run log may take at most this share of the memory available when the run starts.
+MEMORY_SHARE = 0.8
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to this process now (``None``: unknown).
+
+    ``MemAvailable`` of ``/proc/meminfo``, lowered by a cgroup (container) limit.
+    """
+    avail: int | None = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                avail = int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        avail = None
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        used = int(Path("/sys/fs/cgroup/memory.current").read_text().strip())
+        if limit != "max":
+            room = int(limit) - used
+            avail = room if avail is None else min(avail, room)
+    except (OSError, ValueError):
+        pass
+    return avail
+
+
+def _size(nbytes: float) -> str:
+    return f"{nbytes / 2**30:.1f} GiB" if nbytes >= 2**30 else f"{nbytes / 2**20:.0f} MiB"
+
+
+def check_memory(nbytes: tuple[int, int], configs: Sequence[ScenarioConfig]) -> None:
+    """Refuse a run whose log cannot fit, before it starts, saying how to make it fit.
+
+    ``nbytes``: the log's step samples and stored scans (:func:`formnav.sim.engine.log_bytes`).
+    """
+    samples, scans = nbytes
+    avail = available_memory()
+    if avail is None or samples + scans <= MEMORY_SHARE * avail:
+        return
+    budget = MEMORY_SHARE * avail
+    cfg = configs[0]
+    every = cfg.time.log_every
+    batch = f" × {len(configs)} members" if len(configs) > 1 else ""
+    which = "every step" if every == 1 else f"every {every} steps"
+    ways = []
+    if samples and scans < budget:
+        fit = max(every + 1, int(np.ceil(samples * every / (budget - scans))))
+        ways.append(f"record fewer samples (--set time.log_every={fit} or more)")
+    if scans:
+        ways.append("store fewer LIDAR scans (a longer lidar.log_period, or 0 for none)")
+    ways.append("shorten time.duration")
+    raise EngineError(
+        f"time.log_every: the run log would take about {_size(samples + scans)} "
+        f"({cfg.time.steps:,} steps{batch}, {cfg.n_vehicles} vehicles, recording {which}"
+        f"{f', {_size(scans)} of it LIDAR scans' if scans else ''}), more than the "
+        f"{_size(avail)} of memory available; {', '.join(ways)}; from Python, "
+        'keep="none" records nothing (the metrics and the outcome are kept in the loop)'
+    )
 
 
 def simulate(

@@ -336,13 +336,20 @@ def plot_lidar_scan(log: RunLog, b: int = 0, t: float | None = None) -> PlotHand
     return handle
 
 
+#: Longest time series :func:`save_figures` draws; longer logs are drawn every k-th sample.
+MAX_PLOT_SAMPLES = 20_000
+
+
 def save_figures(log: RunLog, out_dir: Path, b: int = 0, dpi: int = 120) -> list[Path]:
     """Write the figures of member ``b`` as PNG.
 
     Always ``trajectory``, ``errors`` (Fig. 7) and ``commands`` (Fig. 10); with
     followers also ``distances`` (Fig. 8) and ``formation`` (Fig. 11); with obstacles
-    and stored scans ``lidar`` (:func:`plot_lidar_scan`).
+    and stored scans ``lidar`` (:func:`plot_lidar_scan`).  A log longer than
+    :data:`MAX_PLOT_SAMPLES` is drawn every k-th sample (a 120-dpi figure cannot show
+    more), so drawing takes the same memory however long the run.
     """
+    log = log.every(-(-len(log.t) // MAX_PLOT_SAMPLES))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
