@@ -10,9 +10,11 @@ from hypothesis import strategies as st
 from formnav.sensing.contact import (
     footprint_into,
     quad_ellipse_distance,
+    quad_ellipse_nearest,
     quad_hits_ellipse,
     quad_hits_polygon,
     quad_polygon_distance,
+    quad_polygon_nearest,
     quads_touch,
 )
 from formnav.sensing.world import ellipse_polygon, footprint_corners
@@ -71,6 +73,13 @@ def test_quad_to_ellipse_distance_matches_shapely(
     # the 512-gon lies inside the ellipse, within 2e-5·a of it
     assert gap - 2e-5 * max(a, b) - 1e-9 <= dist <= gap + 1e-9
     assert (dist == 0.0) == quad_hits_ellipse(quad, ellipse)
+    if dist > 0.0:  # the closest pair: on the footprint, on the ellipse, ``dist`` apart
+        _, fx, fy, ox, oy = quad_ellipse_nearest(quad, ellipse)
+        assert np.hypot(fx - ox, fy - oy) == pytest.approx(dist, abs=1e-9)
+        assert shapely.distance(shapely.Polygon(quad), shapely.Point(fx, fy)) < 1e-9
+        c, s = np.cos(om), np.sin(om)
+        u, w = c * (ox - 0.5) + s * (oy + 0.2), -s * (ox - 0.5) + c * (oy + 0.2)
+        assert (u / ellipse[2]) ** 2 + (w / ellipse[3]) ** 2 == pytest.approx(1.0, abs=1e-9)
 
 
 @settings(max_examples=400, deadline=None)
@@ -87,6 +96,11 @@ def test_quad_to_polygon_distance_matches_shapely(
     assert quad_polygon_distance(quad, edges, 0, edges.shape[0]) == pytest.approx(
         expected, abs=1e-12
     )
+    dist, fx, fy, ox, oy = quad_polygon_nearest(quad, edges, 0, edges.shape[0])
+    if dist > 0.0:  # the closest pair: on the footprint, on the polygon's boundary
+        assert np.hypot(fx - ox, fy - oy) == pytest.approx(dist, abs=1e-9)
+        assert shapely.distance(shapely.Polygon(quad), shapely.Point(fx, fy)) < 1e-9
+        assert shapely.Polygon(verts).exterior.distance(shapely.Point(ox, oy)) < 1e-9
 
 
 @settings(max_examples=400, deadline=None)

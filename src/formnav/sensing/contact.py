@@ -168,25 +168,36 @@ def quads_touch(p: FloatArray, q: FloatArray) -> bool:
 
 
 @jit(inline=True)
-def _point_segment_sq(
+def _segment_foot(
     px: float, py: float, ax: float, ay: float, bx: float, by: float
-) -> float:  # fmt: skip
-    """Squared distance from ``P`` to the segment ``AB``."""
-    return _segment_origin_sq(ax - px, ay - py, bx - px, by - py)
+) -> tuple[float, float, float]:  # fmt: skip
+    """The point of the segment ``AB`` nearest ``P``, and its squared distance to ``P``."""
+    ex, ey = bx - ax, by - ay
+    len2 = ex * ex + ey * ey
+    u = 0.0
+    if len2 > 0.0:
+        u = min(1.0, max(0.0, ((px - ax) * ex + (py - ay) * ey) / len2))
+    fx, fy = ax + u * ex, ay + u * ey
+    return fx, fy, (px - fx) ** 2 + (py - fy) ** 2
 
 
 @jit(inline=True)
-def quad_ellipse_distance(quad: FloatArray, e: FloatArray) -> float:
-    """Distance between the footprint ``quad`` ``(4, 2)`` and the closed ellipse ``e`` (0: contact).
+def quad_ellipse_nearest(
+    quad: FloatArray, e: FloatArray
+) -> tuple[float, float, float, float, float]:  # fmt: skip
+    """Distance between the footprint ``quad`` ``(4, 2)`` and the closed ellipse ``e``.
 
-    Two disjoint convex sets are closest either at a vertex of the footprint (the
-    point's distance to the ellipse, by Newton's method unless a cheap lower bound
-    rules the vertex out; exact for circles) or at an interior point of an edge facing
+    Returns ``(distance, fx, fy, ox, oy)``: with the closest pair of points (footprint,
+    ellipse); 0 and NaN points on contact.
+
+    Two disjoint convex sets are closest either at a vertex of the footprint (the point's
+    distance to the ellipse, by Newton's method unless a cheap lower bound rules the
+    vertex out; exact for circles) or at an interior point of an edge facing
     the ellipse's support point along the edge's normal (the gap between the edge's
     line and that point, when its foot lies on the edge).  In the ellipse's frame.
     """
     if quad_hits_ellipse(quad, e):
-        return 0.0
+        return 0.0, np.nan, np.nan, np.nan, np.nan
     cx, cy, a, b, om = e[0], e[1], e[2], e[3], e[4]
     c, s = np.cos(om), np.sin(om)
     u = np.empty((4, 2))
@@ -194,6 +205,7 @@ def quad_ellipse_distance(quad: FloatArray, e: FloatArray) -> float:
         dx, dy = quad[k, 0] - cx, quad[k, 1] - cy
         u[k, 0], u[k, 1] = c * dx + s * dy, -s * dx + c * dy
     best = np.inf
+    fu, fw, ou, ow = np.nan, np.nan, np.nan, np.nan  # the pair, in the ellipse's frame
     for k in range(4):
         j = (k + 1) % 4
         ex, ey = u[j, 0] - u[k, 0], u[j, 1] - u[k, 1]
@@ -211,40 +223,73 @@ def quad_ellipse_distance(quad: FloatArray, e: FloatArray) -> float:
         # the ellipse's point nearest the line, and its foot's parameter along the edge
         qx, qy = -a * a * nx / h, -b * b * ny / h
         f = ((qx - u[k, 0]) * ex + (qy - u[k, 1]) * ey) / (length * length)
-        if 0.0 <= f <= 1.0:
-            best = min(best, gap)
+        if 0.0 <= f <= 1.0 and gap < best:
+            best = gap
+            fu, fw, ou, ow = u[k, 0] + f * ex, u[k, 1] + f * ey, qx, qy
     for k in range(4):
         pu, pw = abs(u[k, 0]), abs(u[k, 1])
         r = np.hypot(pu, pw)
         if a == b:
-            best = min(best, r - a)
+            if r - a < best:
+                best = r - a
+                fu, fw = u[k, 0], u[k, 1]
+                ou, ow = u[k, 0] * a / r, u[k, 1] * a / r
             continue
         lb = max(r - max(a, b), min(a, b) * (np.sqrt((pu / a) ** 2 + (pw / b) ** 2) - 1.0))
         if lb < best:
-            dist = newton_point(pu, pw, a, b, np.arctan2(a * pw, b * pu), NEWTON_ITERATIONS)[1]
-            best = min(best, dist)
-    return best
+            t, dist = newton_point(pu, pw, a, b, np.arctan2(a * pw, b * pu), NEWTON_ITERATIONS)
+            if dist < best:
+                best = dist
+                fu, fw = u[k, 0], u[k, 1]
+                ou = np.copysign(a * np.cos(t), u[k, 0])
+                ow = np.copysign(b * np.sin(t), u[k, 1])
+    return (
+        best,
+        cx + c * fu - s * fw,
+        cy + s * fu + c * fw,
+        cx + c * ou - s * ow,
+        cy + s * ou + c * ow,
+    )
 
 
 @jit(inline=True)
-def quad_polygon_distance(quad: FloatArray, edges: FloatArray, first: int, count: int) -> float:
-    """Distance between the footprint ``quad`` and the closed polygon ``edges[first:first+count]``.
+def quad_ellipse_distance(quad: FloatArray, e: FloatArray) -> float:
+    """Distance between the footprint ``quad`` and the closed ellipse ``e`` (0: contact)."""
+    return quad_ellipse_nearest(quad, e)[0]
 
-    0 on contact; otherwise the smallest distance between an edge of each (for two
-    disjoint segments, the smallest of the four endpoint-to-segment distances).
+
+@jit(inline=True)
+def quad_polygon_nearest(
+    quad: FloatArray, edges: FloatArray, first: int, count: int
+) -> tuple[float, float, float, float, float]:  # fmt: skip
+    """Distance between the footprint ``quad`` and the polygon ``edges[first:first+count]``.
+
+    Returns ``(distance, fx, fy, ox, oy)`` with the closest pair of points (0 and NaN on
+    contact): the smallest distance between an edge of each (for two disjoint segments,
+    the smallest of the four endpoint-to-segment distances).
     """
     if quad_hits_polygon(quad, edges, first, count):
-        return 0.0
+        return 0.0, np.nan, np.nan, np.nan, np.nan
     best = np.inf
+    fx, fy, ox, oy = np.nan, np.nan, np.nan, np.nan
     for k in range(4):
         j = (k + 1) % 4
         ax, ay, bx, by = quad[k, 0], quad[k, 1], quad[j, 0], quad[j, 1]
         for m in range(first, first + count):
             x1, y1, x2, y2 = edges[m, 0], edges[m, 1], edges[m, 2], edges[m, 3]
-            best = min(
-                best,
-                _point_segment_sq(ax, ay, x1, y1, x2, y2),
-                _point_segment_sq(x1, y1, ax, ay, bx, by),
-                _point_segment_sq(x2, y2, ax, ay, bx, by),
-            )
-    return float(np.sqrt(best))
+            px, py, d2 = _segment_foot(ax, ay, x1, y1, x2, y2)
+            if d2 < best:
+                best, fx, fy, ox, oy = d2, ax, ay, px, py
+            px, py, d2 = _segment_foot(x1, y1, ax, ay, bx, by)
+            if d2 < best:
+                best, fx, fy, ox, oy = d2, px, py, x1, y1
+            px, py, d2 = _segment_foot(x2, y2, ax, ay, bx, by)
+            if d2 < best:
+                best, fx, fy, ox, oy = d2, px, py, x2, y2
+    return float(np.sqrt(best)), fx, fy, ox, oy
+
+
+@jit(inline=True)
+def quad_polygon_distance(quad: FloatArray, edges: FloatArray, first: int, count: int) -> float:
+    """Distance between the footprint ``quad`` and the closed polygon (0: contact)."""
+    return quad_polygon_nearest(quad, edges, first, count)[0]

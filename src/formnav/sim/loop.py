@@ -61,6 +61,7 @@ from formnav.model.vehicle import integrate_arc, postprocess_speed
 from formnav.sensing.stage import fleet_scan_member, sense_member
 from formnav.sim.monitor import (
     RunStats,
+    flush_pending,
     monitor_poses,
     monitor_progress,
     tally_member,
@@ -195,7 +196,10 @@ def _member_steps(
     )
     touching, obstacle_contacts = stats.touching[b], stats.obstacle_contacts[b]
     min_clearance, travelled = stats.min_clearance[b], stats.travelled[b]
-    next_check, near_t = stats.next_check[b], stats.near_t[b]
+    next_check, near_t, near_k = stats.next_check[b], stats.near_t[b], stats.near_k[b]
+    pc_dir, pc_pend = stats.pc_dir[b], stats.pc_pend[b]
+    fp_dir, fp_pend = stats.fp_dir[b], stats.fp_pend[b]
+    spare = np.empty((4, 2))
     progress_x, progress_y, progress_t = (
         stats.progress_x[b],
         stats.progress_y[b],
@@ -210,6 +214,7 @@ def _member_steps(
         stats.deadlock_s[b],
     )
     min_fp, vt = stats.min_fp[b], vehicle_tally(stats, b)
+    bounds = (min_fp, near_t, near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare)
     settle, event_t, event_on = stats.settle[b], stats.event_t[b], stats.event_on[b]
     n_steps, shape_prev, mode_prev = stats.n_steps[b], stats.shape_prev[b], stats.mode_prev[b]
     window_t, n_windows = stats.window_t[b], stats.n_windows[b]
@@ -224,9 +229,9 @@ def _member_steps(
         if monitoring:
             t_collision, below_r_int_s, below_margin_s, min_pair_margin = monitor_poses(
                 k, t, dt, xb, yb, thb, r_int, pair_min, pair_touching, pair_contacts, touching,
-                obstacle_contacts, min_clearance, min_fp, travelled, next_check, near_t,
-                t_collision, below_r_int_s, below_margin_s, min_pair_margin, enclosing, rot,
-                n_world, prim, ellipses_w, edges_w, mparams, fp, fp_step,
+                obstacle_contacts, min_clearance, travelled, next_check, t_collision,
+                below_r_int_s, below_margin_s, min_pair_margin, enclosing, rot, n_world, prim,
+                ellipses_w, edges_w, mparams, fp, fp_step, bounds,
             )  # fmt: skip
         # 1 sense: oracle ellipses (ids = indices), or the tracks of the fleet's scans
         width = avoid.free_width[b]
@@ -387,6 +392,11 @@ def _member_steps(
                 t, dt, xb, yb, thb, v[b], gam[b], goal_d, travelled, progress_x, progress_y,
                 progress_t, stalled_s, settled, t_non_finite, t_deadlock, deadlock_s, mparams,
             )  # fmt: skip
+    if monitoring:  # the smallest clearances' pending steps, evaluated
+        flush_pending(
+            enclosing, rot, n_world, prim, ellipses_w, edges_w, min_clearance, min_fp, near_t,
+            near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare, mparams,
+        )  # fmt: skip
     _store_sums(b, stats, t_collision, below_r_int_s, below_margin_s, min_pair_margin,
                 t_non_finite, t_deadlock, deadlock_s)  # fmt: skip
     _store_tally(b, stats, n_steps, shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s)

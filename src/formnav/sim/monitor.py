@@ -32,10 +32,10 @@ from formnav.behaviour.ellipse import ellipse_signed_distance, newton_point
 from formnav.model.geometry import NEWTON_ITERATIONS
 from formnav.sensing.contact import (
     footprint_into,
-    quad_ellipse_distance,
+    quad_ellipse_nearest,
     quad_hits_ellipse,
     quad_hits_polygon,
-    quad_polygon_distance,
+    quad_polygon_nearest,
     quads_touch,
 )
 from formnav.sensing.world import World
@@ -91,6 +91,10 @@ class RunStats(NamedTuple):
     next_check, near_t : (B, N, K) float arrays
         Path length at which obstacle ``k`` is looked at again; the parameter of the
         nearest point of its ellipse at the last look (NaN: none yet).
+    near_k : (B, N, K) int array
+        Step of that look.
+    pc_dir, pc_pend, fp_dir, fp_pend : (B, N, K, 5), (B, N, K, 4), (B, N, K, 5), (B, N, K, 5)
+        The bounds and pending steps of the smallest clearances (:func:`monitor_poses`).
     progress_x, progress_y, progress_t : (B, N) float arrays
         Where and when the vehicle last made progress.
     stalled_s : (B, N) float array
@@ -160,6 +164,11 @@ class RunStats(NamedTuple):
     travelled: FloatArray
     next_check: FloatArray
     near_t: FloatArray
+    near_k: IntArray
+    pc_dir: FloatArray
+    pc_pend: FloatArray
+    fp_dir: FloatArray
+    fp_pend: FloatArray
     progress_x: FloatArray
     progress_y: FloatArray
     progress_t: FloatArray
@@ -235,6 +244,11 @@ class RunStats(NamedTuple):
             travelled=np.zeros((b_size, n)),
             next_check=np.zeros((b_size, n, max(n_obstacles, 1))),
             near_t=np.full((b_size, n, max(n_obstacles, 1)), np.nan),
+            near_k=np.full((b_size, n, max(n_obstacles, 1)), -2, dtype=np.int64),
+            pc_dir=np.full((b_size, n, max(n_obstacles, 1), 5), np.nan),
+            pc_pend=_pending((b_size, n, max(n_obstacles, 1), 4)),
+            fp_dir=np.full((b_size, n, max(n_obstacles, 1), 5), np.nan),
+            fp_pend=_pending((b_size, n, max(n_obstacles, 1), 5)),
             progress_x=np.array(x, dtype=np.float64),
             progress_y=np.array(y, dtype=np.float64),
             progress_t=np.zeros((b_size, n)),
@@ -356,6 +370,13 @@ def vehicle_tally(st: RunStats, b: int) -> VehicleTally:
     )
 
 
+def _pending(shape: tuple[int, ...]) -> FloatArray:
+    """No pending step: NaN position, infinite upper bound (the last entry)."""
+    out = np.full(shape, np.nan)
+    out[..., -1] = np.inf
+    return out
+
+
 class MonitorWorld(NamedTuple):
     """The true obstacles as the monitor sees them, per member.
 
@@ -451,10 +472,8 @@ def monitor_poses(
     touching: BoolArray,
     obstacle_contacts: IntArray,
     min_clearance: FloatArray,
-    min_fp: FloatArray,
     travelled: FloatArray,
     next_check: FloatArray,
-    near_t: FloatArray,
     t_collision: float,
     below_r_int_s: float,
     below_margin_s: float,
@@ -468,6 +487,16 @@ def monitor_poses(
     mp: MonitorParams,
     fp: FloatArray,
     fp_step: IntArray,
+    bounds: tuple[
+        FloatArray,
+        FloatArray,
+        IntArray,
+        FloatArray,
+        FloatArray,
+        FloatArray,
+        FloatArray,
+        FloatArray,
+    ],
 ) -> tuple[float, float, float, float]:
     """Pairs, contacts and clearances of one member at the poses of step ``k`` (time ``t``).
 
@@ -477,7 +506,24 @@ def monitor_poses(
     scalar fields come in and go out as values: returns ``(t_collision, below_r_int_s,
     below_margin_s, min_pair_margin)``.  ``fp`` ``(N, 4, 2)`` / ``fp_step`` ``(N,)``
     hold this step's footprints.
+
+    The smallest clearances are exact without evaluating every step: after an exact
+    answer, a supporting line of the (convex hull of the) obstacle along the direction of
+    the closest points bounds the next steps' clearance from below, and the distance to
+    that answer's nearest obstacle point from above.  A step that may be a new minimum
+    is kept *pending*; the next such step replaces it when its upper bound is below the
+    pending one's lower bound, and evaluates it exactly otherwise; :func:`flush_pending`
+    evaluates what is left.  ``bounds = (min_fp, near_t, near_k, pc_dir, pc_pend,
+    fp_dir, fp_pend, spare)`` (one argument: a call of more than 30 arguments cannot be
+    inlined), ``min_fp`` ``(N,)`` the smallest footprint clearances; ``pc_dir`` /
+    ``fp_dir`` ``(N, K, 5)``: the line
+    ``(ux, uy, h)`` and nearest point of the last exact answer (NaN: none) of the point and
+    of the footprint; ``pc_pend`` ``(N, K, 4)`` ``(x, y, lb, ub)`` and ``fp_pend``
+    ``(N, K, 5)`` ``(x, y, θ, lb, ub)`` the pending steps (NaN ``x``: none, ``ub = inf``);
+    ``near_k`` the step of the last exact point clearance (Newton restarts from its answer
+    when it was the previous step); ``spare`` ``(4, 2)`` scratch.
     """
+    min_fp, near_t, near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare = bounds
     n = x.shape[0]
     contact = False
     below = False
@@ -520,38 +566,64 @@ def monitor_poses(
             # two lower bounds of the distance to the ellipse: the centre's (a ≥ b), and the
             # normalised radius (the map to the unit circle stretches by at most 1/b)
             lb = max(np.sqrt(du * du + dw * dw) - a, b * (rho - 1.0))
-            reach = max(min_clearance[i], mp.margin, mp.fp_radius, min_fp[i] + mp.fp_radius)
+            pcd, pcp, fpd, fpp = pc_dir[i, o], pc_pend[i, o], fp_dir[i, o], fp_pend[i, o]
+            best_p = min(min_clearance[i], pcp[3])  # the run's minimum is at most this
+            best_q = min(min_fp[i], fpp[4])
+            reach = max(best_p, mp.margin, mp.fp_radius, best_q + mp.fp_radius)
             if lb >= reach:
                 next_check[i, o] = travelled[i] + (lb - reach)
                 continue
             next_check[i, o] = travelled[i]
-            if rho > 1.0:  # outside: Newton from the last answer, or from the usual start
-                warm = near_t[i, o] == near_t[i, o]
-                start = near_t[i, o] if warm else np.arctan2(a * abs(dw), b * abs(du))
-                near_t[i, o], dist = newton_point(
-                    abs(du), abs(dw), a, b, start, WARM_ITERATIONS if warm else NEWTON_ITERATIONS
-                )
-            else:  # inside (a collision course): every start, as the selection does
-                dist = ellipse_signed_distance(xi, yi, (cx, cy, a, b, enclosing[o, 4]), True)
-                near_t[i, o] = np.nan
-            if dist < min_clearance[i]:
-                min_clearance[i] = dist
-            if dist < mp.margin:
-                near_margin = True
-            if lb - mp.fp_radius < min_fp[i]:  # the footprint may come closer than ever
-                quad = _quad(fp, fp_step, k, i, xi, yi, th[i], mp)
-                if prim[o, 0] == PRIM_ELLIPSE:
-                    gap = quad_ellipse_distance(quad, ellipses[prim[o, 1]])
-                else:
-                    gap = quad_polygon_distance(quad, edges, prim[o, 1], prim[o, 2])
+            # -- the reference point's clearance to the enclosing ellipse (convex): a
+            # supporting line of the last exact answer bounds it from below, the distance
+            # to that answer's nearest point from above
+            lbp, ubp = -np.inf, np.inf
+            if pcd[0] == pcd[0]:
+                lbp = pcd[0] * xi + pcd[1] * yi - pcd[2]
+                ubp = np.hypot(xi - pcd[3], yi - pcd[4])
+            if pcd[0] != pcd[0] or (lbp < mp.margin <= ubp):  # undecided: exact, now
+                dist = point_clearance(xi, yi, enclosing[o], c, s, near_t[i], near_k[i], o, k, pcd)
+                min_clearance[i] = min(min_clearance[i], dist)
+                near_margin = near_margin or dist < mp.margin
+                if pcp[0] == pcp[0] and pcp[2] >= dist:
+                    pcp[0], pcp[3] = np.nan, np.inf  # the pending step cannot be below this one
+            else:
+                near_margin = near_margin or ubp < mp.margin
+                if lbp < best_p:  # may be a new minimum: kept, evaluated only if it must
+                    if pcp[0] == pcp[0] and pcp[2] < ubp:  # it may be below this one
+                        dist = point_clearance(pcp[0], pcp[1], enclosing[o], c, s, near_t[i],
+                                               near_k[i], o, -2, pcd)  # fmt: skip
+                        min_clearance[i] = min(min_clearance[i], dist)
+                    pcp[0], pcp[1], pcp[2], pcp[3] = xi, yi, lbp, ubp
+            # -- the footprint's distance to the true obstacle: the same, on the corners
+            rough = -np.inf  # a lower bound from the reference point (footprint within R)
+            if fpd[0] == fpd[0]:
+                rough = fpd[0] * xi + fpd[1] * yi - fpd[2] - mp.fp_radius
+            if rough > 0.0 and rough >= best_q:
+                continue  # no contact, no new minimum: no corners needed
+            quad = _quad(fp, fp_step, k, i, xi, yi, th[i], mp)
+            lbq, ubq = -np.inf, np.inf
+            if fpd[0] == fpd[0]:
+                lbq, ubq = corner_bounds(quad, fpd)
+            if fpd[0] != fpd[0]:
+                gap = footprint_clearance(quad, o, prim, ellipses, edges, fpd)
                 min_fp[i] = min(min_fp[i], gap)
                 touch = touch or gap == 0.0
-            elif lb <= mp.fp_radius and not touch:
-                quad = _quad(fp, fp_step, k, i, xi, yi, th[i], mp)
+                if fpp[0] == fpp[0] and fpp[3] >= gap:
+                    fpp[0], fpp[4] = np.nan, np.inf
+                continue
+            if lbq <= 0.0 and not touch:  # contact is possible: the exact test
                 if prim[o, 0] == PRIM_ELLIPSE:
                     touch = quad_hits_ellipse(quad, ellipses[prim[o, 1]])
                 else:
                     touch = quad_hits_polygon(quad, edges, prim[o, 1], prim[o, 2])
+            if lbq < best_q:
+                if fpp[0] == fpp[0] and fpp[3] < ubq:
+                    footprint_into(spare, fpp[0], fpp[1], fpp[2], mp.length, mp.width,
+                                   mp.rear_overhang)  # fmt: skip
+                    gap = footprint_clearance(spare, o, prim, ellipses, edges, fpd)
+                    min_fp[i] = min(min_fp[i], gap)
+                fpp[0], fpp[1], fpp[2], fpp[3], fpp[4] = xi, yi, th[i], lbq, ubq
         if touch and not touching[i]:
             obstacle_contacts[i] += 1
         touching[i] = touch
@@ -757,3 +829,97 @@ def tally_vehicle(
         if k == mp.d_at_k[w]:
             vt.d_at[i, w] = d
     return t_non_finite
+
+
+@jit
+def point_clearance(
+    x: float, y: float, e: FloatArray, c: float, s: float, near_t: FloatArray,
+    near_k: IntArray, o: int, k: int, pcd: FloatArray,
+) -> float:  # fmt: skip
+    """Signed distance of ``(x, y)`` to the enclosing ellipse ``e`` (``a ≥ b``) at step ``k``.
+
+    Compiled on its own, not inlined (called only where the bounds cannot decide, it
+    would only lengthen the loop's compilation).  Newton from the last answer when it
+    was the previous step's (``near_t[o]``,
+    ``near_k[o]``), else from the usual start; inside, every start, as the selection
+    does.  Stores the supporting line and nearest point in ``pcd`` (NaN inside).
+    """
+    cx, cy, a, b = e[0], e[1], e[2], e[3]
+    du, dw = (x - cx) * c + (y - cy) * s, -(x - cx) * s + (y - cy) * c
+    if (du / a) ** 2 + (dw / b) ** 2 <= 1.0:
+        near_t[o], near_k[o], pcd[0] = np.nan, -2, np.nan
+        return ellipse_signed_distance(x, y, (cx, cy, a, b, e[4]), True)
+    warm = near_k[o] == k - 1 and near_t[o] == near_t[o]
+    start = near_t[o] if warm else np.arctan2(a * abs(dw), b * abs(du))
+    t, dist = newton_point(
+        abs(du), abs(dw), a, b, start, WARM_ITERATIONS if warm else NEWTON_ITERATIONS
+    )
+    near_t[o], near_k[o] = t, k
+    lu, lw = np.copysign(a * np.cos(t), du), np.copysign(b * np.sin(t), dw)
+    sx, sy = cx + c * lu - s * lw, cy + s * lu + c * lw
+    if dist > 0.0:
+        ux, uy = (x - sx) / dist, (y - sy) / dist
+        pcd[0], pcd[1], pcd[2], pcd[3], pcd[4] = ux, uy, ux * sx + uy * sy, sx, sy
+    else:
+        pcd[0] = np.nan
+    return dist
+
+
+@jit
+def footprint_clearance(
+    quad: FloatArray, o: int, prim: IntArray, ellipses: FloatArray, edges: FloatArray,
+    fpd: FloatArray,
+) -> float:  # fmt: skip
+    """Exact distance of the footprint ``quad`` to obstacle ``o`` (0: contact).
+
+    Stores in ``fpd`` the direction of the closest points, the obstacle's support along
+    it (its vertices' for a polygon, convex or not) and its closest point (NaN: contact).
+    """
+    if prim[o, 0] == PRIM_ELLIPSE:
+        gap, fx, fy, ox, oy = quad_ellipse_nearest(quad, ellipses[prim[o, 1]])
+    else:
+        gap, fx, fy, ox, oy = quad_polygon_nearest(quad, edges, prim[o, 1], prim[o, 2])
+    if gap <= 0.0:
+        fpd[0] = np.nan
+        return gap
+    ux, uy = (fx - ox) / gap, (fy - oy) / gap
+    h = ux * ox + uy * oy
+    if prim[o, 0] != PRIM_ELLIPSE:
+        for m in range(prim[o, 1], prim[o, 1] + prim[o, 2]):
+            h = max(h, ux * edges[m, 0] + uy * edges[m, 1])
+    fpd[0], fpd[1], fpd[2], fpd[3], fpd[4] = ux, uy, h, ox, oy
+    return gap
+
+
+@jit(inline=True)
+def corner_bounds(quad: FloatArray, fpd: FloatArray) -> tuple[float, float]:
+    """Lower and upper bounds of the footprint's clearance from the last exact answer ``fpd``."""
+    lb, ub2 = np.inf, np.inf
+    for m in range(4):
+        lb = min(lb, fpd[0] * quad[m, 0] + fpd[1] * quad[m, 1])
+        ub2 = min(ub2, (quad[m, 0] - fpd[3]) ** 2 + (quad[m, 1] - fpd[4]) ** 2)
+    return lb - fpd[2], np.sqrt(ub2)
+
+
+@jit
+def flush_pending(
+    enclosing: FloatArray, rot: FloatArray, n_obs: int, prim: IntArray, ellipses: FloatArray,
+    edges: FloatArray, min_clearance: FloatArray, min_fp: FloatArray, near_t: FloatArray,
+    near_k: IntArray, pc_dir: FloatArray, pc_pend: FloatArray, fp_dir: FloatArray,
+    fp_pend: FloatArray, spare: FloatArray, mp: MonitorParams,
+) -> None:  # fmt: skip
+    """Evaluate every pending step of :func:`monitor_poses` (at the end of a run's chunk)."""
+    for i in range(min_clearance.shape[0]):
+        for o in range(n_obs):
+            pcp, fpp = pc_pend[i, o], fp_pend[i, o]
+            if pcp[0] == pcp[0]:
+                dist = point_clearance(pcp[0], pcp[1], enclosing[o], rot[o, 0], rot[o, 1],
+                                       near_t[i], near_k[i], o, -2, pc_dir[i, o])  # fmt: skip
+                min_clearance[i] = min(min_clearance[i], dist)
+                pcp[0], pcp[3] = np.nan, np.inf
+            if fpp[0] == fpp[0]:
+                footprint_into(spare, fpp[0], fpp[1], fpp[2], mp.length, mp.width,
+                               mp.rear_overhang)  # fmt: skip
+                gap = footprint_clearance(spare, o, prim, ellipses, edges, fp_dir[i, o])
+                min_fp[i] = min(min_fp[i], gap)
+                fpp[0], fpp[4] = np.nan, np.inf
