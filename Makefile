@@ -10,7 +10,7 @@ help:
 	@echo "make demo   set up .venv and run the paper scenario into out/paper/ (figures, animation, metrics)"
 	@echo "make test   set up .venv, lint (ruff), type-check (mypy) and run the test suite"
 	@echo "make test-fast  the same without the slow tests (smoke runs, numpy-engine runs)"
-	@echo "make bench  the speed table, scaling plot and the IR-SIM/navground comparison"
+	@echo "make bench  the speed table, scaling plot, the metrics' share and the IR-SIM/navground comparison"
 	@echo "make bench-numpy  per-step costs of the numpy engine and per-scan LIDAR costs"
 
 $(PY):
@@ -37,6 +37,7 @@ test-fast: lint
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_engine.py
+	$(PY) benchmarks/bench_metrics.py
 	bash benchmarks/peers/setup.sh
 	$(PY) benchmarks/peers/run.py
 

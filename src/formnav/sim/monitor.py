@@ -16,7 +16,12 @@ into the run's outcome.
 Clearances are only computed where they can matter: each vehicle keeps the distance it
 has travelled, and after a look at an obstacle it skips that obstacle until it has
 travelled far enough to come within reach of its smallest clearance so far, of ``M_v``
-or of a contact (the footprint lies within ``fp_radius`` of the reference point).
+or of a contact (the footprint lies within ``fp_radius`` of the reference point).  Within
+reach, bounds from the last exact answer decide most steps and the smallest clearances
+are evaluated exactly only where the bounds cannot rule a step out (:func:`monitor_poses`).
+
+The same loop accumulates every metric of ``metrics.json`` (:func:`tally_member`,
+:func:`tally_vehicle`; :func:`formnav.results.metrics.run_metrics` reads them).
 """
 
 from __future__ import annotations
