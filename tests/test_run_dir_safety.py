@@ -17,6 +17,7 @@ import csv
 import errno
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -65,7 +66,7 @@ def test_signal_during_the_simulation_leaves_the_folder_as_it_was(
 ) -> None:
     out, before = finished
     cmd = [sys.executable, "-m", "formnav.cli", "run", "paper", "-o", str(out), "--no-figures",
-           "--set", "time.duration=40000"]  # fmt: skip
+           "--set", "time.duration=10000"]  # fmt: skip
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=False)
     assert proc.stderr is not None
     seen = b""
@@ -174,27 +175,37 @@ def _mount_tmpfs(where: Path, options: str) -> bool:
     return proc.returncode == 0
 
 
-@pytest.fixture
-def small_disk() -> Iterator[Path]:
-    """A 256 kB file system (a real full disk), where this machine lets us mount one."""
+@pytest.fixture(params=["256k", "2m"])
+def small_disk(request: pytest.FixtureRequest) -> Iterator[tuple[Path, str]]:
+    """A small file system (a real full disk), where this machine lets us mount one.
+
+    256 kB cannot hold the run's log (refused before the run); 2 MB holds the log but
+    not the outputs (the writing fails).
+    """
     where = Path(tempfile.mkdtemp(prefix="formnav-small-"))
-    if not _mount_tmpfs(where, "size=256k"):
+    if not _mount_tmpfs(where, f"size={request.param}"):
         where.rmdir()
         pytest.skip("mounting a tmpfs needs root and CAP_SYS_ADMIN; the simulated error runs")
-    yield where
+    yield where, str(request.param)
     subprocess.run(["umount", str(where)], check=False)
     where.rmdir()
 
 
 def test_a_full_disk_is_one_line_and_leaves_nothing(
-    small_disk: Path, capsys: pytest.CaptureFixture[str]
+    small_disk: tuple[Path, str], capsys: pytest.CaptureFixture[str]
 ) -> None:
-    out = small_disk / "run"
-    assert main(["run", "target-line", "-q", "--set", "time.duration=60", "-o", str(out)]) == 1
+    disk, size = small_disk
+    out = disk / "run"
+    status = main(["run", "target-line", "-q", "--set", "time.duration=60", "-o", str(out)])
     err = capsys.readouterr().err
-    assert "No space left on device" in err
+    if size == "256k":  # the log itself cannot fit: refused before the run
+        assert status == 2
+        assert "on disk" in err
+    else:
+        assert status == 1
+        assert "No space left on device" in err
     assert len(err.strip().splitlines()) == 1
-    assert list(small_disk.iterdir()) == []
+    assert list(disk.iterdir()) == []
 
 
 def test_a_read_only_folder_is_refused_before_the_simulation(
@@ -240,11 +251,48 @@ def test_a_log_that_cannot_fit_is_refused_before_the_run(
     assert suggested is not None
     fits = load_scenario("paper", ["time.duration=1000", f"time.log_every={suggested[1]}"])
     assert simulate(fits, keep="log").t.size > 0  # the way out works
+    spilled = simulate(cfg, spill=tmp_path)  # memory-mapped files: no memory limit
+    every = int(suggested[1])
+    np.testing.assert_array_equal(spilled["x"][::every], simulate(fits)["x"])
+    assert _mapped(spilled["x"])
+
+
+def _mapped(arr: np.ndarray) -> bool:
+    """Whether ``arr`` is a view of a memory-mapped file."""
+    while arr is not None:
+        if isinstance(arr, np.memmap):
+            return True
+        arr = arr.base  # type: ignore[assignment]
+    return False
+
+
+def test_the_cli_keeps_its_log_in_memory_mapped_files(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Memory does not grow with the run's length; the disk is checked instead."""
+    from formnav import cli
+
+    seen = []
+
+    def spy(*args: object, **kwargs: object) -> object:
+        log = simulate(*args, **kwargs)  # type: ignore[arg-type]
+        seen.append((log, kwargs["spill"]))
+        return log
+
+    monkeypatch.setattr(cli, "simulate", spy)
     out = tmp_path / "run"
-    args = ["run", "paper", "-q", "--no-figures", "--set", "time.duration=1000", "-o", str(out)]
-    assert main(args) == 2
-    assert "time.log_every" in capsys.readouterr().err
-    assert not out.exists()
+    assert main([*SHORT, "-o", str(out)]) == 0
+    ((log, spill),) = seen
+    assert _mapped(log["x"])
+    assert not Path(spill).exists()  # removed when the run ended
+    _no_leftovers(out)
+    np.testing.assert_array_equal(log["x"], simulate(load_scenario(
+        "target-line", ["time.duration=5"]))["x"])  # fmt: skip
+    monkeypatch.setattr(sim_run.shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(
+        10**9, 10**9 - 1000, 1000))  # fmt: skip
+    assert main([*SHORT, "-o", str(out)]) == 2
+    assert "on disk" in capsys.readouterr().err
+    _no_leftovers(out)
 
 
 def test_figures_of_a_long_log_are_drawn_from_views() -> None:

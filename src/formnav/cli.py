@@ -10,6 +10,7 @@ Ctrl-C / SIGTERM (one line on stderr; the output directory is left as it was).
 from __future__ import annotations
 
 import argparse
+import shutil
 import signal
 import sys
 from collections.abc import Iterator, Sequence
@@ -18,12 +19,14 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from formnav._version import __version__
+from formnav.config import ScenarioConfig
 from formnav.results.io import (
     ANIMATION_NAME,
     LOG_NAME,
     TRAJECTORY_FORMATS,
     OutputError,
     check_writable,
+    open_spill,
     write_run_dir,
 )
 from formnav.results.log import LogError, RunLog
@@ -225,8 +228,33 @@ def _cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     out_dir = check_writable(out_dir)
     if args.trajectory != "csv":
         _need_pyarrow()
+    spill = open_spill(out_dir)  # the log lives in memory-mapped files while the run lasts
     try:
-        log = simulate(cfg, progress=not args.quiet, engine=args.engine)
+        metrics = _simulate_and_write(args, argv, cfg, out_dir, spill)
+    finally:
+        shutil.rmtree(spill, ignore_errors=True)
+    if not args.quiet:
+        _summary(metrics, out_dir, sys.stdout)
+    hits = _failed(metrics["outcome"], args.fail_on)
+    if hits:
+        print(
+            f"formnav: --fail-on {','.join(args.fail_on)}: the run shows {', '.join(hits)} "
+            f"(outcome: {metrics['outcome']['outcome']}; details in {out_dir}/metrics.json)",
+            file=sys.stderr,
+        )
+        return 3
+    return 0
+
+
+def _simulate_and_write(
+    args: argparse.Namespace,
+    argv: Sequence[str],
+    cfg: ScenarioConfig,
+    out_dir: Path,
+    spill: Path,
+) -> dict[str, Any]:
+    try:
+        log = simulate(cfg, progress=not args.quiet, engine=args.engine, spill=spill)
     except (KeyboardInterrupt, _Terminated) as exc:
         raise _interrupted(
             exc, "during the simulation", f"nothing was written and '{out_dir}' is as it was"
@@ -243,7 +271,7 @@ def _cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         )
 
     try:
-        metrics = write_run_dir(
+        return write_run_dir(
             log,
             out_dir,
             figures=not args.no_figures,
@@ -257,17 +285,6 @@ def _cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
             "while writing the outputs",
             f"the partial outputs were removed and '{out_dir}' is as it was",
         ) from None
-    if not args.quiet:
-        _summary(metrics, out_dir, sys.stdout)
-    hits = _failed(metrics["outcome"], args.fail_on)
-    if hits:
-        print(
-            f"formnav: --fail-on {','.join(args.fail_on)}: the run shows {', '.join(hits)} "
-            f"(outcome: {metrics['outcome']['outcome']}; details in {out_dir}/metrics.json)",
-            file=sys.stderr,
-        )
-        return 3
-    return 0
 
 
 def _need_pyarrow() -> None:

@@ -15,7 +15,10 @@ Writing never destroys what a user made and a folder never mixes two runs:
   full disk or any error removes the partial folder and leaves the directory as it was;
   a folder left by a killed process is marked ``UNFINISHED`` and the next run to the
   same directory replaces it;
-* :func:`check_writable` tries the location before a simulation starts.
+* :func:`check_writable` tries the location before a simulation starts;
+* ``formnav run`` records the log into memory-mapped files in ``.<name>.formnav-spill/``
+  (:func:`open_spill`), removed when the run ends, so memory does not grow with the
+  run's length.
 """
 
 from __future__ import annotations
@@ -48,7 +51,9 @@ __all__ = [
     "UNFINISHED_NAME",
     "OutputError",
     "check_writable",
+    "open_spill",
     "prepare_run_dir",
+    "spill_dir",
     "staging_dir",
     "write_run_dir",
     "write_trajectory_csv",
@@ -114,6 +119,23 @@ def staging_dir(out_dir: Path) -> Path:
     return out_dir.parent / f".{out_dir.name}.formnav-partial"
 
 
+def spill_dir(out_dir: Path) -> Path:
+    """The hidden sibling where a CLI run keeps its log as memory-mapped files while it runs."""
+    return out_dir.parent / f".{out_dir.name}.formnav-spill"
+
+
+def open_spill(out_dir: Path) -> Path:
+    """A fresh :func:`spill_dir` (one left by a killed run is replaced); returns it."""
+    spill = spill_dir(out_dir)
+    _clear_staging(spill)
+    spill.mkdir(parents=True)
+    (spill / UNFINISHED_NAME).write_text(
+        "formnav keeps a running simulation's log here; it is removed when the run ends\n",
+        encoding="utf-8",
+    )
+    return spill
+
+
 def _aside_dir(out_dir: Path) -> Path:
     return out_dir.parent / f".{out_dir.name}.formnav-old"
 
@@ -163,7 +185,7 @@ def check_writable(out_dir: Path) -> Path:
 
 
 def _clear_staging(stage: Path) -> None:
-    """Remove a partial folder of an earlier, unfinished run (or refuse a stranger's)."""
+    """Remove a partial or spill folder of an unfinished run (or refuse a stranger's)."""
     if not stage.exists():
         return
     if not (stage / UNFINISHED_NAME).is_file():

@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numba
@@ -160,21 +161,32 @@ def draw_noise(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
 
 
 def record_buffers(
-    samples: int, b_size: int, n: int, scans: int = 0, beams: int = 0
+    samples: int, b_size: int, n: int, scans: int = 0, beams: int = 0, spill: Path | None = None
 ) -> tuple[np.ndarray, ...]:
     """``(rf, ri, rb, rcyc, rm, rscan, rpose)``: the loop's record arrays.
 
     ``samples`` step records; ``scans`` stored fleet scans of ``beams`` beams (ranges
     as float32, ``(S, B, N, R)``) with the poses they were taken from ``(S, B, N, 3)``.
+    ``spill``: a folder where the arrays are memory-mapped ``.npy`` files instead (the
+    operating system keeps in memory only what is in use, so memory does not grow
+    with the run's length).
     """
-    return (
-        np.zeros((fe.NRF, samples, b_size, n)),
-        np.zeros((len(fe.INT_FIELDS), samples, b_size, n), dtype=np.int64),
-        np.zeros((len(fe.BOOL_FIELDS), samples, b_size, n), dtype=bool),
-        np.zeros((samples, b_size, 5)),
-        np.zeros((samples, b_size)),
-        np.zeros((scans, b_size, n, beams), dtype=np.float32),
-        np.zeros((scans, b_size, n, 3)),
+    shapes: tuple[tuple[tuple[int, ...], Any], ...] = (
+        ((fe.NRF, samples, b_size, n), np.float64),
+        ((len(fe.INT_FIELDS), samples, b_size, n), np.int64),
+        ((len(fe.BOOL_FIELDS), samples, b_size, n), np.bool_),
+        ((samples, b_size, 5), np.float64),
+        ((samples, b_size), np.float64),
+        ((scans, b_size, n, beams), np.float32),
+        ((scans, b_size, n, 3), np.float64),
+    )
+    if spill is None:
+        return tuple(np.zeros(shape, dtype=dtype) for shape, dtype in shapes)
+    return tuple(
+        np.asarray(
+            np.lib.format.open_memmap(spill / f"rec{j}.npy", mode="w+", dtype=dtype, shape=shape)
+        )
+        for j, (shape, dtype) in enumerate(shapes)
     )
 
 
@@ -304,6 +316,7 @@ def simulate_packed(
     tick: Callable[[int], Any] | None = None,
     interpret: bool = False,
     scans: bool = True,
+    spill: Path | None = None,
 ) -> RunLog:
     """Run a batch on the compiled loop (``interpret``: its Python source, ``engine="numpy"``).
 
@@ -320,6 +333,8 @@ def simulate_packed(
         Run the composition in Python (the stages it calls stay compiled).
     scans : bool
         With ``keep="log"``, store the fleet's scans every ``lidar.log_period``.
+    spill : Path, optional
+        Keep the log in memory-mapped files in this folder (:func:`record_buffers`).
 
     Raises
     ------
@@ -331,7 +346,7 @@ def simulate_packed(
     every, samples, scan_every, n_scans = log_extent(configs, setup, keep, scans)
     b_size, n = state.shape
     packed = pack(setup, state)
-    rec = record_buffers(samples, b_size, n, n_scans, setup.lidar.beams.shape[0])
+    rec = record_buffers(samples, b_size, n, n_scans, setup.lidar.beams.shape[0], spill)
     chunk = INTERPRETED_CHUNK_STEPS if interpret else CHUNK_STEPS
     spec = setup.lidar.spec
     if setup.perception_lidar and (spec.noise_sigma > 0.0 or spec.dropout > 0.0):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,7 @@ def simulate_batch(
     callback: Callable[[int, int], Any] | None = None,
     engine: str = "auto",
     keep: str = "log",
+    spill: str | Path | None = None,
 ) -> RunLog:
     """Run B structurally equal scenarios side by side as one batch.
 
@@ -68,6 +70,11 @@ def simulate_batch(
         ``log`` (default): record every ``time.log_every``-th step and the fleet's
         scans every ``lidar.log_period``; ``none``: record nothing — the returned
         log has no samples, only the final state.
+    spill : path, optional
+        An existing folder: the log is recorded into memory-mapped ``.npy`` files
+        there (memory then does not grow with the run's length; the files hold the
+        log's arrays while it is in use, remove them after).  Without it a log that
+        cannot fit in the memory available is refused before the run.
 
     Returns
     -------
@@ -77,7 +84,10 @@ def simulate_batch(
     if keep not in KEEP:
         raise EngineError(f"keep: unknown value {keep!r}; use one of {', '.join(KEEP)}")
     configs = tuple(_as_config(s) for s in scenarios)
-    return _simulate(configs, progress, callback, engine, keep)
+    where = None if spill is None else Path(spill)
+    if where is not None and not where.is_dir():
+        raise EngineError(f"spill: '{where}' is not a folder; create it first")
+    return _simulate(configs, progress, callback, engine, keep, spill=where)
 
 
 def _simulate(
@@ -88,6 +98,7 @@ def _simulate(
     keep: str,
     max_tracks: int | None = None,
     scans: bool = True,
+    spill: Path | None = None,
 ) -> RunLog:
     """:func:`simulate_batch` with the initial track capacity ``max_tracks`` (lidar).
 
@@ -99,7 +110,7 @@ def _simulate(
         setup = build_setup(configs)
         state = initial_state(configs, max_tracks)
         try:
-            return _run(configs, setup, state, progress, callback, engine, keep, scans)
+            return _run(configs, setup, state, progress, callback, engine, keep, scans, spill)
         except TrackStoreFull as full:
             max_tracks = 2 * int(full.args[0])
 
@@ -113,6 +124,7 @@ def _run(
     engine: str,
     keep: str,
     scans: bool,
+    spill: Path | None = None,
 ) -> RunLog:
     """One attempt of :func:`_simulate` on the chosen engine."""
     steps = configs[0].time.steps
@@ -121,7 +133,10 @@ def _run(
     from formnav._jit import ready
     from formnav.sim.engine import log_bytes, simulate_packed
 
-    check_memory(log_bytes(configs, setup, keep, scans), configs)
+    if spill is None:
+        check_memory(log_bytes(configs, setup, keep, scans), configs)
+    else:
+        check_disk(sum(log_bytes(configs, setup, keep, scans)), spill)
     ready()  # the compile cache (both engines call compiled stages)
     with tqdm(
         total=steps, disable=not progress, desc=label, unit="step", unit_scale=True, leave=False
@@ -134,8 +149,9 @@ def _run(
                 callback(k - 1, steps)
 
         return simulate_packed(
-            configs, setup, state, keep=keep, tick=tick, interpret=interpret, scans=scans
-        )
+            configs, setup, state, keep=keep, tick=tick, interpret=interpret, scans=scans,
+            spill=spill,
+        )  # fmt: skip
 
 
 #: A run log may take at most this share of the memory available when the run starts.
@@ -166,7 +182,9 @@ def available_memory() -> int | None:
 
 
 def _size(nbytes: float) -> str:
-    return f"{nbytes / 2**30:.1f} GiB" if nbytes >= 2**30 else f"{nbytes / 2**20:.0f} MiB"
+    if nbytes >= 2**30:
+        return f"{nbytes / 2**30:.1f} GiB"
+    return f"{nbytes / 2**20:.0f} MiB" if nbytes >= 2**20 else f"{nbytes / 2**10:.0f} KiB"
 
 
 def check_memory(nbytes: tuple[int, int], configs: Sequence[ScenarioConfig]) -> None:
@@ -199,12 +217,24 @@ def check_memory(nbytes: tuple[int, int], configs: Sequence[ScenarioConfig]) -> 
     )
 
 
+def check_disk(nbytes: int, where: Path) -> None:
+    """Refuse a run whose log cannot fit on the disk of ``where``, before it starts."""
+    free = shutil.disk_usage(where).free
+    if nbytes > free:
+        raise EngineError(
+            f"time.log_every: the run log would take about {_size(nbytes)} on disk in "
+            f"'{where}', which has {_size(free)} free; record fewer samples (a larger "
+            "time.log_every), shorten time.duration, or free some space"
+        )
+
+
 def simulate(
     scenario: ScenarioConfig | str | Path,
     *,
     progress: bool = False,
     engine: str = "auto",
     keep: str = "log",
+    spill: str | Path | None = None,
 ) -> RunLog:
     """Run one scenario (a batch of one).
 
@@ -213,7 +243,7 @@ def simulate(
     scenario : ScenarioConfig, path or packaged name
     progress : bool
         Show a progress bar on stderr.
-    engine, keep : str
+    engine, keep, spill
         See :func:`simulate_batch`.
 
     Returns
@@ -227,7 +257,7 @@ def simulate(
     >>> log.shape
     (6000, 1, 1)
     """
-    return simulate_batch([scenario], progress=progress, engine=engine, keep=keep)
+    return simulate_batch([scenario], progress=progress, engine=engine, keep=keep, spill=spill)
 
 
 def batch_metrics(
