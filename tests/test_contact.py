@@ -9,11 +9,9 @@ from hypothesis import strategies as st
 
 from formnav.sensing.contact import (
     footprint_into,
-    quad_ellipse_distance,
     quad_ellipse_nearest,
     quad_hits_ellipse,
     quad_hits_polygon,
-    quad_polygon_distance,
     quad_polygon_nearest,
     quads_touch,
 )
@@ -69,7 +67,7 @@ def test_quad_to_ellipse_distance_matches_shapely(
     quad = _quad(x, y, th)
     ellipse = np.array([0.5, -0.2, max(a, b), min(a, b), om])
     gap = float(shapely.distance(shapely.Polygon(quad), ellipse_polygon(*ellipse)))
-    dist = quad_ellipse_distance(quad, ellipse)
+    dist = quad_ellipse_nearest(quad, ellipse)[0]
     # the 512-gon lies inside the ellipse, within 2e-5·a of it
     assert gap - 2e-5 * max(a, b) - 1e-9 <= dist <= gap + 1e-9
     assert (dist == 0.0) == quad_hits_ellipse(quad, ellipse)
@@ -93,7 +91,7 @@ def test_quad_to_polygon_distance_matches_shapely(
     edges = np.column_stack((verts, np.roll(verts, -1, axis=0)))
     quad = _quad(x, y, th)
     expected = float(shapely.distance(shapely.Polygon(quad), shapely.Polygon(verts)))
-    assert quad_polygon_distance(quad, edges, 0, edges.shape[0]) == pytest.approx(
+    assert quad_polygon_nearest(quad, edges, 0, edges.shape[0])[0] == pytest.approx(
         expected, abs=1e-12
     )
     dist, fx, fy, ox, oy = quad_polygon_nearest(quad, edges, 0, edges.shape[0])

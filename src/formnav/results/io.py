@@ -140,13 +140,12 @@ def _aside_dir(out_dir: Path) -> Path:
     return out_dir.parent / f".{out_dir.name}.formnav-old"
 
 
-def prepare_run_dir(out_dir: Path, create: bool = False) -> Path:
+def prepare_run_dir(out_dir: Path) -> Path:
     """Check that ``out_dir`` may be (re)written; return its resolved path.
 
     Refuses a path that is a file, and a non-empty directory that is not a formnav run
     directory (no ``run.json``).  The path is resolved first (``..``, symbolic links),
-    so ``some/missing/..`` is checked as the directory it names.  ``create`` makes the
-    directory (and its ``figures/``) when it is missing.
+    so ``some/missing/..`` is checked as the directory it names.
     """
     out_dir = Path(out_dir).expanduser().resolve()
     if out_dir.exists() and not out_dir.is_dir():
@@ -160,8 +159,6 @@ def prepare_run_dir(out_dir: Path, create: bool = False) -> Path:
         )
     if out_dir.parent == out_dir:
         raise OutputError(f"cannot write a run into the root directory '{out_dir}'; use -o")
-    if create:
-        (out_dir / "figures").mkdir(parents=True, exist_ok=True)
     return out_dir
 
 

@@ -11,7 +11,7 @@ edges ``(x1, y1, x2, y2)`` of rectangles and polygons.  Closed sets: touching co
 * :func:`quad_hits_polygon` — any edge pair crossing, or one shape holding a vertex of
   the other (crossing-number test), for simple polygons, convex or not;
 * :func:`quads_touch` — two footprints, the same test;
-* :func:`quad_ellipse_distance`, :func:`quad_polygon_distance` — the distance between a
+* :func:`quad_ellipse_nearest`, :func:`quad_polygon_nearest` — the distance between a
   footprint and an obstacle (0 on contact), for the footprint clearance.
 
 They are compiled and called by the run monitor (:mod:`formnav.sim.monitor`) inside the
@@ -253,12 +253,6 @@ def quad_ellipse_nearest(
 
 
 @jit(inline=True)
-def quad_ellipse_distance(quad: FloatArray, e: FloatArray) -> float:
-    """Distance between the footprint ``quad`` and the closed ellipse ``e`` (0: contact)."""
-    return quad_ellipse_nearest(quad, e)[0]
-
-
-@jit(inline=True)
 def quad_polygon_nearest(
     quad: FloatArray, edges: FloatArray, first: int, count: int
 ) -> tuple[float, float, float, float, float]:  # fmt: skip
@@ -287,9 +281,3 @@ def quad_polygon_nearest(
             if d2 < best:
                 best, fx, fy, ox, oy = d2, px, py, x2, y2
     return float(np.sqrt(best)), fx, fy, ox, oy
-
-
-@jit(inline=True)
-def quad_polygon_distance(quad: FloatArray, edges: FloatArray, first: int, count: int) -> float:
-    """Distance between the footprint ``quad`` and the closed polygon (0: contact)."""
-    return quad_polygon_nearest(quad, edges, first, count)[0]

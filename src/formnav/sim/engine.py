@@ -160,6 +160,24 @@ def draw_noise(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
     packed["noise"] = noise
 
 
+def record_layout(
+    samples: int, b_size: int, n: int, scans: int = 0, beams: int = 0
+) -> tuple[tuple[tuple[int, ...], Any], ...]:
+    """``(shape, dtype)`` of each of :func:`record_buffers`' arrays, in their order.
+
+    The first five hold the step samples, the last two the stored scans.
+    """
+    return (
+        ((fe.NRF, samples, b_size, n), np.float64),
+        ((len(fe.INT_FIELDS), samples, b_size, n), np.int64),
+        ((len(fe.BOOL_FIELDS), samples, b_size, n), np.bool_),
+        ((samples, b_size, 5), np.float64),
+        ((samples, b_size), np.float64),
+        ((scans, b_size, n, beams), np.float32),
+        ((scans, b_size, n, 3), np.float64),
+    )
+
+
 def record_buffers(
     samples: int, b_size: int, n: int, scans: int = 0, beams: int = 0, spill: Path | None = None
 ) -> tuple[np.ndarray, ...]:
@@ -171,22 +189,14 @@ def record_buffers(
     operating system keeps in memory only what is in use, so memory does not grow
     with the run's length).
     """
-    shapes: tuple[tuple[tuple[int, ...], Any], ...] = (
-        ((fe.NRF, samples, b_size, n), np.float64),
-        ((len(fe.INT_FIELDS), samples, b_size, n), np.int64),
-        ((len(fe.BOOL_FIELDS), samples, b_size, n), np.bool_),
-        ((samples, b_size, 5), np.float64),
-        ((samples, b_size), np.float64),
-        ((scans, b_size, n, beams), np.float32),
-        ((scans, b_size, n, 3), np.float64),
-    )
+    layout = record_layout(samples, b_size, n, scans, beams)
     if spill is None:
-        return tuple(np.zeros(shape, dtype=dtype) for shape, dtype in shapes)
+        return tuple(np.zeros(shape, dtype=dtype) for shape, dtype in layout)
     return tuple(
         np.asarray(
             np.lib.format.open_memmap(spill / f"rec{j}.npy", mode="w+", dtype=dtype, shape=shape)
         )
-        for j, (shape, dtype) in enumerate(shapes)
+        for j, (shape, dtype) in enumerate(layout)
     )
 
 
@@ -207,11 +217,11 @@ def log_bytes(
 ) -> tuple[int, int]:
     """Bytes of the record arrays :func:`simulate_packed` allocates: ``(samples, scans)``."""
     _, samples, _, n_scans = log_extent(configs, setup, keep, scans)
-    b_size, n = len(configs), configs[0].n_vehicles
-    per_sample = b_size * n * (8 * fe.NRF + 8 * len(fe.INT_FIELDS) + len(fe.BOOL_FIELDS))
-    per_sample += b_size * 8 * 6  # cycle, m
-    per_scan = b_size * n * (4 * setup.lidar.beams.shape[0] + 8 * 3)
-    return int(samples * per_sample), int(n_scans * per_scan)
+    layout = record_layout(
+        samples, len(configs), configs[0].n_vehicles, n_scans, setup.lidar.beams.shape[0]
+    )
+    sizes = [int(np.prod(shape)) * np.dtype(dtype).itemsize for shape, dtype in layout]
+    return sum(sizes[:5]), sum(sizes[5:])
 
 
 def run_steps(

@@ -216,7 +216,7 @@ def _member_steps(
     min_fp, vt = stats.min_fp[b], vehicle_tally(stats, b)
     bounds = (min_fp, near_t, near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare)
     settle, event_t, event_on = stats.settle[b], stats.event_t[b], stats.event_on[b]
-    n_steps, shape_prev, mode_prev = stats.n_steps[b], stats.shape_prev[b], stats.mode_prev[b]
+    shape_prev, mode_prev = stats.shape_prev[b], stats.mode_prev[b]
     window_t, n_windows = stats.window_t[b], stats.n_windows[b]
     n_events, avoid_s = stats.n_events[b], stats.avoid_s[b]
     settle_from = vt.settle_from
@@ -290,7 +290,6 @@ def _member_steps(
                 event_on, shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s,
                 mparams,
             )  # fmt: skip
-            n_steps += 1
         tx, ty, tth, tv, tc = ref.x, ref.y, ref.theta, ref.v, ref.c
         if on:
             tx, ty = x[b, 0], y[b, 0]
@@ -399,16 +398,16 @@ def _member_steps(
         )  # fmt: skip
     _store_sums(b, stats, t_collision, below_r_int_s, below_margin_s, min_pair_margin,
                 t_non_finite, t_deadlock, deadlock_s)  # fmt: skip
-    _store_tally(b, stats, n_steps, shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s)
+    _store_tally(b, stats, shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s)
 
 
 @jit(inline=True)
 def _store_tally(
-    b: int, stats: RunStats, n_steps: int, shape_prev: int, mode_prev: int, window_t: float,
-    n_windows: int, n_events: int, avoid_s: float,
+    b: int, stats: RunStats, shape_prev: int, mode_prev: int, window_t: float, n_windows: int,
+    n_events: int, avoid_s: float,
 ) -> None:  # fmt: skip
     """Member ``b``'s scalar metric fields back into the record after its steps."""
-    stats.n_steps[b], stats.shape_prev[b], stats.mode_prev[b] = n_steps, shape_prev, mode_prev
+    stats.shape_prev[b], stats.mode_prev[b] = shape_prev, mode_prev
     stats.window_t[b], stats.n_windows[b] = window_t, n_windows
     stats.n_events[b], stats.avoid_s[b] = n_events, avoid_s
 

@@ -112,8 +112,6 @@ class RunStats(NamedTuple):
     The remaining fields are the run's metrics (:mod:`formnav.results.metrics`),
     accumulated at every step from the values the run log records:
 
-    n_steps : (B,) int array
-        Steps monitored.
     shape_prev, mode_prev : (B,) int arrays
         The shape in force and the leader's mode (1: avoiding) at the last step.
     avoid_s : (B,) float array
@@ -180,7 +178,6 @@ class RunStats(NamedTuple):
     stalled_s: FloatArray
     goal_d: FloatArray
     settled: BoolArray
-    n_steps: IntArray
     shape_prev: IntArray
     mode_prev: IntArray
     avoid_s: FloatArray
@@ -260,7 +257,6 @@ class RunStats(NamedTuple):
             stalled_s=np.zeros((b_size, n)),
             goal_d=np.full((b_size, n), np.inf),
             settled=np.zeros((b_size, n), dtype=bool),
-            n_steps=np.zeros(b_size, dtype=np.int64),
             shape_prev=np.full(b_size, -1, dtype=np.int64),
             mode_prev=np.zeros(b_size, dtype=np.int64),
             avoid_s=np.zeros(b_size),
