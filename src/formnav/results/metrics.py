@@ -424,7 +424,7 @@ def run_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
         "avoidance_on_s": [float(t) for t in times[on]],
         "avoidance_off_s": [float(t) for t in times[~on]],
         "events_truncated": bool(
-            st.n_events[b] > EVENT_CAPACITY or st.n_windows[b] >= EVENT_CAPACITY
+            st.n_events[b] > EVENT_CAPACITY or st.n_windows[b] > EVENT_CAPACITY
         ),
         "outcome": classify(log, b),
         "vehicles": vehicles,
