@@ -45,7 +45,7 @@ from numba.extending import register_jitable
 from formnav import _kern
 
 #: Options of every compiled function (machine code cached on disk once :func:`ready` ran).
-JIT_OPTIONS: dict[str, Any] = {"nogil": True, "error_model": "numpy"}
+JIT_OPTIONS: dict[str, Any] = {"nogil": True, "error_model": "numpy", "_nrt": True}
 
 #: Modules holding compiled functions (the disk cache is switched on for each by :func:`ready`).
 COMPILED_MODULES = (
@@ -123,10 +123,16 @@ def _register_kernels(globals_: dict[str, Any]) -> None:
 def jit(fn: F, /) -> F: ...
 @overload
 def jit(
-    *, inline: bool = False, parallel: bool = False, python: bool = False
+    *, inline: bool = False, parallel: bool = False, python: bool = False, nrt: bool = True
 ) -> Callable[[F], F]: ...
 def jit(
-    fn: F | None = None, /, *, inline: bool = False, parallel: bool = False, python: bool = False
+    fn: F | None = None,
+    /,
+    *,
+    inline: bool = False,
+    parallel: bool = False,
+    python: bool = False,
+    nrt: bool = True,
 ) -> F | Callable[[F], F]:
     """Compile ``fn`` with numba (lazily, on its first call) with :data:`JIT_OPTIONS`.
 
@@ -142,6 +148,16 @@ def jit(
     python : bool
         ``fn`` calls Python in a ``numba.objmode`` block (a SciPy routine that has no
         compiled form): compiled without ``nogil``, since that block holds the GIL.
+    nrt : bool
+        ``False``: compiled without reference counting (numba's runtime, NRT, off).
+        With it, every array a compiled function binds — an argument, a view such as
+        ``a[i]``, a record's field — may cost an atomic increment and decrement, and
+        inside a time loop these took a third of the batch engine's time.  Without
+        it the function borrows every array from its caller, which keeps them alive
+        for the whole call; it may not allocate (numba refuses ``np.empty``, lists,
+        … in it at compile time), nor may the helpers inlined into it.  Functions it
+        calls that are not inlined keep their own setting (:data:`JIT_OPTIONS` sets
+        it explicitly, so it is never inherited from the caller).
     """
 
     def wrap(f: F) -> F:
@@ -153,6 +169,7 @@ def jit(
             opts["parallel"] = True
         if python:
             opts.pop("nogil")
+        opts["_nrt"] = nrt
         return cast(F, numba.njit(**opts)(f))
 
     return wrap(fn) if fn is not None else wrap

@@ -106,7 +106,7 @@ def fold_pair(
     return min(psi_i, f_i), min(psi_j, f_j), near_i, near_j
 
 
-@jit
+@jit(nrt=False)
 def fleet_penalty_into(
     x: np.ndarray,
     y: np.ndarray,
@@ -150,7 +150,9 @@ def fleet_penalty_into(
     # Grid of R_ext cells: keys of the vehicles' cells, sorted by an insertion sort of the
     # previous step's order (vehicles move little per step, so the order is nearly sorted and
     # the sort O(N) in practice; O(N log N) for the searches below).
-    x_min, y_min, y_max = x.min(), y.min(), y.max()
+    x_min, y_min, y_max = x[0], y[0], y[0]  # (a loop: nothing allocated, see jit(nrt=False))
+    for i in range(1, n):
+        x_min, y_min, y_max = min(x_min, x[i]), min(y_min, y[i]), max(y_max, y[i])
     rows = int((y_max - y_min) / r_ext) + 3
     for i in range(n):
         keys[i] = (int((x[i] - x_min) / r_ext) + 1) * rows + int((y[i] - y_min) / r_ext) + 1

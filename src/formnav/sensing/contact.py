@@ -118,7 +118,7 @@ def _segment_origin_sq(ax: float, ay: float, bx: float, by: float) -> float:
     return px * px + py * py
 
 
-@jit(inline=True)
+@jit
 def quad_hits_ellipse(quad: FloatArray, e: FloatArray) -> bool:
     """Whether the footprint ``quad`` ``(4, 2)`` meets the closed ellipse ``e`` ``(5,)``."""
     cx, cy, a, b, om = e[0], e[1], e[2], e[3], e[4]
@@ -181,7 +181,7 @@ def _segment_foot(
     return fx, fy, (px - fx) ** 2 + (py - fy) ** 2
 
 
-@jit(inline=True)
+@jit
 def quad_ellipse_nearest(
     quad: FloatArray, e: FloatArray
 ) -> tuple[float, float, float, float, float]:  # fmt: skip

@@ -133,7 +133,7 @@ def _vehicle(
     return gains, limits
 
 
-@jit
+@jit(nrt=False)
 def _member_steps(
     b: int, k0: int, k1: int, every: int, s0: int, batch: Arrays, rec: Arrays
 ) -> None:
@@ -156,12 +156,12 @@ def _member_steps(
     scan_log = params.scan_log_every
     if rscan.shape[0] == 0:
         scan_log = 0
-    psi_all, near_all, keys, order, dist_all = work
+    psi_all, near_all, keys, order, dist_all, ids_all, spare_all = work
     n = x.shape[1]
     dt = params.dt
     n_obs = params.n_obstacles[b]
     obs = obstacles[b]
-    obs_ids = np.arange(obs.shape[0])
+    obs_ids = ids_all[b]
     perceiving = params.perception_lidar
     scanning = perceiving or aparams.corridor
     scan_every = scan.scan_every
@@ -179,9 +179,6 @@ def _member_steps(
     nearest = near_all[b]
     r_int = params.r_int[b]
     k_r = params.k_r[b]
-    vehicles = [_vehicle(ctrl_all, lim_all, b, i) for i in range(n)]
-    ctrls = [cl[0] for cl in vehicles]
-    lims = [cl[1] for cl in vehicles]
     xb, yb, thb = x[b], y[b], th[b]
     keys_b, order_b = keys[b], order[b]
     next_t = next_switch_time(b, switch_times, fs)
@@ -199,7 +196,7 @@ def _member_steps(
     next_check, near_t, near_k = stats.next_check[b], stats.near_t[b], stats.near_k[b]
     pc_dir, pc_pend = stats.pc_dir[b], stats.pc_pend[b]
     fp_dir, fp_pend = stats.fp_dir[b], stats.fp_pend[b]
-    spare = np.empty((4, 2))
+    spare = spare_all[b]
     progress_x, progress_y, progress_t = (
         stats.progress_x[b],
         stats.progress_y[b],
@@ -299,7 +296,7 @@ def _member_steps(
             )  # fmt: skip
             tv = aparams.speed_factor * params.v_max_vehicle[b]
         # 4 leader law
-        ctrl, lim = ctrls[0], lims[0]
+        ctrl, lim = _vehicle(ctrl_all, lim_all, b, 0)
         err = tracking_errors(x[b, 0], y[b, 0], th[b, 0], tx, ty, tth, ctrl.xi)
         goal_d[0] = np.hypot(ref.x - x[b, 0], ref.y - y[b, 0])  # to its own goal
         law = target_reaching_law(err, tv, tc, ctrl, lim)
@@ -352,7 +349,7 @@ def _member_steps(
             node_v = node.v
             if params.h_dot_in_speed:
                 node_v = node_speed_sfr(v_l, h, li, c_l, h_dot)
-            ctrl, lim = ctrls[i], lims[i]
+            ctrl, lim = _vehicle(ctrl_all, lim_all, b, i)
             err = tracking_errors(x[b, i], y[b, i], th[b, i], node.x, node.y, node.theta, ctrl.xi)
             goal_d[i] = err.d
             law = target_reaching_law(err, node_v, node.c, ctrl, lim)
@@ -382,7 +379,7 @@ def _member_steps(
             )
             v[b, i], gam[b, i], stopped[b, i] = v_i, law.gamma, stop_i
         x[b, 0], y[b, 0], th[b, 0] = integrate_arc(
-            xl, yl, thl, v_l, lead_gamma, lims[0].wheelbase, dt
+            xl, yl, thl, v_l, lead_gamma, lim_all.wheelbase[b, 0], dt
         )
         v[b, 0], gam[b, 0], stopped[b, 0] = v_l, lead_gamma, stop
         # 9 monitor: progress, settling, deadlock, non-finite values
@@ -437,7 +434,7 @@ def _record(rf: np.ndarray, s: int, b: int, i: int, vals: tuple[float, ...]) -> 
      rf[20, s, b, i]) = vals  # fmt: skip
 
 
-@jit
+@jit(nrt=False)
 def run_members(
     first: int, stride: int, k0: int, k1: int, every: int, s0: int, batch: Arrays, rec: Arrays
 ) -> None:

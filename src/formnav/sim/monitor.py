@@ -832,7 +832,7 @@ def tally_vehicle(
     return t_non_finite
 
 
-@jit
+@jit(nrt=False)
 def point_clearance(
     x: float, y: float, e: FloatArray, c: float, s: float, near_t: FloatArray,
     near_k: IntArray, o: int, k: int, pcd: FloatArray,
@@ -866,7 +866,7 @@ def point_clearance(
     return dist
 
 
-@jit
+@jit(nrt=False)
 def footprint_clearance(
     quad: FloatArray, o: int, prim: IntArray, ellipses: FloatArray, edges: FloatArray,
     fpd: FloatArray,
@@ -902,7 +902,7 @@ def corner_bounds(quad: FloatArray, fpd: FloatArray) -> tuple[float, float]:
     return lb - fpd[2], np.sqrt(ub2)
 
 
-@jit
+@jit(nrt=False)
 def flush_pending(
     enclosing: FloatArray, rot: FloatArray, n_obs: int, prim: IntArray, ellipses: FloatArray,
     edges: FloatArray, min_clearance: FloatArray, min_fp: FloatArray, near_t: FloatArray,
