@@ -29,6 +29,7 @@ from formnav.sim.monitor import (
     CONVERGED_ETHETA_DEG,
     D_SAMPLE_TIMES_S,
     EVENT_CAPACITY,
+    PAIR_VEHICLES_MAX,
 )
 
 __all__ = [
@@ -40,7 +41,7 @@ __all__ = [
 ]
 
 #: Fleets up to this size get every pair's minimum distance in ``min_distance_m``.
-MAX_PAIRS_VEHICLES = 12
+MAX_PAIRS_VEHICLES = PAIR_VEHICLES_MAX
 
 
 def time_to_converge(

@@ -64,6 +64,7 @@ from formnav.sim.monitor import (
     flush_pending,
     monitor_poses,
     monitor_progress,
+    sample_index,
     tally_member,
     tally_vehicle,
     vehicle_tally,
@@ -211,7 +212,8 @@ def _member_steps(
         stats.deadlock_s[b],
     )
     min_fp, vt = stats.min_fp[b], vehicle_tally(stats, b)
-    bounds = (min_fp, near_t, near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare)
+    min_pair, pair_next = stats.min_pair[b : b + 1], stats.pair_next[b]
+    bounds = (min_fp, near_t, near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare, min_pair, pair_next)
     settle, event_t, event_on = stats.settle[b], stats.event_t[b], stats.event_on[b]
     shape_prev, mode_prev = stats.shape_prev[b], stats.mode_prev[b]
     window_t, n_windows = stats.window_t[b], stats.n_windows[b]
@@ -281,7 +283,9 @@ def _member_steps(
                 apply_switch(b, req, t, nodes, k_r, fs)
         # 3 leader set-point
         on = avoid.active[b]
+        sample = -1
         if monitoring:
+            sample = sample_index(k, mparams.d_at_k)
             shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s = tally_member(
                 k, t, dt, fs.shape[b], 1 if on else 0, goal_d, settle, settle_from, event_t,
                 event_on, shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s,
@@ -324,7 +328,7 @@ def _member_steps(
                 0, k, t, dt, x[b, 0], y[b, 0], float(err.d), float(err.etheta), float(err.ey),
                 float(law.gamma), float(law.gamma_raw), float(v_l), float(law.v_raw), psi[0],
                 bool(stop), True, lim.gamma_max, lim.v_min, lim.v_max, vt, mparams,
-                t_non_finite,
+                t_non_finite, sample,
             )  # fmt: skip
         rec_now = every > 0 and k % every == 0
         s = k // every - s0 if every > 0 else 0
@@ -363,7 +367,7 @@ def _member_steps(
                     i, k, t, dt, x[b, i], y[b, i], float(err.d), float(err.etheta),
                     float(err.ey), float(law.gamma), float(law.gamma_raw), float(v_i),
                     float(law.v_raw), psi[i], bool(stop_i), bool(node.feasible), lim.gamma_max,
-                    lim.v_min, lim.v_max, vt, mparams, t_non_finite,
+                    lim.v_min, lim.v_max, vt, mparams, t_non_finite, sample,
                 )  # fmt: skip
             if rec_now:
                 _record(rf, s, b, i, (x[b, i], y[b, i], th[b, i], v_i, law.gamma, law.v_raw,

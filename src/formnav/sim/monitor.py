@@ -60,6 +60,10 @@ CONVERGED_ETHETA_DEG = 1.0
 D_SAMPLE_TIMES_S = (5.0, 10.0, 20.0, 40.0)
 #: Reconfiguration windows (settling times) and avoidance events kept per member.
 EVENT_CAPACITY = 64
+#: Fleets up to this size keep every pair's smallest distance (``metrics.json``'s
+#: ``pair_min_distance_m``); larger ones only the fleet's, and skip the pairs that
+#: cannot have come close enough to matter (:func:`monitor_poses`).
+PAIR_VEHICLES_MAX = 12
 
 
 class RunStats(NamedTuple):
@@ -80,7 +84,14 @@ class RunStats(NamedTuple):
     min_pair_margin : (B,) float array
         Smallest ``d_ij − min(R_int,i, R_int,j)`` over pairs and steps.
     pair_min : (B, N, N) float array
-        Smallest distance between the reference points of ``i < j`` (upper triangle).
+        Smallest distance between the reference points of ``i < j`` (upper triangle;
+        above :data:`PAIR_VEHICLES_MAX` vehicles, exact for the pairs that came closest
+        and an upper bound for the others).
+    min_pair : (B,) float array
+        Smallest distance between any two reference points.
+    pair_next : (B, N, N) float array
+        Above :data:`PAIR_VEHICLES_MAX` vehicles: the sum of the pair's ``travelled``
+        at which it is looked at again.
     pair_contacts : (B, N, N) int array
         Footprint contact episodes of each pair (upper triangle).
     pair_touching : (B, N, N) bool array
@@ -159,6 +170,8 @@ class RunStats(NamedTuple):
     below_margin_s: FloatArray
     min_pair_margin: FloatArray
     pair_min: FloatArray
+    min_pair: FloatArray
+    pair_next: FloatArray
     pair_contacts: IntArray
     pair_touching: BoolArray
     obstacle_contacts: IntArray
@@ -238,6 +251,8 @@ class RunStats(NamedTuple):
             below_margin_s=np.zeros(b_size),
             min_pair_margin=inf_b.copy(),
             pair_min=np.full((b_size, n, n), np.inf),
+            min_pair=inf_b.copy(),
+            pair_next=np.zeros((b_size, n, n)),
             pair_contacts=np.zeros((b_size, n, n), dtype=np.int64),
             pair_touching=np.zeros((b_size, n, n), dtype=bool),
             obstacle_contacts=np.zeros((b_size, n), dtype=np.int64),
@@ -497,6 +512,8 @@ def monitor_poses(
         FloatArray,
         FloatArray,
         FloatArray,
+        FloatArray,
+        FloatArray,
     ],
 ) -> tuple[float, float, float, float]:
     """Pairs, contacts and clearances of one member at the poses of step ``k`` (time ``t``).
@@ -515,32 +532,45 @@ def monitor_poses(
     is kept *pending*; the next such step replaces it when its upper bound is below the
     pending one's lower bound, and evaluates it exactly otherwise; :func:`flush_pending`
     evaluates what is left.  ``bounds = (min_fp, near_t, near_k, pc_dir, pc_pend,
-    fp_dir, fp_pend, spare)`` (one argument: a call of more than 30 arguments cannot be
-    inlined), ``min_fp`` ``(N,)`` the smallest footprint clearances; ``pc_dir`` /
-    ``fp_dir`` ``(N, K, 5)``: the line
+    fp_dir, fp_pend, spare, min_pair, pair_next)`` (one argument: a call of more than 30
+    arguments cannot be inlined), ``min_fp`` ``(N,)`` the smallest footprint clearances;
+    ``min_pair`` ``(1,)`` the fleet's smallest pair distance, ``pair_next`` ``(N, N)``
+    (:class:`RunStats`); ``pc_dir`` / ``fp_dir`` ``(N, K, 5)``: the line
     ``(ux, uy, h)`` and nearest point of the last exact answer (NaN: none) of the point and
     of the footprint; ``pc_pend`` ``(N, K, 4)`` ``(x, y, lb, ub)`` and ``fp_pend``
     ``(N, K, 5)`` ``(x, y, θ, lb, ub)`` the pending steps (NaN ``x``: none, ``ub = inf``);
     ``near_k`` the step of the last exact point clearance (Newton restarts from its answer
     when it was the previous step); ``spare`` ``(4, 2)`` scratch.
     """
-    min_fp, near_t, near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare = bounds
+    min_fp, near_t, near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare, min_pair, pair_next = bounds
     n = x.shape[0]
     contact = False
     below = False
     reach = 2.0 * mp.fp_radius
+    # a large fleet keeps only the fleet's smallest distance: a pair is looked at again
+    # only once the two have travelled far enough, together, to close on what matters
+    # (the fleet's minimum, R_int, its smallest margin, a contact)
+    skipping = n > PAIR_VEHICLES_MAX
     for i in range(n):
         for j in range(i + 1, n):
+            moved = travelled[i] + travelled[j]
+            if skipping and moved < pair_next[i, j]:
+                continue
             dx, dy = x[j] - x[i], y[j] - y[i]
             d2 = dx * dx + dy * dy  # square roots only where a minimum can change
             r = min(r_int[i], r_int[j])
             if d2 < pair_min[i, j] * pair_min[i, j]:
                 pair_min[i, j] = np.sqrt(d2)
+                min_pair[0] = min(min_pair[0], pair_min[i, j])
             lim = r + min_pair_margin
             if lim == np.inf or (lim > 0.0 and d2 < lim * lim):
                 min_pair_margin = min(min_pair_margin, np.sqrt(d2) - r)
             if d2 < r * r:
                 below = True
+            if skipping:
+                lim = max(min_pair[0], r + min_pair_margin, r, reach)
+                if d2 > lim * lim:
+                    pair_next[i, j] = moved + (np.sqrt(d2) - lim)
             touch = False
             if d2 <= reach * reach:
                 touch = quads_touch(
@@ -669,8 +699,7 @@ def monitor_progress(
     stalled_any = False
     finite = True
     for i in range(n):
-        finite = finite and np.isfinite(x[i]) and np.isfinite(y[i]) and np.isfinite(th[i])
-        finite = finite and np.isfinite(v[i]) and np.isfinite(gam[i]) and np.isfinite(goal_d[i])
+        finite = finite and finite6(x[i], y[i], th[i], v[i], gam[i], goal_d[i])
         travelled[i] += abs(v[i]) * dt
         ex, ey = x[i] - progress_x[i], y[i] - progress_y[i]
         if ex * ex + ey * ey >= mp.progress * mp.progress:
@@ -779,15 +808,14 @@ def tally_vehicle(
     vt: VehicleTally,
     mp: MonitorParams,
     t_non_finite: float,
+    sample: int,
 ) -> float:
     """Vehicle ``i``'s metrics at step ``k`` from the values the run log records for it.
 
+    ``sample``: the ``d_at`` sample this step is (:func:`sample_index`; −1: none).
     Returns the member's ``t_non_finite`` (set at the first non-finite value).
     """
-    if not (
-        np.isfinite(d) and np.isfinite(etheta) and np.isfinite(ey) and np.isfinite(gamma_raw)
-        and np.isfinite(v_raw) and np.isfinite(psi)
-    ):  # fmt: skip
+    if not finite6(d, etheta, ey, gamma_raw, v_raw, psi):
         t_non_finite = min(t_non_finite, t)
     vt.last_d[i], vt.last_etheta[i], vt.last_ey[i] = d, etheta, ey
     vt.max_d[i] = max(vt.max_d[i], d)
@@ -807,8 +835,9 @@ def tally_vehicle(
     if not feasible:
         vt.infeasible[i] += 1
     lx = vt.last_x[i]
-    if lx == lx:
-        vt.path[i] += np.hypot(x - lx, y - vt.last_y[i])
+    if lx == lx:  # (a square root, not hypot: the chord of one step cannot overflow)
+        dx, dy = x - lx, y - vt.last_y[i]
+        vt.path[i] += np.sqrt(dx * dx + dy * dy)
     vt.last_x[i], vt.last_y[i] = x, y
     inside = d < mp.conv_d and abs(etheta) < mp.conv_etheta
     vt.inside[i] = inside
@@ -826,10 +855,25 @@ def tally_vehicle(
         vt.after_emax[i] = max(vt.after_emax[i], abs(etheta))
     if d >= mp.conv_d:
         vt.settle_from[i] = (k + 1) * dt
-    for w in range(mp.d_at_k.shape[0]):
-        if k == mp.d_at_k[w]:
-            vt.d_at[i, w] = d
+    if sample >= 0:
+        vt.d_at[i, sample] = d
     return t_non_finite
+
+
+@jit(inline=True)
+def finite6(a: float, b: float, c: float, d: float, e: float, f: float) -> bool:
+    """Whether all six values are finite (``x − x`` is 0 when ``x`` is, NaN otherwise)."""
+    zero: bool = (a - a) + (b - b) + (c - c) + (d - d) + (e - e) + (f - f) == 0.0
+    return zero
+
+
+@jit(inline=True)
+def sample_index(k: int, d_at_k: IntArray) -> int:
+    """Which of the ``d_at`` samples step ``k`` is (−1: none)."""
+    for w in range(d_at_k.shape[0]):
+        if k == d_at_k[w]:
+            return w
+    return -1
 
 
 @jit(nrt=False)
