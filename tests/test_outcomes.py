@@ -20,6 +20,7 @@ from formnav.results.log import RunLog
 from formnav.results.metrics import compute_metrics, run_metrics
 from formnav.results.outcomes import OUTCOMES, classify, warnings
 from formnav.results.report import summary_table
+from formnav.sim.monitor import PAIR_VEHICLES_MAX
 from formnav.sim.state import build_setup, initial_state
 from formnav.sim.step import step
 
@@ -207,3 +208,35 @@ def test_summary_of_a_success_has_no_warning() -> None:
     text = summary_table(compute_metrics(simulate("paper")))
     assert "outcome: SUCCESS" in text
     assert "WARNING" not in text
+
+
+@pytest.mark.parametrize("penalty", ["true", "false"])
+def test_large_fleet_pair_skipping_misses_nothing(penalty: str) -> None:
+    """Above 12 vehicles the monitor skips pairs that cannot matter: still exact, from every pair.
+
+    The reference is every pair's distance at every logged step (``log_every = 1``): the
+    fleet's smallest distance, the smallest margin to the pair's smaller ``R_int`` and the
+    time with some pair below it.  Without the penalty, and with ``R_int`` above the
+    column's 3.5 m spacing, pairs come closer than ``R_int``.
+    """
+    sets = ["time.duration=45", f"penalty.enabled={penalty}"]
+    if penalty == "false":
+        sets += ["fleet.followers.r_int=3.8", "fleet.leader.r_int=3.8"]
+    cfg = load_scenario("formation-large", sets)
+    n = len(cfg.fleet.followers.resolved()) + 1
+    assert n > PAIR_VEHICLES_MAX
+    log = simulate(cfg)
+    x, y = log["x"][:, 0, :], log["y"][:, 0, :]
+    st = log.final.stats
+    iu, ju = np.triu_indices(n, 1)
+    d = np.hypot(x[:, ju] - x[:, iu], y[:, ju] - y[:, iu])  # (T, pairs)
+    out = classify(log)
+    assert out["min_pair_distance_m"] == pytest.approx(d.min(), abs=1e-12)
+    radii = np.asarray(build_setup([cfg]).r_int)[0]
+    r_pair = np.minimum(radii[iu], radii[ju])
+    assert out["min_pair_margin_to_r_int_m"] == pytest.approx((d - r_pair).min(), abs=1e-12)
+    below = (d < r_pair).any(axis=1).sum() * log.dt
+    assert out["time_below_r_int_s"] == pytest.approx(below, abs=1e-9)
+    if penalty == "false":
+        assert below > 0.0  # the case exercised pairs inside R_int
+    assert st.pair_next[0].max() > 0.0  # pairs were skipped
