@@ -40,9 +40,6 @@ __all__ = [
     "run_metrics",
 ]
 
-#: Fleets up to this size get every pair's minimum distance in ``min_distance_m``.
-MAX_PAIRS_VEHICLES = PAIR_VEHICLES_MAX
-
 
 def time_to_converge(
     t: np.ndarray, d: np.ndarray, etheta: np.ndarray, d_tol: float, etheta_tol: float
@@ -187,7 +184,7 @@ def compute_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
         if arr.dtype.kind == "f" and name not in ("nearest", "cycle")
     ) or bool(np.isnan(log["nearest"][:, b]).any())
     n = len(ids)
-    pairs = pair_min_distances(log, b) if n <= MAX_PAIRS_VEHICLES else {}
+    pairs = pair_min_distances(log, b) if n <= PAIR_VEHICLES_MAX else {}
     nearest = log["nearest"][:, b, :]
     return {
         "scenario": cfg.name,
@@ -358,7 +355,7 @@ def run_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
     pair_min = st.pair_min[b]
     pairs = (
         {f"{ids[i]}-{ids[j]}": float(pair_min[i, j]) for i, j in zip(*upper, strict=True)}
-        if n <= MAX_PAIRS_VEHICLES
+        if n <= PAIR_VEHICLES_MAX
         else {}
     )
     has_obstacles = bool(cfg.obstacles)

@@ -19,6 +19,8 @@ travelled far enough to come within reach of its smallest clearance so far, of `
 or of a contact (the footprint lies within ``fp_radius`` of the reference point).  Within
 reach, bounds from the last exact answer decide most steps and the smallest clearances
 are evaluated exactly only where the bounds cannot rule a step out (:func:`monitor_poses`).
+Pairs of vehicles in fleets above :data:`PAIR_VEHICLES_MAX` are skipped the same way, on
+the sum of what both travelled.
 
 The same loop accumulates every metric of ``metrics.json`` (:func:`tally_member`,
 :func:`tally_vehicle`; :func:`formnav.results.metrics.run_metrics` reads them).
@@ -61,8 +63,8 @@ D_SAMPLE_TIMES_S = (5.0, 10.0, 20.0, 40.0)
 #: Reconfiguration windows (settling times) and avoidance events kept per member.
 EVENT_CAPACITY = 64
 #: Fleets up to this size keep every pair's smallest distance (``metrics.json``'s
-#: ``pair_min_distance_m``); larger ones only the fleet's, and skip the pairs that
-#: cannot have come close enough to matter (:func:`monitor_poses`).
+#: ``min_distance_m``); larger ones only the fleet's, and skip the pairs that cannot
+#: have come close enough to matter (:func:`monitor_poses`).
 PAIR_VEHICLES_MAX = 12
 
 
