@@ -1,6 +1,6 @@
 """The ``formnav`` command: thin adapters over the library.
 
-Subcommands: ``run``, ``animate``, ``validate``, ``scenarios``.  ``main(argv)``
+Subcommands: ``run``, ``animate``, ``validate``, ``scenarios``, ``sweep``.  ``main(argv)``
 returns an exit code: 0 on success, 2 on a usage, scenario or run-directory
 error, 1 when outputs cannot be written, 3 when ``run --fail-on`` names what the
 run's outcome shows (the outputs are written first), 130 / 143 when interrupted by
@@ -10,6 +10,7 @@ Ctrl-C / SIGTERM (one line on stderr; the output directory is left as it was).
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import signal
 import sys
@@ -120,6 +121,38 @@ def _parser() -> argparse.ArgumentParser:
     val.add_argument("--set", dest="overrides", action="append", default=[], metavar="K=V")
 
     sub.add_parser("scenarios", help="list the packaged scenarios")
+
+    sw = sub.add_parser(
+        "sweep",
+        help="run a sweep file into a Parquet table (resumable), or `sweep report DIR`",
+        description="`formnav sweep SWEEP.yaml -o DIR` runs every run of the sweep file's "
+        "space that DIR does not hold yet; `formnav sweep report DIR` draws DIR's table.",
+    )
+    sw.add_argument("target", metavar="SWEEP.yaml|report", help="a sweep file, or `report`")
+    sw.add_argument("folder", nargs="?", type=Path, metavar="DIR", help="with report: the folder")
+    sw.add_argument(
+        "-o", "--out", type=Path, help="sweep folder (default out/sweeps/<name>/; report: DIR/report)"
+    )
+    sw.add_argument(
+        "--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask cluster (its workers)"
+    )
+    sw.add_argument(
+        "--workers", type=_positive_int, metavar="N", help="run on a local Dask cluster of N workers"
+    )
+    sw.add_argument(
+        "--keep-logs",
+        choices=("none", "failed", "all"),
+        default="none",
+        help="full run folders under DIR/logs/ for no run (default), those not successful, all",
+    )
+    sw.add_argument("--chunk", type=_positive_int, metavar="N", help="runs per batch (the file's chunk)")
+    sw.add_argument(
+        "--metrics",
+        type=lambda t: tuple(w.strip() for w in t.split(",") if w.strip()),
+        metavar="NAME[,NAME…]",
+        help="report: the metric columns to draw (default a few margins and errors)",
+    )
+    sw.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     return parser
 
 
@@ -403,7 +436,45 @@ def _command(args: argparse.Namespace, argv: Sequence[str]) -> int:
         return _cmd_animate(args)
     if args.command == "validate":
         return _cmd_validate(args)
+    if args.command == "sweep":
+        return _cmd_sweep(args, argv)
     return _cmd_scenarios()
+
+
+def _cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from formnav.sweep import SweepError, sweep
+    from formnav.sweep.report import DEFAULT_METRICS, summary_text, write_report
+
+    try:
+        if args.target == "report" and args.folder is not None:
+            dest = write_report(args.folder, args.metrics or DEFAULT_METRICS, args.out)
+            if not args.quiet:
+                print(f"report in {dest}/ (report.md and PNG figures)")
+            return 0
+        if args.folder is not None:
+            raise SweepError(f"unexpected argument '{args.folder}'; give the folder with -o")
+        try:
+            result = sweep(
+                args.target, args.out, scheduler=args.scheduler, workers=args.workers,
+                keep_logs=args.keep_logs, chunk=args.chunk, progress=not args.quiet,
+                argv=["formnav", *argv],
+            )  # fmt: skip
+        except (KeyboardInterrupt, _Terminated) as exc:
+            raise _interrupted(
+                exc, "during the sweep", "every finished chunk is stored; rerun the same "
+                "command to run only what is missing",
+            ) from None  # fmt: skip
+    except SweepError as exc:
+        print(f"formnav: {exc}", file=sys.stderr)
+        return 2
+    if not args.quiet:
+        manifest_cols = json.loads((result.out_dir / "sweep.json").read_text("utf-8"))["columns"]
+        print(summary_text(result.out_dir, manifest_cols))
+        print(
+            f"{result.done_now} runs now, {result.done_before} stored before; "
+            f"{result.wall_s:.1f} s; table in {result.out_dir}/runs.parquet"
+        )
+    return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -23,6 +23,7 @@ from formnav.config import ScenarioConfig, StaticTarget
 __all__ = [
     "ScenarioError",
     "apply_overrides",
+    "apply_values",
     "dump_scenario",
     "load_scenario",
     "packaged_scenarios",
@@ -77,7 +78,7 @@ def _format_loc(loc: Iterable[Any]) -> str:
     return out or "(top level)"
 
 
-def _format_errors(exc: ValidationError) -> list[str]:
+def format_errors(exc: ValidationError) -> list[str]:
     problems = []
     for err in exc.errors():
         # pydantic puts the chosen member's tag after a discriminated-union field
@@ -280,38 +281,59 @@ def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[s
                 [f"override '{item}': expected KEY.PATH=VALUE, e.g. time.duration=10"],
                 source="override",
             )
-        node: Any = out
-        parts = key.strip().split(".")
-        for part in parts[:-1]:
-            if isinstance(node, list):
-                if not part.isdigit() or int(part) >= len(node):
-                    raise ScenarioError(
-                        [f"override '{item}': '{part}' is not an index of that list "
-                         f"(0 to {len(node) - 1})"], source="override",
-                    )  # fmt: skip
-                node = node[int(part)]
-                continue
-            child = node.get(part)
-            if child is None:
-                child = node[part] = {}
-            if not isinstance(child, dict | list):
-                raise ScenarioError(
-                    [f"override '{item}': '{part}' is not a section"], source="override"
-                )
-            node = child
-        last = parts[-1]
+        assign(out, key.strip(), _parse_value(value), f"override '{item}'")
+    return out
+
+
+def apply_values(
+    data: Mapping[str, Any], values: Mapping[str, Any], label: str = "value"
+) -> dict[str, Any]:
+    """Set dotted ``key.path`` entries of raw scenario data to already-parsed values.
+
+    The same paths as :func:`apply_overrides` (list items by index, ``*_deg`` replacing
+    its radian twin); ``label`` names the source in error messages.
+
+    Examples
+    --------
+    >>> apply_values({"obstacles": [{"x": 1.0}]}, {"obstacles.0.x": 4.0, "control.k1": 0.5})
+    {'obstacles': [{'x': 4.0}], 'control': {'k1': 0.5}}
+    """
+    out: dict[str, Any] = _deep_copy(data)
+    for key, value in values.items():
+        assign(out, key, _deep_copy(value), f"{label} '{key}'")
+    return out
+
+
+def assign(out: dict[str, Any], key: str, value: Any, label: str) -> None:
+    """Set the dotted ``key`` of raw data ``out`` in place (see :func:`apply_overrides`)."""
+    node: Any = out
+    parts = key.split(".")
+    for part in parts[:-1]:
         if isinstance(node, list):
-            if not last.isdigit() or int(last) >= len(node):
+            if not part.isdigit() or int(part) >= len(node):
                 raise ScenarioError(
-                    [f"override '{item}': '{last}' is not an index of that list"],
+                    [f"{label}: '{part}' is not an index of that list (0 to {len(node) - 1})"],
                     source="override",
                 )
-            node[int(last)] = _parse_value(value)
+            node = node[int(part)]
             continue
-        # An override replaces the key in either unit: theta=… drops theta_deg and vice versa.
-        node.pop(last[: -len("_deg")] if last.endswith("_deg") else f"{last}_deg", None)
-        node[last] = _parse_value(value)
-    return out
+        child = node.get(part)
+        if child is None:
+            child = node[part] = {}
+        if not isinstance(child, dict | list):
+            raise ScenarioError([f"{label}: '{part}' is not a section"], source="override")
+        node = child
+    last = parts[-1]
+    if isinstance(node, list):
+        if not last.isdigit() or int(last) >= len(node):
+            raise ScenarioError(
+                [f"{label}: '{last}' is not an index of that list"], source="override"
+            )
+        node[int(last)] = value
+        return
+    # An override replaces the key in either unit: theta=… drops theta_deg and vice versa.
+    node.pop(last[: -len("_deg")] if last.endswith("_deg") else f"{last}_deg", None)
+    node[last] = value
 
 
 def _deep_copy(data: Any) -> Any:
@@ -380,7 +402,7 @@ def load_scenario(
         cfg = ScenarioConfig.model_validate(data)
     except ValidationError as exc:
         flagged = {p.split(":", 1)[0] for p in problems}
-        problems += [p for p in _format_errors(exc) if p.split(":", 1)[0] not in flagged]
+        problems += [p for p in format_errors(exc) if p.split(":", 1)[0] not in flagged]
     if problems:
         raise ScenarioError(problems, label)
     from formnav.sensing.world import build_world, goal_problems, start_problems

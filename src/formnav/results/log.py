@@ -177,6 +177,33 @@ class RunLog:
             self, t=self.t[::stride], data={k: v[::stride] for k, v in self.data.items()}
         )
 
+    def member(self, b: int) -> RunLog:
+        """Batch member ``b`` alone, as a log of one member (copies of its arrays)."""
+        one = slice(b, b + 1)
+
+        def take(record: Any) -> Any:
+            return type(record)(*(np.array(np.asarray(a)[one]) for a in record))
+
+        fin = self.final
+        final = replace(
+            fin,
+            **{name: np.array(getattr(fin, name)[one]) for name in _FLEET_ARRAYS},
+            formation=take(fin.formation),
+            avoid=take(fin.avoid),
+            store=take(fin.store),
+            stats=take(fin.stats),
+        )
+        scans = self.scans
+        if scans is not None:
+            scans = ScanLog(scans.t, np.array(scans.pose[:, one]), np.array(scans.ranges[:, one]))
+        return replace(
+            self,
+            data={k: np.array(v[:, one]) for k, v in self.data.items()},
+            final=final,
+            configs=(self.configs[b],),
+            scans=scans,
+        )
+
     def vehicle_ids(self, b: int = 0) -> list[str]:
         """Vehicle labels of batch member ``b``, leader first."""
         return self.configs[b].vehicle_ids

@@ -8,6 +8,7 @@ switch schedule, penalty radii, dt), built once from the validated scenarios.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -162,6 +163,44 @@ def _stack_field(values: list[float], shape: tuple[int, int]) -> float | FloatAr
     return np.broadcast_to(np.asarray(values, dtype=np.float64)[:, None], shape).copy()
 
 
+#: What batch members must share, besides N and the time base (dotted config keys).
+STRUCTURE_KEYS = (
+    "control.curvature_in_v",
+    "stop_rule.enabled",
+    "penalty.enabled",
+    "penalty.combine",
+    "penalty.scope",
+    "penalty.r_ext",
+    "formation.sfr.h_dot_in_speed",
+    "formation.beta_rate",
+    "formation.assignment",
+    "time.log_every",
+    "vehicle.length",
+    "vehicle.width",
+    "vehicle.rear_overhang",
+    "lidar",
+    "perception",
+    "avoidance",
+    "outcome",
+)
+
+
+def _get(cfg: ScenarioConfig, key: str) -> Any:
+    value: Any = cfg
+    for part in key.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def structure_key(cfg: ScenarioConfig) -> str:
+    """A text equal for two scenarios exactly when they can run in one batch."""
+    parts = [cfg.n_vehicles, cfg.time.dt, cfg.time.steps]
+    for key in STRUCTURE_KEYS:
+        value = _get(cfg, key)
+        parts.append(value.model_dump(mode="json") if hasattr(value, "model_dump") else value)
+    return json.dumps(parts, sort_keys=True)
+
+
 def batch_shape(configs: Sequence[ScenarioConfig]) -> tuple[int, int]:
     """``(B, N)`` of a list of scenarios; raises ``ValueError`` if they differ in structure."""
     if not configs:
@@ -173,29 +212,8 @@ def batch_shape(configs: Sequence[ScenarioConfig]) -> tuple[int, int]:
             raise ValueError(f"batch member {i} has {cfg.n_vehicles} vehicles, member 0 has {n}")
         if cfg.time.dt != first.time.dt or cfg.time.steps != first.time.steps:
             raise ValueError(f"batch member {i} has another time base than member 0")
-        for key in (
-            "control.curvature_in_v",
-            "stop_rule.enabled",
-            "penalty.enabled",
-            "penalty.combine",
-            "penalty.scope",
-            "penalty.r_ext",
-            "formation.sfr.h_dot_in_speed",
-            "formation.beta_rate",
-            "formation.assignment",
-            "time.log_every",
-            "vehicle.length",
-            "vehicle.width",
-            "vehicle.rear_overhang",
-            "lidar",
-            "perception",
-            "avoidance",
-            "outcome",
-        ):
-            a, b = first, cfg
-            for part in key.split("."):
-                a, b = getattr(a, part), getattr(b, part)
-            if a != b:
+        for key in STRUCTURE_KEYS:
+            if _get(first, key) != _get(cfg, key):
                 raise ValueError(f"batch member {i} has another {key} than member 0")
     return len(configs), n
 
