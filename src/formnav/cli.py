@@ -131,13 +131,19 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("target", metavar="SWEEP.yaml|report", help="a sweep file, or `report`")
     sw.add_argument("folder", nargs="?", type=Path, metavar="DIR", help="with report: the folder")
     sw.add_argument(
-        "-o", "--out", type=Path, help="sweep folder (default out/sweeps/<name>/; report: DIR/report)"
+        "-o",
+        "--out",
+        type=Path,
+        help="sweep folder (default out/sweeps/<name>/; report: DIR/report)",
     )
     sw.add_argument(
         "--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask cluster (its workers)"
     )
     sw.add_argument(
-        "--workers", type=_positive_int, metavar="N", help="run on a local Dask cluster of N workers"
+        "--workers",
+        type=_positive_int,
+        metavar="N",
+        help="run on a local Dask cluster of N workers",
     )
     sw.add_argument(
         "--keep-logs",
@@ -145,7 +151,9 @@ def _parser() -> argparse.ArgumentParser:
         default="none",
         help="full run folders under DIR/logs/ for no run (default), those not successful, all",
     )
-    sw.add_argument("--chunk", type=_positive_int, metavar="N", help="runs per batch (the file's chunk)")
+    sw.add_argument(
+        "--chunk", type=_positive_int, metavar="N", help="runs per batch (the file's chunk)"
+    )
     sw.add_argument(
         "--metrics",
         type=lambda t: tuple(w.strip() for w in t.split(",") if w.strip()),

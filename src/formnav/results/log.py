@@ -185,9 +185,10 @@ class RunLog:
             return type(record)(*(np.array(np.asarray(a)[one]) for a in record))
 
         fin = self.final
+        arrays: dict[str, Any] = {name: np.array(getattr(fin, name)[one]) for name in _FLEET_ARRAYS}
         final = replace(
             fin,
-            **{name: np.array(getattr(fin, name)[one]) for name in _FLEET_ARRAYS},
+            **arrays,
             formation=take(fin.formation),
             avoid=take(fin.avoid),
             store=take(fin.store),

@@ -51,7 +51,7 @@ def open_client(scheduler: str | None, workers: int | None) -> Iterator[tuple[An
         ) from None
     if scheduler is not None:
         try:
-            client = Client(scheduler, timeout="20s")
+            client = Client(scheduler, timeout="20s")  # type: ignore[no-untyped-call]
         except OSError as exc:
             raise SweepError(
                 f"--scheduler: cannot reach a Dask scheduler at {scheduler} ({exc}); start one "
@@ -62,14 +62,14 @@ def open_client(scheduler: str | None, workers: int | None) -> Iterator[tuple[An
         return
     assert workers is not None
     cores = os.cpu_count() or 1
-    cluster = LocalCluster(
+    cluster = LocalCluster(  # type: ignore[no-untyped-call]
         n_workers=workers,
         threads_per_worker=1,
         processes=True,
         dashboard_address=None,
         silence_logs=40,  # errors only
     )
-    with cluster, Client(cluster) as client:
+    with cluster, Client(cluster) as client:  # type: ignore[no-untyped-call]
         yield client, max(1, cores // workers)
 
 

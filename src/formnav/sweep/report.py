@@ -46,14 +46,16 @@ def per_run(table: Any, metrics: Sequence[str] = ()) -> Any:
     df = table.to_pandas() if not isinstance(table, pd.DataFrame) else table
     unknown = [m for m in metrics if m not in df.columns]
     if unknown:
+        some = sorted(c for c in df.columns if c.endswith(("_m", "_s", "_deg")))[:12]
         raise SweepError(
             f"--metrics: no column {', '.join(map(repr, unknown))} in the table; "
-            f"columns include {', '.join(sorted(c for c in df.columns if c.endswith(('_m', '_s', '_deg')))[:12])}, …"
+            f"columns include {', '.join(some)}, …"
         )
     keys = ["run"]
     first = df.groupby("run", sort=True).first()
     out = first[[c for c in first.columns if c not in metrics]].copy()
     for name in metrics:
+        df[name] = pd.to_numeric(df[name], errors="coerce")  # None (not defined) → NaN
         grouped = df.groupby("run", sort=True)[name]
         out[name] = grouped.min() if name.startswith("min") else grouped.max()
     return out.reset_index().sort_values(keys)
@@ -134,11 +136,19 @@ def write_report(
     out_dir = Path(out_dir)
     manifest_path = out_dir / "sweep.json"
     if not manifest_path.is_file():
-        raise SweepError(f"'{out_dir}' is not a sweep folder (no sweep.json); give the -o of a sweep")
+        raise SweepError(
+            f"'{out_dir}' is not a sweep folder (no sweep.json); give the -o of a sweep"
+        )
     manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
     table = load_table(out_dir)
-    metrics = [m for m in metrics if m in table.column_names] if metrics is DEFAULT_METRICS else list(metrics)
+    metrics = (
+        [m for m in metrics if m in table.column_names]
+        if metrics is DEFAULT_METRICS
+        else list(metrics)
+    )
     runs = per_run(table, metrics)
+    empty = [m for m in metrics if runs[m].isna().all()]
+    metrics = [m for m in metrics if m not in empty]  # not defined in these runs
     dest = Path(dest) if dest is not None else out_dir / "report"
     dest.mkdir(parents=True, exist_ok=True)
     swept = [c for c in manifest["columns"] if c in runs.columns and runs[c].nunique() > 1]
@@ -155,6 +165,8 @@ def write_report(
     for name in OUTCOMES:
         n = int(counts.get(name, 0))
         md.append(f"| {name} | {n} | {100.0 * n / max(len(runs), 1):.1f} |")
+    if empty:
+        md += ["", f"Not defined in these runs (no value to draw): {', '.join(empty)}."]
     for column in swept:
         rates = rates_by(runs, column)
         safe = column.replace(".", "_")
@@ -177,7 +189,9 @@ def write_report(
             level = _levels(runs[column])
             med = runs.groupby(level, observed=True)[metrics].median()
             md += ["", f"Medians by `{column}`:", "", markdown(med, digits=3)]
-            fig, axes = plt.subplots(1, len(metrics), figsize=(3.2 * len(metrics), 3.2), squeeze=False)
+            fig, axes = plt.subplots(
+                1, len(metrics), figsize=(3.2 * len(metrics), 3.2), squeeze=False
+            )
             for ax, name in zip(axes[0], metrics, strict=True):
                 groups = runs.groupby(level, observed=True)[name]
                 q1, q2, q3 = groups.quantile(0.25), groups.median(), groups.quantile(0.75)
@@ -191,13 +205,23 @@ def write_report(
             fig.tight_layout()
             fig.savefig(dest / f"metrics_by_{safe}.png", dpi=110)
             plt.close(fig)
-            md += ["", f"![metrics by {column}](metrics_by_{safe}.png) (median, interquartile band)"]
+            md += [
+                "",
+                f"![metrics by {column}](metrics_by_{safe}.png) (median, interquartile band)",
+            ]
     if len(swept) >= 2:
         a, b = swept[0], swept[1]
         ok = (runs["outcome"] == "success").astype(float) * 100.0
         grid = ok.groupby([_levels(runs[a]), _levels(runs[b])], observed=True).mean().unstack()
         fig, ax = plt.subplots(figsize=(5.5, 4.2))
-        image = ax.imshow(grid.to_numpy(dtype=float), origin="lower", vmin=0, vmax=100, cmap="viridis", aspect="auto")
+        image = ax.imshow(
+            grid.to_numpy(dtype=float),
+            origin="lower",
+            vmin=0,
+            vmax=100,
+            cmap="viridis",
+            aspect="auto",
+        )
         ax.set_xticks(range(grid.shape[1]), [str(c) for c in grid.columns], rotation=30, fontsize=7)
         ax.set_yticks(range(grid.shape[0]), [str(i) for i in grid.index], fontsize=7)
         ax.set_xlabel(b)

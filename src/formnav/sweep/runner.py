@@ -109,7 +109,8 @@ def run_chunk(
     with _ENGINE:
         before = numba.get_num_threads()
         if threads is not None:
-            numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+            most = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+            numba.set_num_threads(max(1, min(threads, most)))
         try:
             start = time.perf_counter()
             keep = "log" if keep_logs == "all" else "none"
@@ -235,6 +236,8 @@ def prepare_folder(
         }
     try:
         (out_dir / PARTS).mkdir(parents=True, exist_ok=True)
+        for stale in (out_dir / PARTS).glob(".*.tmp"):  # a chunk a killed sweep was writing
+            stale.unlink()
     except OSError as exc:
         raise SweepError(f"-o: cannot create '{out_dir}' ({exc.strerror or exc})") from None
     manifest.update(

@@ -41,9 +41,16 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
-from formnav.config import ScenarioConfig
+from formnav.config import ScenarioConfig, _did_you_mean, field_error
 from formnav.scenario import (
     ScenarioError,
     apply_values,
@@ -76,6 +83,16 @@ class SweepError(ValueError):
 
 class _Spec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_keys(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            for key in data:
+                if key not in cls.model_fields:
+                    allowed = list(cls.model_fields)
+                    raise field_error(str(key), "unknown key" + _did_you_mean(str(key), allowed))
+        return data
 
 
 class Uniform(_Spec):
@@ -125,6 +142,22 @@ class Integers(_Spec):
 
 
 Sampler = Uniform | Normal | LogUniform | Choice | Integers
+#: What each sampler takes.
+SAMPLER_ARGS = {
+    "uniform": "give [low, high]",
+    "normal": "give [mean, std], std ≥ 0",
+    "log_uniform": "give [low, high], both > 0",
+    "choice": "give a non-empty list of values",
+    "integers": "give [low, high], integers, both included",
+}
+#: The samplers of ``space.random`` by name.
+SAMPLERS: dict[str, type[Sampler]] = {
+    "uniform": Uniform,
+    "normal": Normal,
+    "log_uniform": LogUniform,
+    "choice": Choice,
+    "integers": Integers,
+}
 
 
 class Space(_Spec):
@@ -147,6 +180,30 @@ class Space(_Spec):
         1, ge=1, description="random draws (each variant and grid point runs on all of them)"
     )
 
+    @field_validator("random", mode="before")
+    @classmethod
+    def _samplers(cls, value: Any) -> Any:
+        if not isinstance(value, dict):
+            return value
+        out = {}
+        for key, spec in value.items():
+            kinds = list(SAMPLERS)
+            if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in SAMPLERS:
+                raise field_error(
+                    str(key),
+                    f"expected one sampler {{NAME: ARGS}}, got {spec!r}; NAME is one of "
+                    + ", ".join(kinds),
+                )
+            name = next(iter(spec))
+            try:
+                out[key] = SAMPLERS[name].model_validate(spec)
+            except ValidationError as exc:
+                detail = "; ".join(p.split(": ", 1)[-1] for p in format_errors(exc))
+                raise field_error(
+                    f"{key}.{name}", f"{detail} (got {spec[name]!r}); {SAMPLER_ARGS[name]}"
+                ) from None
+        return out
+
     @model_validator(mode="after")
     def _check(self) -> Space:
         for key, values in self.grid.items():
@@ -162,7 +219,9 @@ class Space(_Spec):
         if self.zip and not next(iter(self.zip.values())):
             raise ValueError("zip: empty lists would make no runs; give values")
         seen: dict[str, str] = {}
-        groups = [("grid", self.grid), ("zip", self.zip), ("random", self.random)]
+        groups: list[tuple[str, Mapping[str, Any]]] = [
+            ("grid", self.grid), ("zip", self.zip), ("random", self.random)
+        ]  # fmt: skip
         groups += [(f"variants.{name}", changes) for name, changes in self.variants.items()]
         for group, keys in groups:
             for key in keys:
@@ -201,6 +260,7 @@ class SweepSpec(_Spec):
 
     @property
     def n_runs(self) -> int:
+        """The number of runs the space makes."""
         s = self.space
         zipped = len(next(iter(s.zip.values()))) if s.zip else 1
         grid = math.prod(len(v) for v in s.grid.values())

@@ -40,7 +40,7 @@ def _split(
 ) -> None:
     """Scalars of ``block`` into ``run``, mappings by vehicle id into each vehicle's row."""
     for key, value in block.items():
-        if key in _SUMMARISED or key == "outcome" and isinstance(value, Mapping):
+        if key in _SUMMARISED or (key == "outcome" and isinstance(value, Mapping)):
             continue
         if key in _SWITCH_LISTS:
             count, first = _SWITCH_LISTS[key]
