@@ -38,6 +38,7 @@ test-fast: lint
 bench: $(STAMP)
 	$(PY) benchmarks/bench_engine.py
 	$(PY) benchmarks/bench_metrics.py
+	$(PY) benchmarks/bench_sweep.py
 	bash benchmarks/peers/setup.sh
 	$(PY) benchmarks/peers/run.py
 

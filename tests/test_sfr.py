@@ -7,6 +7,7 @@ run and its logged ``h``, ``l`` and ``shape`` are checked against Eq. (21).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -296,3 +297,57 @@ def test_optimal_assignment_avoids_the_side_swap(optimal_mirrored: RunLog) -> No
     assert (lat[:, 1] > 0).all()
     # nothing happens at the switch: the followers stay close to their nodes
     assert log["d"][k:, 0, 1:].max() < log["d"][k - 1, 0, 1:].max() + 0.05
+
+
+# ------------------------------------------------------------------ smoothed l (extension)
+
+
+@pytest.fixture(scope="module")
+def smooth_runs(engine: str) -> RunLog:
+    """formation-switch to 66 s: [0] the paper's step in l, [1] ``formation.sfr.smooth_l``."""
+    base = ["time.duration=66"]
+    step = formnav.load_scenario("formation-switch", overrides=base)
+    smooth = formnav.load_scenario(
+        "formation-switch", overrides=[*base, "formation.sfr.smooth_l=true"]
+    )
+    a = formnav.simulate(step, engine=engine)  # (smooth_l is batch-wide: two runs)
+    b = formnav.simulate(smooth, engine=engine)
+    return dataclasses.replace(a, data={k: np.concatenate([a[k], b[k]], axis=1) for k in a.data})
+
+
+def test_smooth_l_kernel_is_continuous_and_decays() -> None:
+    from formnav.model.formation import sfr_lateral
+
+    l0, l_new = 2.0, 0.0
+    e_l = l_new - l0
+    elapsed = np.array([0.0, 1.0, 5.0, 50.0])
+    l, l_dot = sfr_lateral(l_new, e_l, K_R, elapsed)
+    np.testing.assert_allclose(l, l_new - e_l * np.exp(-K_R * elapsed), atol=SAME_FORMULA)
+    assert float(l[0]) == l0  # continuous at the switch
+    np.testing.assert_allclose(l_dot, K_R * e_l * np.exp(-K_R * elapsed), atol=SAME_FORMULA)
+    assert abs(float(l[-1]) - l_new) < 1e-3
+    step, _ = sfr_lateral(l_new, 0.0, K_R, elapsed)
+    np.testing.assert_array_equal(step, l_new)  # e_l = 0: the paper's step
+
+
+def test_smooth_l_moves_the_lateral_coordinate_without_a_step(smooth_runs: RunLog) -> None:
+    l = smooth_runs["l"][:, :, FOLLOWERS]
+    jump_step = np.abs(np.diff(l[:, 0], axis=0)).max()
+    jump_smooth = np.abs(np.diff(l[:, 1], axis=0)).max()
+    assert jump_step == pytest.approx(2.0)  # F (±2) → Fn (0): the paper's step
+    assert jump_smooth < K_R * 2.0 * DT_RUN * 1.01  # at most kr·|e_l|·dt per step
+    k = _switch_index(smooth_runs, 1, T_F_FN)
+    t = smooth_runs.t[k:] - T_F_FN
+    expected = 0.0 - (0.0 - F[:, 1]) * np.exp(-K_R * t[:, None])  # l(t) = l^n − e_l e^{−kr t}
+    upto = int(np.searchsorted(smooth_runs.t, T_FN_F - 1e-9))
+    np.testing.assert_allclose(
+        l[k:upto, 1], expected[: upto - k], atol=K_R * 2.0 * DT_RUN * 1.01
+    )  # sampled at the step's start: within one step of the closed form
+    # the switch no longer steps the followers' steering: F1's largest change of γ in
+    # the step after F → Fn
+    g = np.degrees(smooth_runs["gamma"][:, :, FOLLOWERS])
+    around = slice(k - 1, k + 2)
+    dg_step = np.abs(np.diff(g[around, 0], axis=0)).max()
+    dg_smooth = np.abs(np.diff(g[around, 1], axis=0)).max()
+    assert dg_step > 10.0
+    assert dg_smooth < dg_step / 3.0

@@ -484,6 +484,11 @@ class SfrConfig(_Model):
     h_dot_in_speed: bool = Field(
         False, description="add ḣ to the node speed (SPEC §10 item 5; off = paper)"
     )
+    smooth_l: bool = Field(
+        False,
+        description="move the lateral node coordinate l at a switch with the same exponential "
+        "as h instead of a step (an extension; off = paper)",
+    )
 
 
 class FormationConfig(_Model):

@@ -18,7 +18,7 @@ import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
-from formnav.model.formation import sfr_longitudinal
+from formnav.model.formation import sfr_lateral, sfr_longitudinal
 from formnav.model.shapes import optimal_assignment
 
 
@@ -33,6 +33,9 @@ class FormationState(NamedTuple):
         Nominal coordinates of the shape in force (the leader's are 0) [m].
     e_h : (B, N) float array
         ``e_h = h_new − h_former`` of the last switch (0 before any) [m].
+    e_l : (B, N) float array
+        ``e_l = l − l_former`` of the last switch with ``formation.sfr.smooth_l``
+        (:func:`~formnav.model.formation.sfr_lateral`); 0 otherwise: ``l`` steps [m].
     t_switch : (B, 1) float array
         Time of the last switch ``t_r`` [s].
     shape : (B,) int array
@@ -46,6 +49,7 @@ class FormationState(NamedTuple):
     h_new: FloatArray
     l: FloatArray
     e_h: FloatArray
+    e_l: FloatArray
     t_switch: FloatArray
     shape: IntArray
     next_switch: IntArray
@@ -57,26 +61,38 @@ class FormationState(NamedTuple):
 
 
 @jit(inline=True)
-def switch_member(b: int, nodes: FloatArray, t: float, k_r: float, fs: FormationState) -> None:
+def switch_member(
+    b: int, nodes: FloatArray, t: float, k_r: float, smooth_l: bool, fs: FormationState
+) -> None:
     """Reconfigure member ``b`` at ``t`` to the nodes ``(N, 2)`` of its new shape (SFR).
 
+    ``smooth_l``: the lateral coordinates move as :func:`sfr_lateral` (else they step).
     The shape index is set by the caller (:func:`apply_switch`).
     """
     for i in range(fs.h_new.shape[1]):
-        h_now, _ = sfr_longitudinal(fs.h_new[b, i], fs.e_h[b, i], k_r, t - fs.t_switch[b, 0])
+        elapsed = t - fs.t_switch[b, 0]
+        h_now, _ = sfr_longitudinal(fs.h_new[b, i], fs.e_h[b, i], k_r, elapsed)
+        l_now, _ = sfr_lateral(fs.l[b, i], fs.e_l[b, i], k_r, elapsed)
         fs.h_new[b, i] = nodes[i, 0]
         fs.l[b, i] = nodes[i, 1]
         fs.e_h[b, i] = fs.h_new[b, i] - h_now
+        fs.e_l[b, i] = fs.l[b, i] - l_now if smooth_l else 0.0
     fs.t_switch[b, 0] = t
     fs.switches[b] += 1
 
 
 @jit(inline=True)
 def apply_switch(
-    b: int, to: int, t: float, shape_nodes: FloatArray, k_r: float, fs: FormationState
+    b: int,
+    to: int,
+    t: float,
+    shape_nodes: FloatArray,
+    k_r: float,
+    smooth_l: bool,
+    fs: FormationState,
 ) -> None:
     """Switch member ``b`` to shape ``to`` (nodes in their label order) at ``t``."""
-    switch_member(b, shape_nodes[b, to], t, k_r, fs)
+    switch_member(b, shape_nodes[b, to], t, k_r, smooth_l, fs)
     fs.shape[b] = to
 
 
@@ -88,11 +104,12 @@ def scheduled_member(
     switch_to: IntArray,
     shape_nodes: FloatArray,
     k_r: float,
+    smooth_l: bool,
     fs: FormationState,
 ) -> None:
     """The scheduled switches (``formation.switches``) of member ``b`` due at ``t``."""
     while switch_due(b, t, switch_times, fs):
-        apply_switch(b, switch_to[b, fs.next_switch[b]], t, shape_nodes, k_r, fs)
+        apply_switch(b, switch_to[b, fs.next_switch[b]], t, shape_nodes, k_r, smooth_l, fs)
         fs.next_switch[b] += 1
 
 

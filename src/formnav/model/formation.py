@@ -217,3 +217,36 @@ def sfr_longitudinal(
     h = where(backwards, h_new - e_h * decay, h_new)
     h_dot = where(backwards, k_r * e_h * decay, 0.0)
     return asf(h), asf(h_dot)
+
+
+@kernel
+def sfr_lateral(
+    l_new: ArrayOrFloat, e_l: ArrayOrFloat, k_r: ArrayOrFloat, elapsed: ArrayOrFloat
+) -> tuple[FloatArray, FloatArray]:
+    r"""Lateral node coordinate with a smoothed switch -- an extension of Eq. (21), not [P1].
+
+    In the paper (and by default) the lateral coordinate steps to ``l^n`` at a switch,
+    which makes a follower's steering jump.  With ``formation.sfr.smooth_l`` it
+    follows the same exponential as a longitudinal coordinate that moves back, in both
+    directions: with ``e_l = l^n − l(t_r)``,
+
+    .. math::
+        l_i(t) = l^n_i - e_{l_i} e^{-k_r (t - t_r)},\quad
+        \dot l_i = k_r e_{l_i} e^{-k_r (t - t_r)},
+
+    so ``l`` is continuous at ``t_r``.  ``e_l = 0`` (the option off) gives the step.
+
+    Returns
+    -------
+    tuple of (...) float arrays
+        ``(l, l_dot)``.
+
+    Examples
+    --------
+    >>> [float(v) for v in sfr_lateral(0.0, 2.0, 0.2, 0.0)]
+    [-2.0, 0.4]
+    >>> [float(v) for v in sfr_lateral(0.0, 0.0, 0.2, 0.0)]
+    [0.0, 0.0]
+    """
+    decay = np.exp(-k_r * np.maximum(elapsed, 0.0))
+    return asf(l_new - e_l * decay), asf(k_r * e_l * decay)

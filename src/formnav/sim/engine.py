@@ -74,6 +74,7 @@ def pack(setup: Setup, state: FleetState, monitor: bool = True) -> dict[str, Any
         scope=int(setup.scope),
         r_ext=float(setup.r_ext),
         h_dot_in_speed=bool(setup.h_dot_in_speed),
+        smooth_l=bool(setup.smooth_l),
         beta_rate=bool(setup.beta_rate),
         perception_lidar=bool(setup.perception_lidar),
         path_target=bool(np.any(np.asarray(tr.kind) == PATH)),

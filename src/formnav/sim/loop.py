@@ -52,7 +52,12 @@ from formnav.behaviour.switching import (
     scheduled_member,
 )
 from formnav.model.control import lyapunov, stop_latch, target_reaching_law, tracking_errors
-from formnav.model.formation import node_speed_sfr, sfr_longitudinal, virtual_targets
+from formnav.model.formation import (
+    node_speed_sfr,
+    sfr_lateral,
+    sfr_longitudinal,
+    virtual_targets,
+)
 from formnav.model.limitcycle import cycle_target
 from formnav.model.params import ControlParams, VehicleLimits
 from formnav.model.penalty import fleet_penalty_into
@@ -92,6 +97,7 @@ class LoopParams(NamedTuple):
     scope: int
     r_ext: float
     h_dot_in_speed: bool
+    smooth_l: bool
     beta_rate: bool
     perception_lidar: bool
     path_target: bool
@@ -266,10 +272,10 @@ def _member_steps(
         if assigned:  # once per step: the poses do not change before the selection's switch
             nodes = assigned_nodes(b, x, y, th, shape_nodes)
         if due:
-            scheduled_member(b, t, switch_times, switch_to, nodes, k_r, fs)
+            scheduled_member(b, t, switch_times, switch_to, nodes, k_r, params.smooth_l, fs)
             next_t = next_switch_time(b, switch_times, fs)
         if narrow >= 0:
-            apply_switch(b, narrow, t, nodes, k_r, fs)
+            apply_switch(b, narrow, t, nodes, k_r, params.smooth_l, fs)
         if aparams.enabled:
             req = select_member(
                 b, ref.x, ref.y, x, y, obs, obs_ids, n_obs, fs.l, fs.shape[b], avoid.active,
@@ -280,7 +286,7 @@ def _member_steps(
             if req >= 0:
                 if params.optimal_assignment and not assigned:
                     nodes = assigned_nodes(b, x, y, th, shape_nodes)
-                apply_switch(b, req, t, nodes, k_r, fs)
+                apply_switch(b, req, t, nodes, k_r, params.smooth_l, fs)
         # 3 leader set-point
         on = avoid.active[b]
         sample = -1
@@ -347,8 +353,9 @@ def _member_steps(
         # 6-7 followers: SFR coordinates, virtual targets, laws, limits
         xl, yl, thl = x[b, 0], y[b, 0], th[b, 0]
         for i in range(1, n):
-            h, h_dot = sfr_longitudinal(fs.h_new[b, i], fs.e_h[b, i], k_r, t - fs.t_switch[b, 0])
-            li = fs.l[b, i]
+            elapsed = t - fs.t_switch[b, 0]
+            h, h_dot = sfr_longitudinal(fs.h_new[b, i], fs.e_h[b, i], k_r, elapsed)
+            li, _ = sfr_lateral(fs.l[b, i], fs.e_l[b, i], k_r, elapsed)
             node = virtual_targets(xl, yl, thl, v_l, c_l, c_l_rate, h, li)
             node_v = node.v
             if params.h_dot_in_speed:

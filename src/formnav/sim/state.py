@@ -95,7 +95,7 @@ class Setup:
         Shape index of each switch.
     k_r : (B, 1) float array
         SFR rate.
-    h_dot_in_speed, beta_rate, optimal_assignment : bool
+    h_dot_in_speed, smooth_l, beta_rate, optimal_assignment : bool
         Options of the formation block.
     r_int : (B, N) float array
         Penalty radii; ``r_ext`` is a float.
@@ -136,6 +136,7 @@ class Setup:
     switch_to: IntArray
     k_r: FloatArray
     h_dot_in_speed: bool
+    smooth_l: bool
     beta_rate: bool
     optimal_assignment: bool
     r_int: FloatArray
@@ -172,6 +173,7 @@ STRUCTURE_KEYS = (
     "penalty.scope",
     "penalty.r_ext",
     "formation.sfr.h_dot_in_speed",
+    "formation.sfr.smooth_l",
     "formation.beta_rate",
     "formation.assignment",
     "time.log_every",
@@ -396,6 +398,7 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         switch_to=to,
         k_r=np.asarray([[c.formation.sfr.k_r] for c in configs]),
         h_dot_in_speed=first.formation.sfr.h_dot_in_speed,
+        smooth_l=first.formation.sfr.smooth_l,
         beta_rate=first.formation.beta_rate,
         optimal_assignment=first.formation.assignment == "optimal",
         r_int=r_int,
@@ -449,6 +452,7 @@ def initial_state(configs: Sequence[ScenarioConfig], max_tracks: int | None = No
         h_new=coords[..., 0].copy(),
         l=coords[..., 1].copy(),
         e_h=np.zeros((b_size, n)),
+        e_l=np.zeros((b_size, n)),
         t_switch=np.zeros((b_size, 1)),
         shape=initial,
         next_switch=np.zeros(b_size, dtype=np.int64),

@@ -18,7 +18,6 @@ The folder::
 from __future__ import annotations
 
 import concurrent.futures as cf
-import contextlib
 import hashlib
 import json
 import os
@@ -345,24 +344,24 @@ def consolidate(out_dir: Path) -> int:
     return int(table.num_rows)
 
 
-def warm_up(configs: Sequence[ScenarioConfig], engine: str) -> None:
-    """Compile the engine for each structure with a run of a few steps (fills the cache)."""
-    from formnav.scenario import apply_values, load_scenario
+def warm_up(chunks: Sequence[Sequence[ScenarioConfig]], engine: str) -> None:
+    """Compile (or load from the cache) the engine for each chunk given: run it once.
+
+    The chunk itself, not one run or a shortened one: the compiled loop is specialised
+    on the types of its packed inputs, and those depend on the batch (a gain on which
+    every member agrees is one number, otherwise an array; a run of a few steps may
+    have no samples to take).
+    """
     from formnav.sim.run import batch_metrics
 
-    for cfg in configs:
-        short = cfg
-        with contextlib.suppress(ValueError):
-            short = load_scenario(
-                apply_values(cfg.model_dump(mode="json"), {"time.duration": 10 * cfg.time.dt})
-            )
-        batch_metrics([short], engine=engine)
+    for configs in chunks:
+        batch_metrics(list(configs), engine=engine, group=len(configs))
 
 
-def _warm_workers(client: Any, configs: Sequence[ScenarioConfig], engine: str) -> None:
+def _warm_workers(client: Any, chunks: Sequence[Sequence[ScenarioConfig]], engine: str) -> None:
     """:func:`warm_up` on each worker in turn (parallel first compiles of one cache can crash)."""
     for worker in sorted(client.scheduler_info()["workers"]):
-        client.run(warm_up, list(configs), engine, workers=[worker])
+        client.run(warm_up, [list(c) for c in chunks], engine, workers=[worker])
 
 
 def run_sweep(
@@ -412,20 +411,17 @@ def run_sweep(
     outcomes: Counter[str] = Counter()
     sim_s = 0.0
     finished = len(runs) - len(todo)
-    structures = [g[0].config for g in _first_of_each(groups)]
-    if progress and groups:
-        print(
-            "formnav: loading the compiled engine"
-            + (" on each worker" if client is not None else "")
-            + " (about a minute the first time, then from the cache)",
-            file=sys.stderr,
-        )
-    if client is None:
+    if client is None:  # one process: the first chunk loads (or compiles) the engine
         executor: cf.Executor = inline_executor()
         window = 1
-        warm_up(structures, spec.engine)
     else:
-        _warm_workers(client, structures, spec.engine)
+        if progress and groups:
+            print(
+                "formnav: loading the compiled engine on each worker in turn (about a minute "
+                "per worker the first time, then from the cache)",
+                file=sys.stderr,
+            )
+        _warm_workers(client, [[r.config for r in g] for g in _first_of_each(groups)], spec.engine)
         executor = client.get_executor(pure=False)
         window = 2 * max(1, len(client.scheduler_info()["workers"]))
     bar = tqdm(

@@ -34,9 +34,11 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -54,7 +56,6 @@ from formnav.config import ScenarioConfig, _did_you_mean, field_error
 from formnav.scenario import (
     ScenarioError,
     apply_values,
-    dump_scenario,
     format_errors,
     load_scenario,
     parse_yaml,
@@ -244,7 +245,7 @@ class SweepSpec(_Spec):
     set: dict[str, Any] = Field(default_factory=dict, description="fixed changes to the base")
     seed: int = Field(0, ge=0, description="the sweep's seed (draws and run seeds derive from it)")
     seeds: int = Field(1, ge=1, description="runs per point, each with its own seed")
-    chunk: int = Field(32, ge=1, description="runs simulated together in one batch")
+    chunk: int = Field(64, ge=1, description="runs simulated together in one batch")
     engine: Literal["auto", "numba", "numpy"] = Field("auto", description="simulation engine")
     space: Space = Field(default_factory=Space, description="the parameter space")
 
@@ -281,8 +282,12 @@ class Run:
 
 
 def run_id(cfg: ScenarioConfig) -> str:
-    """16 hex digits of the SHA-256 of the resolved scenario (its seed included)."""
-    return hashlib.sha256(dump_scenario(cfg).encode()).hexdigest()[:16]
+    """16 hex digits of the SHA-256 of the resolved scenario (its seed included).
+
+    The scenario as JSON (every default filled in, SI units, radians), keys sorted.
+    """
+    text = json.dumps(cfg.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def load_sweep(path: str | Path) -> tuple[SweepSpec, dict[str, Any], str]:
@@ -294,6 +299,8 @@ def load_sweep(path: str | Path) -> tuple[SweepSpec, dict[str, Any], str]:
         Every problem, each naming its key path (``space.grid.control.k1: …``).
     """
     path = Path(path)
+    if not path.exists() and str(path) in packaged_sweeps():
+        path = Path(str(resources.files("formnav.scenarios") / "sweeps" / f"{path}.yaml"))
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
@@ -329,6 +336,12 @@ def load_sweep(path: str | Path) -> tuple[SweepSpec, dict[str, Any], str]:
         raise SweepError(f"scenario: '{spec.scenario}' is not a mapping of scenario keys")
     name = spec.name or path.stem
     return spec, dict(base), name
+
+
+def packaged_sweeps() -> list[str]:
+    """Names of the example sweep files shipped with formnav (``formnav sweep NAME``)."""
+    folder = resources.files("formnav.scenarios") / "sweeps"
+    return sorted(e.name[: -len(".yaml")] for e in folder.iterdir() if e.name.endswith(".yaml"))
 
 
 def _draws(spec: SweepSpec, sample: int) -> dict[str, Any]:
