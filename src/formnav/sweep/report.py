@@ -128,10 +128,7 @@ def write_report(
     """PNG figures and ``report.md`` of a sweep folder into ``dest`` (default ``DIR/report``)."""
     import json
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from formnav.viz.sweep import plot_metric_bands, plot_outcome_rates, plot_success_map
 
     out_dir = Path(out_dir)
     manifest_path = out_dir / "sweep.json"
@@ -141,11 +138,8 @@ def write_report(
         )
     manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
     table = load_table(out_dir)
-    metrics = (
-        [m for m in metrics if m in table.column_names]
-        if metrics is DEFAULT_METRICS
-        else list(metrics)
-    )
+    if metrics is DEFAULT_METRICS:
+        metrics = [m for m in metrics if m in table.column_names]
     runs = per_run(table, metrics)
     empty = [m for m in metrics if runs[m].isna().all()]
     metrics = [m for m in metrics if m not in empty]  # not defined in these runs
@@ -170,41 +164,13 @@ def write_report(
     for column in swept:
         rates = rates_by(runs, column)
         safe = column.replace(".", "_")
-        fig, ax = plt.subplots(figsize=(6, 3.6))
-        labels = [str(i) for i in rates.index]
-        for name in OUTCOMES:
-            if rates[name].any():
-                ax.plot(labels, rates[name], marker="o", label=name)
-        ax.set_xlabel(column)
-        ax.set_ylabel("runs [%]")
-        ax.set_ylim(-2, 102)
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
-        fig.tight_layout()
-        fig.savefig(dest / f"outcomes_by_{safe}.png", dpi=110)
-        plt.close(fig)
+        plot_outcome_rates(rates, OUTCOMES, column, dest / f"outcomes_by_{safe}.png")
         md += ["", f"## Outcome rates [%] by `{column}`", "", markdown(rates),
                "", f"![outcomes by {column}](outcomes_by_{safe}.png)"]  # fmt: skip
         if metrics:
-            level = _levels(runs[column])
-            med = runs.groupby(level, observed=True)[metrics].median()
-            md += ["", f"Medians by `{column}`:", "", markdown(med, digits=3)]
-            fig, axes = plt.subplots(
-                1, len(metrics), figsize=(3.2 * len(metrics), 3.2), squeeze=False
-            )
-            for ax, name in zip(axes[0], metrics, strict=True):
-                groups = runs.groupby(level, observed=True)[name]
-                q1, q2, q3 = groups.quantile(0.25), groups.median(), groups.quantile(0.75)
-                xs = [str(i) for i in q2.index]
-                ax.plot(xs, q2, marker="o")
-                ax.fill_between(xs, q1, q3, alpha=0.25)
-                ax.set_title(name, fontsize=9)
-                ax.set_xlabel(column, fontsize=8)
-                ax.tick_params(labelsize=7)
-                ax.grid(alpha=0.3)
-            fig.tight_layout()
-            fig.savefig(dest / f"metrics_by_{safe}.png", dpi=110)
-            plt.close(fig)
+            groups = runs.groupby(_levels(runs[column]), observed=True)
+            md += ["", f"Medians by `{column}`:", "", markdown(groups[metrics].median(), 3)]
+            plot_metric_bands(groups, metrics, column, dest / f"metrics_by_{safe}.png")
             md += [
                 "",
                 f"![metrics by {column}](metrics_by_{safe}.png) (median, interquartile band)",
@@ -213,24 +179,8 @@ def write_report(
         a, b = swept[0], swept[1]
         ok = (runs["outcome"] == "success").astype(float) * 100.0
         grid = ok.groupby([_levels(runs[a]), _levels(runs[b])], observed=True).mean().unstack()
-        fig, ax = plt.subplots(figsize=(5.5, 4.2))
-        image = ax.imshow(
-            grid.to_numpy(dtype=float),
-            origin="lower",
-            vmin=0,
-            vmax=100,
-            cmap="viridis",
-            aspect="auto",
-        )
-        ax.set_xticks(range(grid.shape[1]), [str(c) for c in grid.columns], rotation=30, fontsize=7)
-        ax.set_yticks(range(grid.shape[0]), [str(i) for i in grid.index], fontsize=7)
-        ax.set_xlabel(b)
-        ax.set_ylabel(a)
-        fig.colorbar(image, label="success [%]")
-        fig.tight_layout()
         safe = f"{a}_{b}".replace(".", "_")
-        fig.savefig(dest / f"success_{safe}.png", dpi=110)
-        plt.close(fig)
+        plot_success_map(grid, a, b, dest / f"success_{safe}.png")
         md += ["", f"## Success rate [%] by `{a}` and `{b}`", "", markdown(grid),
                "", f"![success by {a} and {b}](success_{safe}.png)"]  # fmt: skip
     (dest / "report.md").write_text("\n".join(md) + "\n", encoding="utf-8")

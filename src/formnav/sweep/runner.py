@@ -412,6 +412,12 @@ def run_sweep(
     sim_s = 0.0
     finished = len(runs) - len(todo)
     if client is None:  # one process: the first chunk loads (or compiles) the engine
+        if progress and groups:
+            print(
+                "formnav: the first chunk also loads the compiled engine (about a minute the "
+                "first time, then from the cache)",
+                file=sys.stderr,
+            )
         executor: cf.Executor = inline_executor()
         window = 1
     else:
