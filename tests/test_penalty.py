@@ -420,3 +420,42 @@ def test_hundred_vehicle_fleet_runs_finite() -> None:
     np.testing.assert_array_equal(l_after, 0.0)
     h_new = log.final.formation.h_new[0, 1:]
     assert sorted(h_new.tolist()) == sorted((-3.0 * np.arange(1, n_f + 1)).tolist())
+
+
+# ------------------------------------------------ penalty.order: limit_first (an option)
+
+
+def test_limit_first_applies_psi_at_once() -> None:
+    v = float(postprocess_speed(1.0, 0.8, 0.5, False, LIMITS, DT, True))
+    assert v == pytest.approx(0.405, abs=SAME_FORMULA)  # ψ · clip(v_law, v_prev ± a dt)
+    assert float(postprocess_speed(1.0, 0.8, 0.0, False, LIMITS, DT, True)) == 0.0
+    assert float(postprocess_speed(1.0, 0.8, 1.0, False, LIMITS, DT, True)) == pytest.approx(
+        float(postprocess_speed(1.0, 0.8, 1.0, False, LIMITS, DT))
+    )  # ψ = 1: the two orders agree
+
+
+def test_limit_first_run_applies_psi_after_the_limit(engine: str) -> None:
+    """formation-switch to 45 s: v = ψ·clip(v_law, v_prev ± a dt); |v̇| then exceeds a_max."""
+    base = ["time.duration=45"]
+    runs = {
+        order: formnav.simulate(
+            formnav.load_scenario("formation-switch", [*base, f"penalty.order={order}"]),
+            engine=engine,
+        )
+        for order in ("psi_first", "limit_first")
+    }
+    a_dt = float(LIMITS.a_max) * DT
+    for order, log in runs.items():
+        v, psi = log["v"][:, 0, 1:], log["psi"][:, 0, 1:]
+        v_law = np.clip(log["v_raw"][:, 0, 1:], float(LIMITS.v_min), float(LIMITS.v_max))
+        moving = ~log["stopped"][1:, 0, 1:]
+        predicted = psi[1:] * np.clip(v_law[1:], v[:-1] - a_dt, v[:-1] + a_dt)
+        err = np.abs(predicted - v[1:])[moving]
+        step = np.abs(np.diff(v, axis=0)).max()
+        assert (psi < 1.0).sum() > 1000, order  # the penalty acts in both runs
+        if order == "limit_first":
+            np.testing.assert_allclose(err, 0.0, atol=1e-12)
+            assert step > 2.0 * a_dt  # ψ at once: faster than the acceleration limit
+        else:
+            assert err.max() > 0.1  # the other order
+            assert step <= a_dt + 1e-12

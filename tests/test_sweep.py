@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -51,7 +52,7 @@ space:
     fleet.leader.target.x: [5.0, 9.0]
   samples: 2
   random:
-    control.gains.kd: {uniform: [1.0, 1.2]}
+    fleet.leader.start.theta_deg: {uniform: [2.0, 8.0]}
 """
 
 
@@ -69,21 +70,22 @@ def test_space_order_seeds_and_common_random_numbers(small: Path):
     assert spec.n_runs == 2 * 2 * 2
     runs = resolve_runs(spec, base)
     assert [r.index for r in runs] == list(range(8))
-    assert spec.columns == ["fleet.leader.target.x", "control.gains.kd"]
+    assert spec.columns == ["fleet.leader.target.x", "fleet.leader.start.theta_deg"]
     # grid point outermost, then sample, then seed
     assert [r.values["fleet.leader.target.x"] for r in runs] == [5.0] * 4 + [9.0] * 4
     # every grid point runs on the same draws and seeds (common random numbers)
     first, second = runs[:4], runs[4:]
     assert [r.seed for r in first] == [r.seed for r in second]
-    assert [r.values["control.gains.kd"] for r in first] == [
-        r.values["control.gains.kd"] for r in second
+    assert [r.values["fleet.leader.start.theta_deg"] for r in first] == [
+        r.values["fleet.leader.start.theta_deg"] for r in second
     ]
     assert len({r.seed for r in first}) == 4
     assert len({r.run_id for r in runs}) == 8
     for r in runs:
         assert r.config.seed == r.seed
-        assert r.config.control.gains.kd == r.values["control.gains.kd"]
-        assert 1.0 <= r.values["control.gains.kd"] < 1.2
+        theta = r.values["fleet.leader.start.theta_deg"]
+        assert r.config.fleet.leader.start.theta == pytest.approx(np.radians(theta), abs=1e-15)
+        assert 2.0 <= theta < 8.0
     # the seed derives from the sweep seed and the indices only
     assert runs[1].seed == run_seed(spec, 0, 1)
     again = resolve_runs(*load_sweep(small)[:2])
@@ -378,10 +380,49 @@ def test_report_draws_the_table(tmp_path: Path, capsys: pytest.CaptureFixture[st
     text = (report / "report.md").read_text()
     assert "| success | 3 | 50.0 |" in text
     assert "fleet.leader.target.x" in text
-    for png in ("outcomes_by_fleet_leader_target_x.png", "metrics_by_control_gains_kd.png",
-                "success_fleet_leader_target_x_control_gains_kd.png"):  # fmt: skip
+    pngs = (
+        "outcomes_by_fleet_leader_target_x.png",
+        "metrics_by_fleet_leader_start_theta_deg.png",
+        "success_fleet_leader_target_x_fleet_leader_start_theta_deg.png",
+    )
+    for png in pngs:
         assert (report / png).stat().st_size > 5_000
     assert main(["sweep", "report", str(tmp_path / "out"), "--metrics", "nope_m"]) == 2
     assert "no column 'nope_m'" in capsys.readouterr().err
     assert main(["sweep", "report", str(tmp_path)]) == 2
     assert os.path.isdir(report)
+
+
+def test_a_worker_dying_mid_sweep_costs_only_its_chunk(small: Path, tmp_path: Path):
+    pytest.importorskip("distributed", reason="the sweep extra (dask.distributed) is missing")
+    from formnav.sweep import open_client
+
+    spec, base, name = load_sweep(small)
+    spec = spec.model_copy(update={"chunk": 1})
+    runs = resolve_runs(spec, base)
+    killed: list[str] = []
+    with open_client(None, 2) as (client, threads):
+
+        def kill_one(done: int, total: int) -> None:
+            if killed:
+                return
+            worker = sorted(client.scheduler_info()["workers"])[0]
+            killed.append(worker)
+            with contextlib.suppress(Exception):  # the call dies with the worker
+                client.run(os._exit, 1, workers=[worker], wait=False)
+
+        result = run_sweep(
+            spec, base, name, tmp_path / "out", runs=runs, client=client, threads=threads,
+            on_chunk=kill_one,
+        )  # fmt: skip
+    assert killed
+    assert result.complete
+    table = load_table(tmp_path / "out").to_pandas()
+    assert sorted(table["run_id"]) == sorted(r.run_id for r in runs)  # each run once
+    alone = load_table_of_local(small, tmp_path)
+    pd.testing.assert_frame_equal(table.drop(columns=WHERE), alone.drop(columns=WHERE))
+
+
+def load_table_of_local(path: Path, tmp_path: Path) -> pd.DataFrame:
+    sweep(path, tmp_path / "local")
+    return load_table(tmp_path / "local").to_pandas()

@@ -21,6 +21,7 @@ space:
     h-dot-in-speed: {formation.sfr.h_dot_in_speed: true}
     penalty-product: {penalty.combine: product}
     penalty-front: {penalty.scope: front}
+    limit-first: {penalty.order: limit_first}
     offset-zero: {fleet.followers.offset: [0.0, 0.0]}
     offset-large: {fleet.followers.offset: [2.0, -1.5]}
     lidar: {perception.mode: lidar}

@@ -537,6 +537,11 @@ class PenaltyConfig(_Model):
     scope: Literal["all", "front"] = Field(
         "all", description="count every vehicle, or only those ahead"
     )
+    order: Literal["psi_first", "limit_first"] = Field(
+        "psi_first",
+        description="psi_first: v·ψ, then the acceleration limit (default); limit_first: the "
+        "limit on the law's v, then ·ψ (ψ acts at once, |v̇| may exceed a_max)",
+    )
 
 
 class CircleObstacle(_Model):

@@ -148,6 +148,7 @@ def postprocess_speed(
     stop_mask: BoolArray | bool,
     limits: VehicleLimits,
     dt: float,
+    limit_first: bool = False,
 ) -> FloatArray:
     """Final speed command, SPEC §4.6 step 6, in this order.
 
@@ -157,7 +158,9 @@ def postprocess_speed(
     3. stop rule: where ``stop_mask`` is set, ``v = max(v_prev − a_max·dt, 0)``.
 
     Rate-limiting *before* the penalty would ratchet the speed to 0
-    (SPEC §4.6 warning), hence this order.
+    (SPEC §4.6 warning), hence this order.  ``limit_first`` (``penalty.order:
+    limit_first``, an option) swaps steps 1 and 2: ψ then acts at once, so the
+    spacing it guards holds, but the applied speed may drop faster than ``a_max``.
 
     Parameters
     ----------
@@ -172,6 +175,8 @@ def postprocess_speed(
     limits : VehicleLimits
     dt : float
         Step [s].
+    limit_first : bool
+        The acceleration limit on ``v_law``, then the penalty factor.
 
     Returns
     -------
@@ -185,8 +190,12 @@ def postprocess_speed(
     0.01
     >>> float(postprocess_speed(1.0, 0.005, 1.0, True, lim, 0.01))
     0.0
+    >>> float(postprocess_speed(1.0, 1.0, 0.0, False, lim, 0.01, True))  # ψ at once
+    0.0
     """
     dv = limits.a_max * dt
-    v = v_law * psi
-    v = np.minimum(np.maximum(v, v_prev - dv), v_prev + dv)
+    if limit_first:
+        v = np.minimum(np.maximum(v_law, v_prev - dv), v_prev + dv) * psi
+    else:
+        v = np.minimum(np.maximum(v_law * psi, v_prev - dv), v_prev + dv)
     return asf(where(stop_mask, np.maximum(v_prev - dv, 0.0), v))

@@ -72,6 +72,7 @@ def pack(setup: Setup, state: FleetState, monitor: bool = True) -> dict[str, Any
         penalty_enabled=bool(setup.penalty_enabled),
         combine=int(setup.combine),
         scope=int(setup.scope),
+        limit_first=bool(setup.limit_first),
         r_ext=float(setup.r_ext),
         h_dot_in_speed=bool(setup.h_dot_in_speed),
         smooth_l=bool(setup.smooth_l),

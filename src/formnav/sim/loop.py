@@ -95,6 +95,7 @@ class LoopParams(NamedTuple):
     penalty_enabled: bool
     combine: int
     scope: int
+    limit_first: bool
     r_ext: float
     h_dot_in_speed: bool
     smooth_l: bool
@@ -323,7 +324,7 @@ def _member_steps(
             stop_rule.enabled, ref.v == 0.0 and not on, stopped[b, 0], err,
             stop_rule.d_stop[b, 0], stop_rule.d_pass[b, 0],
         )  # fmt: skip
-        v_l = postprocess_speed(law.v, v[b, 0], psi[0], stop, lim, dt)
+        v_l = postprocess_speed(law.v, v[b, 0], psi[0], stop, lim, dt, params.limit_first)
         c_l = np.tan(law.gamma) / lim.wheelbase
         c_l_rate = 0.0
         if k > 0 and params.beta_rate:
@@ -368,7 +369,7 @@ def _member_steps(
                 stop_rule.enabled, node_v == 0.0, stopped[b, i], err, stop_rule.d_stop[b, i],
                 stop_rule.d_pass[b, i],
             )  # fmt: skip
-            v_i = postprocess_speed(law.v, v[b, i], psi[i], stop_i, lim, dt)
+            v_i = postprocess_speed(law.v, v[b, i], psi[i], stop_i, lim, dt, params.limit_first)
             if monitoring:
                 t_non_finite = tally_vehicle(
                     i, k, t, dt, x[b, i], y[b, i], float(err.d), float(err.etheta),

@@ -100,6 +100,9 @@ class Setup:
     r_int : (B, N) float array
         Penalty radii; ``r_ext`` is a float.
     penalty_enabled : bool
+        Eq. (23) applied.
+    limit_first : bool
+        ``penalty.order: limit_first``: the acceleration limit before ψ.
     combine, scope : int
         Penalty options (``formnav.model.penalty`` codes).
     lead, foll : Part
@@ -142,6 +145,7 @@ class Setup:
     r_int: FloatArray
     r_ext: float
     penalty_enabled: bool
+    limit_first: bool
     combine: int
     scope: int
     lead: Part
@@ -171,6 +175,7 @@ STRUCTURE_KEYS = (
     "penalty.enabled",
     "penalty.combine",
     "penalty.scope",
+    "penalty.order",
     "penalty.r_ext",
     "formation.sfr.h_dot_in_speed",
     "formation.sfr.smooth_l",
@@ -404,6 +409,7 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         r_int=r_int,
         r_ext=first.penalty.r_ext,
         penalty_enabled=first.penalty.enabled and n > 1,
+        limit_first=first.penalty.order == "limit_first",
         combine=COMBINE_PRODUCT if first.penalty.combine == "product" else COMBINE_MIN,
         scope=SCOPE_FRONT if first.penalty.scope == "front" else SCOPE_ALL,
         lead=part(limits, control, stop, slice(0, 1)),
