@@ -57,8 +57,11 @@ def pack(setup: Setup, state: FleetState, monitor: bool = True) -> dict[str, Any
     shape = (b_size, n)
     lim, ctrl, stop = setup.limits, setup.control, setup.stop
 
-    def full(value: Any) -> np.ndarray:  # a (B, N) float array of its own
-        return np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=np.float64), shape))
+    def full(value: Any) -> np.ndarray:
+        # a (B, N) float array of its own, always writable: a float broadcast and an array
+        # (a read-only view of it) must give the compiled loop one type, not two (each
+        # read-only / writable pattern of the records was a compilation of its own)
+        return np.array(np.broadcast_to(np.asarray(value, dtype=np.float64), shape), order="C")
 
     gains = {name: full(getattr(ctrl, name)) for name in ControlParams._fields[:-1]}
     k_max = max([w.enclosing.shape[0] for w in setup.worlds] + [1])
