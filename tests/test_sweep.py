@@ -390,6 +390,11 @@ def test_report_draws_the_table(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert main(["sweep", "report", str(tmp_path / "out"), "--metrics", "nope_m"]) == 2
     assert "no column 'nope_m'" in capsys.readouterr().err
     assert main(["sweep", "report", str(tmp_path)]) == 2
+    assert "not a sweep folder" in capsys.readouterr().err
+    assert main(["sweep", "report"]) == 2
+    assert "give the sweep folder" in capsys.readouterr().err
+    assert main(["sweep", str(path), "extra"]) == 2
+    assert "unexpected argument 'extra'" in capsys.readouterr().err
     assert os.path.isdir(report)
 
 

@@ -459,6 +459,8 @@ def _cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
             if not args.quiet:
                 print(f"report in {dest}/ (report.md and PNG figures)")
             return 0
+        if args.target == "report" and not Path("report").is_file():
+            raise SweepError("sweep report: give the sweep folder, e.g. formnav sweep report DIR")
         if args.folder is not None:
             raise SweepError(f"unexpected argument '{args.folder}'; give the folder with -o")
         try:
