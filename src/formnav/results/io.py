@@ -243,10 +243,18 @@ def _recover(out_dir: Path) -> None:
     shutil.rmtree(aside)
 
 
-def _atomic_write(path: Path, text: str) -> None:
+def atomic_write(path: Path, write: Callable[[Path], Any]) -> None:
+    """``write(tmp)`` to a hidden sibling, then rename it to ``path`` (removed on failure)."""
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 def write_trajectory_csv(log: RunLog, path: Path, b: int = 0) -> None:

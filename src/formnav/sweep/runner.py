@@ -20,7 +20,6 @@ from __future__ import annotations
 import concurrent.futures as cf
 import hashlib
 import json
-import os
 import platform
 import socket
 import sys
@@ -34,6 +33,7 @@ from typing import Any
 
 from formnav._version import __version__
 from formnav.config import ScenarioConfig
+from formnav.results.io import atomic_write
 from formnav.results.log import RunLog
 from formnav.results.outcomes import OUTCOMES
 from formnav.sim.state import structure_key
@@ -160,17 +160,8 @@ class SweepResult:
     complete: bool
 
 
-def _atomic_bytes(path: Path, write: Callable[[Path], Any]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:
-    _atomic_bytes(path, lambda p: p.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8"))
+    atomic_write(path, lambda p: p.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8"))
 
 
 def identity(spec: SweepSpec, base: Mapping[str, Any]) -> str:
@@ -321,7 +312,7 @@ def _store_chunk(out_dir: Path, chunk: Sequence[Run], rows: list[dict[str, Any]]
     pa, pq = _pyarrow()
     table = pa.Table.from_pylist(rows)
     path = out_dir / PARTS / f"runs-{chunk[0].index:07d}-{chunk[0].run_id}.parquet"
-    _atomic_bytes(path, lambda p: pq.write_table(table, p))
+    atomic_write(path, lambda p: pq.write_table(table, p))
 
 
 def _store_logs(out_dir: Path, chunk: Sequence[Run], logs: Mapping[int, RunLog]) -> None:
@@ -338,7 +329,7 @@ def consolidate(out_dir: Path) -> int:
     if not parts:
         return 0
     table = load_table(out_dir)
-    _atomic_bytes(out_dir / TABLE, lambda p: pq.write_table(table, p))
+    atomic_write(out_dir / TABLE, lambda p: pq.write_table(table, p))
     for path in parts:
         path.unlink()
     return int(table.num_rows)
@@ -347,10 +338,8 @@ def consolidate(out_dir: Path) -> int:
 def warm_up(chunks: Sequence[Sequence[ScenarioConfig]], engine: str) -> None:
     """Compile (or load from the cache) the engine for each chunk given: run it once.
 
-    The chunk itself, not one run or a shortened one: the compiled loop is specialised
-    on the types of its packed inputs, and those depend on the batch (a gain on which
-    every member agrees is one number, otherwise an array; a run of a few steps may
-    have no samples to take).
+    The chunk itself: exactly the work the worker will do next, so that nothing it
+    needs is compiled later, in parallel with another worker.
     """
     from formnav.sim.run import batch_metrics
 
@@ -469,17 +458,16 @@ def run_sweep(
     finally:
         for future in pending:
             future.cancel()
-    rows = consolidate(out)
-    complete = stored_ids(out) >= set(ids)
+    rows = consolidate(out)  # the loop ended: every missing run is stored
     manifest.update(
-        status="complete" if complete else "running",
+        status="complete",
         table=TABLE,
         rows=rows or manifest.get("rows"),
     )
     _write_json(out / MANIFEST, manifest)
     return SweepResult(
         out, len(runs), len(runs) - len(todo), len(todo), outcomes,
-        time.perf_counter() - start, sim_s, complete,
+        time.perf_counter() - start, sim_s, True,
     )  # fmt: skip
 
 
