@@ -351,7 +351,7 @@ class Batch:
 
     def __init__(self, params: AvoidParams) -> None:
         self.params = params
-        self.state = AvoidState.initial(2)
+        self.state = AvoidState.initial(2, 1)
         self.shape = np.array([SHAPE_F, SHAPE_F])
         self.obstacles = [PAPER_OBSTACLE, AXIS_OBSTACLE]
         self.ids = [np.arange(1), np.arange(1)]

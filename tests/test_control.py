@@ -448,4 +448,4 @@ def test_params_fixture_is_the_paper_law() -> None:
     assert tuple(PARAMS)[:6] == (1.0, 2.2, 8.0, 0.1, 0.01, 0.6)
     assert (PARAMS.eps_s, PARAMS.c_min, PARAMS.xi) == (0.05, 0.05, 1e-3)
     assert PARAMS.curvature_in_v == CURVATURE_APPLIED
-    assert tuple(LIMITS) == (2.6, 0.1, 1.5, math.radians(30.0), 1.0)
+    assert tuple(LIMITS) == (2.6, 0.1, 1.5, math.radians(30.0), 1.0, math.inf)

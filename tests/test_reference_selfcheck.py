@@ -40,9 +40,13 @@ PARAMS = ControlParams(
     xi=XI,
     curvature_in_v=CURVATURE_APPLIED,
 )
-LIMITS = VehicleLimits(wheelbase=LB, v_min=V_MIN, v_max=V_MAX, gamma_max=GAMMA_MAX, a_max=1.0)
+LIMITS = VehicleLimits(
+    wheelbase=LB, v_min=V_MIN, v_max=V_MAX, gamma_max=GAMMA_MAX, a_max=1.0, gamma_rate=math.inf
+)
 #: Limits that never bind: |atan| < π/2 < 10 rad, and speeds far inside ±1e9.
-WIDE_LIMITS = VehicleLimits(wheelbase=LB, v_min=-1e9, v_max=1e9, gamma_max=10.0, a_max=1.0)
+WIDE_LIMITS = VehicleLimits(
+    wheelbase=LB, v_min=-1e9, v_max=1e9, gamma_max=10.0, a_max=1.0, gamma_rate=math.inf
+)
 STOP_RULE = StopRule(enabled=True, d_stop=0.25, d_pass=1.0)
 
 

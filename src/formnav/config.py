@@ -23,9 +23,17 @@ from typing import Annotated, Any, ClassVar, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
-from formnav.model.params import CURVATURE_CODES, ControlParams, StopRule, VehicleLimits
+from formnav.model.params import (
+    CURVATURE_CODES,
+    DEADLOCK_CODES,
+    ControlParams,
+    SafetyParams,
+    StopRule,
+    VehicleLimits,
+)
 
 __all__ = [
+    "PRESETS",
     "AvoidanceConfig",
     "CircleObstacle",
     "CircleTarget",
@@ -44,6 +52,7 @@ __all__ = [
     "PerceptionConfig",
     "PolygonObstacle",
     "RectangleObstacle",
+    "SafetyConfig",
     "ScenarioConfig",
     "SfrConfig",
     "ShapeConfig",
@@ -56,6 +65,7 @@ __all__ = [
     "VehicleConfig",
     "VehicleSpec",
     "control_params",
+    "safety_params",
     "stop_rule",
     "vehicle_limits",
 ]
@@ -159,7 +169,7 @@ class VehicleConfig(_Model):
     vehicle margin Mv = 1 m and radii R_int ≈ 2 m imply (SPEC §6.2, §7.3).
     """
 
-    angle_fields: ClassVar[tuple[str, ...]] = ("gamma_max",)
+    angle_fields: ClassVar[tuple[str, ...]] = ("gamma_max", "gamma_rate_max")
 
     wheelbase: float = Field(2.6, gt=0.0, le=20.0, description="wheelbase lb [m] (assumption)")
     v_min: float = Field(0.1, ge=0.0, description="minimum speed of the law [m/s]")
@@ -168,6 +178,13 @@ class VehicleConfig(_Model):
         math.radians(30.0), gt=0.0, lt=math.pi / 2, description="steering bound γmax [rad]"
     )
     a_max: float = Field(1.0, gt=0.0, description="acceleration bound |v̇| ≤ amax [m/s²]")
+    gamma_rate_max: float | None = Field(
+        None,
+        gt=0.0,
+        le=100.0,
+        description="steering-rate bound |γ̇| ≤ γ̇max [rad/s] (an actuator's slew rate); "
+        "none = the steering may jump from one step to the next",
+    )
     length: float = Field(
         1.4, gt=0.0, le=30.0, description="footprint length [m] (collisions, LIDAR)"
     )
@@ -732,6 +749,49 @@ class OutcomeConfig(_Model):
     progress: float = Field(0.1, gt=0.0, description="the displacement that counts as progress [m]")
 
 
+class SafetyConfig(_Model):
+    """Safety options beyond the paper; the ``robust`` preset turns them all on.
+
+    ``reverse: turn`` is on in both presets: the paper's vehicles cannot reverse
+    either, and keeping the law's steering for a reversed motion while driving
+    forward at ``v_min`` takes the vehicle away from its target for good.
+    """
+
+    reverse: Literal["turn", "clip"] = Field(
+        "turn",
+        description="when the law asks to reverse and the target cannot catch up at v_min: "
+        "turn towards the target (turn) or keep the law's steering at v_min (clip, literal)",
+    )
+    braking: bool = Field(
+        False,
+        description="cap each speed by its stopping distance to R_int (v²/2amax and one "
+        "step), so the acceleration limit cannot carry a vehicle through the penalty band",
+    )
+    deadlock: Literal["none", "yield"] = Field(
+        "none",
+        description="none: the paper's penalty (every vehicle within R_ext counts); yield: "
+        "a vehicle is held back only by the vehicles ahead of it (its forward half-plane), "
+        "so one with the other beside or behind it drives off",
+    )
+    follower_avoidance: bool = Field(
+        False,
+        description="each follower runs its own limit cycle around an obstacle that its "
+        "way to its node would cross (the leader's mechanism, per follower)",
+    )
+    follower_lookahead: float = Field(
+        3.0,
+        ge=0.0,
+        le=100.0,
+        description="with follower_avoidance: how far ahead of its node, along the node's "
+        "heading, a follower looks for an obstacle on its way [m]",
+    )
+    drivable_cycles: bool = Field(
+        False,
+        description="enlarge each limit cycle until its tightest bend is within the turning "
+        "radius wheelbase/tan(gamma_max), and detect obstacles early enough for it",
+    )
+
+
 class ScenarioConfig(_Model):
     """A whole scenario file, validated, in SI units and radians."""
 
@@ -740,6 +800,11 @@ class ScenarioConfig(_Model):
     )
     description: str = Field("", description="one-line purpose")
     seed: int = Field(0, ge=0, description="seed of every random generator of the run")
+    preset: Literal["paper", "robust"] = Field(
+        "paper",
+        description="paper: the paper's method (every safety option off but safety.reverse); "
+        "robust: every safety option on (keys given in the file win)",
+    )
     time: TimeConfig = Field(default_factory=TimeConfig, description="time base")
     vehicle: VehicleConfig = Field(default_factory=VehicleConfig, description="vehicle model")
     control: ControlConfig = Field(default_factory=ControlConfig, description="control law")
@@ -766,6 +831,9 @@ class ScenarioConfig(_Model):
     )
     outcome: OutcomeConfig = Field(
         default_factory=OutcomeConfig, description="how the run's outcome is decided"
+    )
+    safety: SafetyConfig = Field(
+        default_factory=SafetyConfig, description="safety options beyond the paper"
     )
 
     @model_validator(mode="after")
@@ -872,9 +940,23 @@ class ScenarioConfig(_Model):
         return 1 + self.fleet.followers.n
 
 
+#: What each preset sets, as dotted keys; a key the scenario gives itself wins.
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "robust": {
+        "safety.braking": True,
+        "safety.deadlock": "yield",
+        "safety.follower_avoidance": True,
+        "safety.drivable_cycles": True,
+        "formation.assignment": "optimal",
+    },
+}
+
+
 def vehicle_limits(cfg: VehicleConfig) -> VehicleLimits:
     """Numeric :class:`~formnav.model.params.VehicleLimits` of a vehicle configuration."""
-    return VehicleLimits(cfg.wheelbase, cfg.v_min, cfg.v_max, cfg.gamma_max, cfg.a_max)
+    rate = math.inf if cfg.gamma_rate_max is None else cfg.gamma_rate_max
+    return VehicleLimits(cfg.wheelbase, cfg.v_min, cfg.v_max, cfg.gamma_max, cfg.a_max, rate)
 
 
 def control_params(cfg: ControlConfig) -> ControlParams:
@@ -897,3 +979,15 @@ def control_params(cfg: ControlConfig) -> ControlParams:
 def stop_rule(cfg: StopRuleConfig) -> StopRule:
     """Numeric :class:`~formnav.model.params.StopRule` of a stop-rule configuration."""
     return StopRule(cfg.enabled, cfg.d_stop, cfg.d_pass)
+
+
+def safety_params(cfg: SafetyConfig) -> SafetyParams:
+    """Numeric :class:`~formnav.model.params.SafetyParams` of a safety configuration."""
+    return SafetyParams(
+        cfg.reverse == "turn",
+        cfg.braking,
+        DEADLOCK_CODES[cfg.deadlock],
+        cfg.follower_avoidance,
+        cfg.drivable_cycles,
+        float(cfg.follower_lookahead),
+    )

@@ -18,11 +18,12 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
-from formnav.config import ScenarioConfig, StaticTarget
+from formnav.config import PRESETS, ScenarioConfig, StaticTarget
 
 __all__ = [
     "ScenarioError",
     "apply_overrides",
+    "apply_preset",
     "apply_values",
     "dump_scenario",
     "load_scenario",
@@ -336,6 +337,49 @@ def assign(out: dict[str, Any], key: str, value: Any, label: str) -> None:
     node[last] = value
 
 
+def _has_key(data: Any, key: str) -> bool:
+    """Whether raw data gives the dotted ``key`` (in either unit for an angle)."""
+    node = data
+    parts = key.split(".")
+    for part in parts[:-1]:
+        node = node.get(part) if isinstance(node, Mapping) else None
+        if node is None:
+            return False
+    last = parts[-1]
+    return isinstance(node, Mapping) and (last in node or f"{last}_deg" in node)
+
+
+def apply_preset(data: Mapping[str, Any]) -> dict[str, Any]:
+    """Raw data with its ``preset``'s keys (:data:`formnav.config.PRESETS`) filled in.
+
+    Every key the data gives itself wins; an unknown preset is left for the schema
+    to report.
+
+    Examples
+    --------
+    >>> apply_preset({"preset": "robust"})["safety"]["braking"]
+    True
+    >>> apply_preset({"preset": "robust", "safety": {"braking": False}})["safety"]["braking"]
+    False
+    """
+    out: dict[str, Any] = _deep_copy(data)
+    preset = out.get("preset", "paper")
+    if not isinstance(preset, str) or preset not in PRESETS:
+        return out
+    for key, value in PRESETS[preset].items():
+        if not _has_key(out, key):
+            node = out
+            for part in key.split(".")[:-1]:
+                if not isinstance(node.get(part), dict):
+                    if part in node:  # not a section: the schema reports it
+                        break
+                    node[part] = {}
+                node = node[part]
+            else:
+                node[key.split(".")[-1]] = value
+    return out
+
+
 def _deep_copy(data: Any) -> Any:
     if isinstance(data, Mapping):
         return {k: _deep_copy(v) for k, v in data.items()}
@@ -396,7 +440,7 @@ def load_scenario(
         raise ScenarioError(
             ["(top level): a scenario must be a mapping of keys (name, fleet, ...)"], label
         )
-    data = apply_overrides(data, overrides)
+    data = apply_preset(apply_overrides(data, overrides))
     problems = _check_nan(data)
     try:
         cfg = ScenarioConfig.model_validate(data)

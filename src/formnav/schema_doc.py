@@ -81,7 +81,7 @@ def _default(field: Any, name: str, model: type[BaseModel]) -> str:
     if field.default_factory is not None:
         return "(section)"
     value = field.default
-    if name in getattr(model, "angle_fields", ()):
+    if name in getattr(model, "angle_fields", ()) and value is not None:
         return f"{value:.6g} rad ({math.degrees(value):.6g}°)"
     return f"`{value!r}`" if isinstance(value, str) else f"`{value}`"
 

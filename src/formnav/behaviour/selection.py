@@ -18,7 +18,7 @@ from formnav._jit import jit
 from formnav._typing import BoolArray, FloatArray, IntArray
 from formnav.behaviour.ellipse import row5, select_obstacle, way_blocked
 from formnav.behaviour.rules import avoidance_direction, obstacle_frame
-from formnav.model.limitcycle import cycle_target
+from formnav.model.limitcycle import cycle_target, drivable_growth
 
 
 class AvoidState(NamedTuple):
@@ -50,6 +50,12 @@ class AvoidState(NamedTuple):
         The formation is in its corridor shape.
     corridor_exit : (B, 3) float array
         Leader pose where the width ahead fitted the wide shape again (NaN if none yet).
+    f_active, f_m, f_cycle, f_alpha, f_id : (B, N) arrays (``f_cycle`` ``(B, N, 5)``)
+        The same for each follower's own avoidance (``safety.follower_avoidance``,
+        :func:`follower_member`; column 0, the leader's, unused).
+    turning : (B, N) bool array
+        Each vehicle turning towards a target out of its reach
+        (:func:`formnav.model.control.forward_steering`, ``safety.reverse: turn``).
     """
 
     active: BoolArray
@@ -62,10 +68,16 @@ class AvoidState(NamedTuple):
     free_width: FloatArray
     corridor: BoolArray
     corridor_exit: FloatArray
+    f_active: BoolArray
+    f_m: FloatArray
+    f_cycle: FloatArray
+    f_alpha: FloatArray
+    f_id: IntArray
+    turning: BoolArray
 
     @staticmethod
-    def initial(b_size: int) -> AvoidState:
-        """Nobody avoiding."""
+    def initial(b_size: int, n: int) -> AvoidState:
+        """Nobody avoiding (``n`` vehicles per member)."""
         return AvoidState(
             active=np.zeros(b_size, dtype=bool),
             m=np.ones(b_size),
@@ -77,6 +89,12 @@ class AvoidState(NamedTuple):
             free_width=np.full(b_size, np.inf),
             corridor=np.zeros(b_size, dtype=bool),
             corridor_exit=np.full((b_size, 3), np.nan),
+            f_active=np.zeros((b_size, n), dtype=bool),
+            f_m=np.ones((b_size, n)),
+            f_cycle=np.full((b_size, n, 5), np.nan),
+            f_alpha=np.zeros((b_size, n)),
+            f_id=np.full((b_size, n), -1, dtype=np.int64),
+            turning=np.zeros((b_size, n), dtype=bool),
         )
 
     def copy(self) -> AvoidState:
@@ -137,6 +155,7 @@ def select_member(
     detect_range: float,
     near: FloatArray,
     dist: FloatArray,
+    r_turn: float,
 ) -> int:
     """The leader's action selection for member ``b`` (SPEC §6.3, §6.6); its switch request or −1.
 
@@ -148,6 +167,9 @@ def select_member(
     (``during``, ``after``, ``margin``, ``formation_margin``, ``detect_range``) come by
     name: in the compiled loop, a call passing the records themselves costs more than
     the selection (measured: 1.40M against 1.65M steps/s on the matched 3-car world).
+    ``r_turn > 0`` (``safety.drivable_cycles``): the cycle grows further until its
+    tightest bend is that turning radius (:func:`~formnav.model.limitcycle.drivable_growth`),
+    and obstacles are looked for that much earlier.
     """
     request = -1
     xl, yl = x[b, 0], y[b, 0]
@@ -180,7 +202,15 @@ def select_member(
                 for i in range(l_cur.shape[1]):
                     r_f = max(r_f, abs(l_cur[b, i]))
         enlargement = margin + r_f
-        k = select_obstacle(xl, yl, gx, gy, obs, n_obs, detect_range, enlargement, near, dist)
+        reach = float(detect_range)
+        if r_turn > 0.0:  # look early enough for the largest drivable cycle in view
+            for q in range(n_obs):
+                g = drivable_growth(obs[q, 2] + enlargement, obs[q, 3] + enlargement, r_turn)
+                reach = max(reach, detect_range + float(g))
+        k = select_obstacle(xl, yl, gx, gy, obs, n_obs, reach, enlargement, near, dist)
+        if k >= 0 and r_turn > 0.0:
+            a_k, b_k = obs[k, 2] + enlargement, obs[k, 3] + enlargement
+            enlargement += float(drivable_growth(a_k, b_k, r_turn))
         if k >= 0:
             again = obs_ids[k] == obstacle_id[b]
             active[b] = True
@@ -313,7 +343,7 @@ def select(
             b, float(goal_x[b]), float(goal_y[b]), x, y, obs, ids, obs.shape[0], l_nominal,
             int(shape[b]), new.active, new.m, new.cycle, new.obstacle, new.alpha,
             new.return_pending, new.obstacle_id, params.during, params.after, params.margin,
-            params.formation_margin, params.detect_range, work, work.copy(),
+            params.formation_margin, params.detect_range, work, work.copy(), 0.0,
         )  # fmt: skip
     return new, requests
 
@@ -338,3 +368,64 @@ def cycle_setpoint(
         params.curvature_feedforward,
     )  # fmt: skip
     return theta_d, np.asarray(params.speed_factor * v_max), np.asarray(c_t)
+
+
+@jit(inline=True)
+def follower_member(
+    b: int,
+    i: int,
+    xi: float,
+    yi: float,
+    gx: float,
+    gy: float,
+    obs: FloatArray,
+    obs_ids: IntArray,
+    n_obs: int,
+    avoid: AvoidState,
+    margin: float,
+    grow: float,
+    detect_range: float,
+    near: FloatArray,
+    dist: FloatArray,
+) -> bool:
+    """Follower ``i``'s own avoidance (``safety.follower_avoidance``); whether it is active.
+
+    The leader's mechanism (SPEC §6.3) run for one follower, on its way to the point
+    ``(gx, gy)`` (its node, looked ahead along the node's heading): it switches to
+    the limit cycle of the nearest obstacle within ``detect_range`` whose ellipse,
+    enlarged by the vehicle margin ``margin`` (and ``grow``, the drivable-cycle
+    growth), hinders that way, with the direction and the obstacle→node frame frozen
+    at activation; it hands back once past the obstacle (``x' > 0``) with the way
+    clear of the cycle.  A perceived obstacle that grows is followed as for the
+    leader.  The state is ``avoid``'s ``f_*`` fields at ``[b, i]``.
+    """
+    cyc = avoid.f_cycle[b, i]
+    if avoid.f_active[b, i]:
+        for q in range(n_obs):
+            if obs_ids[q] == avoid.f_id[b, i]:
+                g = cyc[2] - obs[q, 2]
+                h = cyc[3] - obs[q, 3]
+                for j in range(5):
+                    cyc[j] = obs[q, j]
+                cyc[2] += g
+                cyc[3] += h
+                break
+        xp, _ = obstacle_frame(xi, yi, cyc[0], cyc[1], avoid.f_alpha[b, i])
+        blocked_now = way_blocked(xi, yi, gx, gy, (cyc[0], cyc[1], cyc[2], cyc[3], cyc[4]), 0.0)
+        if xp > 0.0 and not blocked_now:
+            avoid.f_active[b, i] = False
+        return bool(avoid.f_active[b, i])
+    k = select_obstacle(xi, yi, gx, gy, obs, n_obs, detect_range, margin + grow, near, dist)
+    if k < 0:
+        return False
+    avoid.f_active[b, i] = True
+    for j in range(5):
+        cyc[j] = obs[k, j]
+    cyc[2] += margin + grow
+    cyc[3] += margin + grow
+    if obs_ids[k] != avoid.f_id[b, i]:
+        avoid.f_alpha[b, i] = np.arctan2(gy - obs[k, 1], gx - obs[k, 0])
+        _, yp = obstacle_frame(xi, yi, obs[k, 0], obs[k, 1], avoid.f_alpha[b, i])
+        avoid.f_m[b, i] = avoidance_direction(yp)
+    avoid.f_id[b, i] = obs_ids[k]
+    return True

@@ -240,7 +240,7 @@ def target_reaching_law(
 
     >>> from formnav.model.params import ControlParams, VehicleLimits
     >>> p = ControlParams(1, 2.2, 8, 0.1, 0.01, 0.6, 0.05, 0.05, 1e-3, 0)
-    >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0)
+    >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0, np.inf)
     >>> out = target_reaching_law(tracking_errors(0, 0, 0, 0, 0, 0, 1e-3), 1.0, 0.0, p, lim)
     >>> float(out.v), float(out.gamma)
     (1.0, 0.0)
@@ -312,3 +312,61 @@ def stop_latch(
         return np.logical_and(target_static, False)
     fired = np.logical_or(was_stopped, stop_triggered(errors, d_stop, d_pass))
     return np.logical_and(target_static, fired)
+
+
+@kernel
+def forward_steering(
+    gamma: ArrayOrFloat,
+    v_raw: ArrayOrFloat,
+    errors: TrackingErrors,
+    v_t: ArrayOrFloat,
+    limits: VehicleLimits,
+    turning: BoolArray | bool,
+) -> tuple[FloatArray, BoolArray]:
+    r"""Steering of a forward-only vehicle whose target is out of its reach (``safety.reverse``).
+
+    A law's speed ``v_raw < v_min`` with the target behind asks for a motion the
+    vehicle cannot make (a reversal, or a crawl while the target drifts away); the
+    speed limit turns it into ``v_min`` forward, and the law's steering, computed for
+    that motion, can take the vehicle away for good.  The vehicle *turns* instead
+    when ``v_raw < v_min``, the target is behind its rear axle (``e_x < 0``) and the
+    target cannot catch up (its speed along the heading ``v_T cos eθ ≤ v_min``); it
+    keeps turning (``turning``, latched) until the target is ahead or can catch up.
+    Turning is full lock towards the target's side (``sign e_y``, left when straight
+    behind), or straight ahead while the target is inside the turning circle on
+    that side (radius ``l_b / tan γmax``), which full lock could never reach.
+
+    Parameters
+    ----------
+    gamma, v_raw : (...) float arrays
+        The law's saturated steering [rad] and unsaturated speed [m/s].
+    errors : TrackingErrors
+        Of the vehicle w.r.t. its target.
+    v_t : (...) float array
+        The target's speed [m/s].
+    limits : VehicleLimits
+    turning : (...) bool array
+        Whether the vehicle was turning at the previous step.
+
+    Returns
+    -------
+    tuple
+        ``(gamma, turning)``: the steering to apply [rad] and the new latch.
+
+    Examples
+    --------
+    A static target straight behind: full lock to the left.
+
+    >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0, np.inf)
+    >>> e = tracking_errors(0.0, 0.0, 0.0, -20.0, 0.0, np.pi, 1e-3)
+    >>> g, on = forward_steering(-0.2, -2.0, e, 0.0, lim, False)
+    >>> round(float(np.degrees(g)), 6), bool(on)
+    (30.0, True)
+    """
+    r_min = limits.wheelbase / np.tan(limits.gamma_max)
+    side = where(errors.ey < 0.0, -1.0, 1.0)
+    inside = np.hypot(errors.ex, errors.ey - side * r_min) < r_min
+    turn = where(inside, 0.0, side * limits.gamma_max)
+    out_of_reach = np.logical_and(errors.ex < 0.0, v_t * np.cos(errors.etheta) <= limits.v_min)
+    on = np.logical_and(out_of_reach, np.logical_or(turning, v_raw < limits.v_min))
+    return asf(where(on, turn, gamma)), on

@@ -190,3 +190,31 @@ def cycle_target(
     theta_d = field_heading(fx, fy)
     c_t = field_curvature(xs, ys, coef, m, k_tan, mu) if curvature_feedforward else asf(xs) * 0.0
     return theta_d, c_t
+
+
+@kernel
+def drivable_growth(a: ArrayOrFloat, b: ArrayOrFloat, r_turn: ArrayOrFloat) -> FloatArray:
+    r"""Growth ``g ≥ 0`` of both semi-axes that makes an ellipse drivable.
+
+    ``safety.drivable_cycles``.
+
+    The tightest bend of an ellipse with semi-axes ``A ≥ B`` is at the ends of its
+    major axis, of radius :math:`B^2/A`.  A car turning no tighter than
+    ``r_turn = l_b / tan γmax`` follows the cycle once
+    :math:`(B + g)^2 \ge r_{turn}(A + g)`, whose smallest root is
+
+    .. math:: g = \max\Bigl(0,\ \tfrac12\bigl(r - 2B + \sqrt{r(r + 4(A - B))}\bigr)\Bigr)
+
+    Examples
+    --------
+    >>> r = 2.6 / np.tan(np.radians(30.0))
+    >>> g = float(drivable_growth(6.0, 2.0, r))
+    >>> round((2.0 + g) ** 2 / (6.0 + g) - r, 9)  # the bend is the turning radius
+    0.0
+    >>> float(drivable_growth(6.0, 6.0, r))  # a circle of 6 m is drivable already
+    0.0
+    """
+    big = np.maximum(a, b)
+    small = np.minimum(a, b)
+    root = 0.5 * (r_turn - 2.0 * small + np.sqrt(r_turn * (r_turn + 4.0 * (big - small))))
+    return asf(np.maximum(root, 0.0))

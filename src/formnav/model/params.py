@@ -38,6 +38,8 @@ class VehicleLimits(NamedTuple):
         Steering bound ``|γ| ≤ γmax``.
     a_max : float [m/s²]
         Acceleration bound ``|v̇| ≤ amax``.
+    gamma_rate : float [rad/s]
+        Steering-rate bound ``|γ̇| ≤ γ̇max`` (``inf``: none).
     """
 
     wheelbase: ArrayOrFloat
@@ -45,6 +47,7 @@ class VehicleLimits(NamedTuple):
     v_max: ArrayOrFloat
     gamma_max: ArrayOrFloat
     a_max: ArrayOrFloat
+    gamma_rate: ArrayOrFloat
 
 
 class ControlParams(NamedTuple):
@@ -93,3 +96,41 @@ class StopRule(NamedTuple):
     enabled: bool
     d_stop: ArrayOrFloat
     d_pass: ArrayOrFloat
+
+
+#: Codes of ``SafetyParams.deadlock``.
+DEADLOCK_NONE = 0
+DEADLOCK_YIELD = 1
+DEADLOCK_CODES = {"none": DEADLOCK_NONE, "yield": DEADLOCK_YIELD}
+
+
+class SafetyParams(NamedTuple):
+    """The safety options beyond the paper (scenario section ``safety``).
+
+    Attributes
+    ----------
+    reverse_turn : bool
+        When the law asks to reverse and the target cannot catch up, turn towards it
+        (:func:`formnav.model.control.forward_steering`) instead of keeping the law's
+        steering.
+    braking : bool
+        Cap each speed by the stopping distance left before ``R_int``
+        (:func:`formnav.model.penalty.braking_cap`).
+    deadlock : int
+        ``DEADLOCK_NONE`` or ``DEADLOCK_YIELD`` (:func:`formnav.model.penalty.fleet_ahead_into`).
+    follower_avoidance : bool
+        Followers run their own limit cycle around an obstacle their path to the node
+        would cross.
+    drivable_cycles : bool
+        Limit cycles enlarged to the vehicle's turning radius.
+    follower_lookahead : float [m]
+        How far ahead of its node, along the node's heading, a follower looks for
+        obstacles.
+    """
+
+    reverse_turn: bool
+    braking: bool
+    deadlock: int
+    follower_avoidance: bool
+    drivable_cycles: bool
+    follower_lookahead: float

@@ -251,3 +251,149 @@ def inter_vehicle_penalty(
             nearest[b], keys, order,
         )  # fmt: skip
     return psi, nearest
+
+
+@kernel
+def braking_cap(
+    v: ArrayOrFloat,
+    v_prev: ArrayOrFloat,
+    gap: ArrayOrFloat,
+    a_max: ArrayOrFloat,
+    dt: float,
+) -> FloatArray:
+    r"""Speed capped by the stopping distance left before ``R_int`` (``safety.braking``).
+
+    A vehicle moving at ``v`` over the next step and braking at ``a_max`` after it
+    covers :math:`v\,dt + v^2/(2a_{max})`.  Keeping that within the distance
+    ``gap`` it may still close (:func:`fleet_gaps_into`: its share of
+    :math:`d_{ij} - R_{int,i}` to the nearest vehicle it closes on) gives the
+    largest admissible speed
+
+    .. math:: v_{cap} = -a_{max}dt + \sqrt{(a_{max}dt)^2 + 2a_{max}\max(gap, 0)}
+
+    The cap never asks for more than the acceleration limit: the result is
+    ``min(v, max(v_cap, v_prev − a_max dt, 0))``.
+
+    Parameters
+    ----------
+    v : (...) float array
+        Speed after the penalty and the acceleration limit [m/s].
+    v_prev : (...) float array
+        Speed of the previous step [m/s].
+    gap : (...) float array
+        Distance the vehicle may still close [m] (``inf``: nobody in reach).
+    a_max : (...) float array
+        Deceleration available [m/s²].
+    dt : float
+        Step [s].
+
+    Examples
+    --------
+    >>> round(float(braking_cap(1.5, 1.0, 0.5, 1.0, 0.01)), 4)
+    0.9901
+    >>> float(braking_cap(1.5, 1.5, 0.5, 1.0, 0.01))  # no harder than a_max
+    1.49
+    >>> float(braking_cap(1.5, 1.5, np.inf, 1.0, 0.01))
+    1.5
+    """
+    s = np.maximum(asf(gap), 0.0)
+    adt = a_max * dt
+    cap = np.sqrt(adt * adt + 2.0 * a_max * s) - adt
+    floor = np.maximum(v_prev - adt, 0.0)
+    return asf(np.minimum(v, np.maximum(cap, floor)))
+
+
+def braking_reach(r_int_max: float, v_max: float, a_max: float, dt: float) -> float:
+    """Distance within which a neighbour can matter to the braking cap [m].
+
+    Two vehicles at ``v_max`` need ``2 (v_max dt + v_max²/(2 a_max))`` to stop.
+    """
+    return float(r_int_max + 2.0 * (v_max * dt + v_max * v_max / (2.0 * a_max)) + v_max * dt)
+
+
+@jit(nrt=False)
+def fleet_gaps_into(
+    x: np.ndarray,
+    y: np.ndarray,
+    theta: np.ndarray,
+    r_int: np.ndarray,
+    reach: float,
+    ahead_only: bool,
+    gap: np.ndarray,
+) -> None:
+    r"""The braking cap's gaps of one fleet ``(N,)`` (``safety.braking``) into ``gap``.
+
+    Paper's penalty: every neighbour within ``reach`` counts, and each vehicle of a
+    pair takes half of :math:`d - R_{int,i}` (both may close on each other), so two
+    vehicles that both keep their caps stop at least
+    :math:`(R_{int,i} + R_{int,j})/2 \ge \min R_{int}` apart, whatever their
+    directions.  ``ahead_only`` (``safety.deadlock: yield``): only a neighbour
+    ahead counts (:func:`is_ahead`), with the whole gap when i is not ahead of it
+    (only i closes on the other) and half when both are ahead of each other.
+    ``O(N²)``.
+    """
+    n = x.shape[0]
+    for i in range(n):
+        gap[i] = np.inf
+    for i in range(n):
+        for j in range(n):
+            if j == i:
+                continue
+            dx, dy = x[j] - x[i], y[j] - y[i]
+            if dx * dx + dy * dy > reach * reach:
+                continue
+            d = np.hypot(dx, dy)
+            share = 0.5
+            if ahead_only:
+                if not is_ahead(dx, dy, theta[i]):
+                    continue
+                if not is_ahead(-dx, -dy, theta[j]):
+                    share = 1.0
+            gap[i] = min(gap[i], share * (d - r_int[i]))
+
+
+@jit(inline=True)
+def is_ahead(dx: float, dy: float, theta: float) -> bool:
+    """Whether ``(dx, dy) = p_j − p_i`` lies in the forward half-plane of heading ``theta``.
+
+    The only place a forward-only motion of i can close on (to first order).
+    """
+    return bool(dx * np.cos(theta) + dy * np.sin(theta) > 0.0)
+
+
+@jit(nrt=False)
+def fleet_ahead_into(
+    x: np.ndarray,
+    y: np.ndarray,
+    theta: np.ndarray,
+    r_int: np.ndarray,
+    r_ext: float,
+    psi: np.ndarray,
+    nearest: np.ndarray,
+) -> None:
+    """Eq. (23) counting only the vehicles ahead (``safety.deadlock: yield``), one fleet ``(N,)``.
+
+    ψ_i is the minimum of Eq. (22) over the vehicles j in i's forward half-plane
+    (:func:`is_ahead`); a vehicle beside or behind cannot be closed on by i's own
+    forward motion, so it no longer holds i back, and of two vehicles that wait
+    on each other the one with the other behind it drives off.  Two vehicles
+    facing each other still both wait (distinct ``R_int`` make the larger one stop
+    first, as in the paper).  ``nearest``: the nearest vehicle within ``R_ext``,
+    ahead or not.  Every pair is visited (``O(N²)``).
+    """
+    n = x.shape[0]
+    for i in range(n):
+        psi[i] = 1.0
+        nearest[i] = np.inf
+    for i in range(n):
+        for j in range(n):
+            if j == i:
+                continue
+            dx, dy = x[j] - x[i], y[j] - y[i]
+            if dx * dx + dy * dy > r_ext * r_ext * (1.0 + SLACK):
+                continue
+            d = np.hypot(dx, dy)
+            if d < r_ext:
+                nearest[i] = min(nearest[i], d)
+            if is_ahead(dx, dy, theta[i]):
+                psi[i] = min(psi[i], float(penalty_factor(d, r_int[i], r_ext)))

@@ -130,7 +130,7 @@ def saturate(
 
     Examples
     --------
-    >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0)
+    >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0, np.inf)
     >>> v, g = saturate(3.0, -1.0, lim)
     >>> float(v), round(float(np.degrees(g)), 6)
     (1.5, -30.0)
@@ -185,7 +185,7 @@ def postprocess_speed(
 
     Examples
     --------
-    >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0)
+    >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0, np.inf)
     >>> float(postprocess_speed(1.5, 0.0, 1.0, False, lim, 0.01))
     0.01
     >>> float(postprocess_speed(1.0, 0.005, 1.0, True, lim, 0.01))
@@ -199,3 +199,21 @@ def postprocess_speed(
     else:
         v = np.minimum(np.maximum(v_law * psi, v_prev - dv), v_prev + dv)
     return asf(where(stop_mask, np.maximum(v_prev - dv, 0.0), v))
+
+
+@kernel
+def rate_limit_steering(
+    gamma: ArrayOrFloat, gamma_prev: ArrayOrFloat, limits: VehicleLimits, dt: float
+) -> FloatArray:
+    """Steering after the rate bound ``|γ − γ_prev| ≤ γ̇max·dt`` (``vehicle.gamma_rate_max``).
+
+    An actuator slews at a finite rate; ``γ̇max = inf`` returns ``gamma`` unchanged.
+
+    Examples
+    --------
+    >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0, 1.0)
+    >>> float(rate_limit_steering(0.5, 0.0, lim, 0.01))
+    0.01
+    """
+    step = limits.gamma_rate * dt
+    return asf(np.minimum(np.maximum(gamma, gamma_prev - step), gamma_prev + step))

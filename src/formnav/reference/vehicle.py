@@ -125,7 +125,7 @@ def saturate(v_raw: float, gamma_raw: float, limits: VehicleLimits) -> tuple[flo
 
     Examples
     --------
-    >>> lim = VehicleLimits(2.6, 0.1, 1.5, math.radians(30.0), 1.0)
+    >>> lim = VehicleLimits(2.6, 0.1, 1.5, math.radians(30.0), 1.0, math.inf)
     >>> saturate(-1.0, 1.0, lim) == (0.1, math.radians(30.0))
     True
     """
@@ -173,7 +173,7 @@ def postprocess(
 
     Examples
     --------
-    >>> lim = VehicleLimits(2.6, 0.1, 1.5, 0.5, 1.0)
+    >>> lim = VehicleLimits(2.6, 0.1, 1.5, 0.5, 1.0, math.inf)
     >>> round(postprocess(1.5, 0.0, 1.0, False, lim, 0.01), 12)
     0.01
     >>> postprocess(1.5, 0.005, 1.0, True, lim, 0.01)

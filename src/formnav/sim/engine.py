@@ -22,6 +22,7 @@ import numpy as np
 
 from formnav.config import ScenarioConfig
 from formnav.model.params import ControlParams, StopRule, VehicleLimits
+from formnav.model.penalty import braking_reach
 from formnav.model.targets import PATH, TargetTrack, target_state
 from formnav.results.log import RECORD_FIELDS, RunLog, ScanLog
 from formnav.sensing.lidar import ScanParams
@@ -85,9 +86,21 @@ def pack(setup: Setup, state: FleetState, monitor: bool = True) -> dict[str, Any
         optimal_assignment=bool(setup.optimal_assignment),
         scan_log_every=int(setup.scan_log_every),
         monitor=bool(monitor),
+        safety=setup.safety,
         k_r=np.asarray(setup.k_r, dtype=np.float64).reshape(b_size).copy(),
         v_max_vehicle=np.asarray(setup.v_max_vehicle, dtype=np.float64).reshape(b_size).copy(),
         r_int=full(setup.r_int),
+        r_turn=full(
+            np.asarray(lim.wheelbase) / np.tan(np.asarray(lim.gamma_max))
+            if setup.safety.drivable_cycles
+            else 0.0
+        ),
+        braking_reach=braking_reach(
+            float(np.max(setup.r_int)),
+            float(np.max(lim.v_max)),
+            float(np.min(lim.a_max)),
+            float(setup.dt),
+        ),
         n_obstacles=np.asarray([w.enclosing.shape[0] for w in setup.worlds], dtype=np.int64),
     )
     track = TargetTrack(
@@ -117,7 +130,8 @@ def pack(setup: Setup, state: FleetState, monitor: bool = True) -> dict[str, Any
         "work": (np.ones(shape), np.full(shape, np.inf), np.zeros(shape, dtype=np.int64),
                  np.zeros(shape, dtype=np.int64),
                  np.zeros((2, b_size, max(k_max, capacity(stores)))),
-                 np.tile(np.arange(k_max), (b_size, 1)), np.zeros((b_size, 4, 2))),
+                 np.tile(np.arange(k_max), (b_size, 1)), np.zeros((b_size, 4, 2)),
+                 np.full(shape, np.inf)),
         "lid": lid,
         "sto": stores,
         "noise": np.zeros((b_size, 0, 2, rows, n_beams)),

@@ -43,7 +43,7 @@ import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
-from formnav.behaviour.selection import corridor_member, select_member
+from formnav.behaviour.selection import corridor_member, follower_member, select_member
 from formnav.behaviour.switching import (
     SWITCH_TIME_TOL,
     apply_switch,
@@ -51,18 +51,33 @@ from formnav.behaviour.switching import (
     next_switch_time,
     scheduled_member,
 )
-from formnav.model.control import lyapunov, stop_latch, target_reaching_law, tracking_errors
+from formnav.model.control import (
+    forward_steering,
+    lyapunov,
+    stop_latch,
+    target_reaching_law,
+    tracking_errors,
+)
 from formnav.model.formation import (
     node_speed_sfr,
     sfr_lateral,
     sfr_longitudinal,
     virtual_targets,
 )
-from formnav.model.limitcycle import cycle_target
-from formnav.model.params import ControlParams, VehicleLimits
-from formnav.model.penalty import fleet_penalty_into
+from formnav.model.limitcycle import cycle_target, drivable_growth
+from formnav.model.params import DEADLOCK_YIELD, ControlParams, SafetyParams, VehicleLimits
+from formnav.model.penalty import (
+    braking_cap,
+    fleet_ahead_into,
+    fleet_gaps_into,
+    fleet_penalty_into,
+)
 from formnav.model.targets import TargetState, TargetTrack, motion_state
-from formnav.model.vehicle import integrate_arc, postprocess_speed
+from formnav.model.vehicle import (
+    integrate_arc,
+    postprocess_speed,
+    rate_limit_steering,
+)
 from formnav.sensing.stage import fleet_scan_member, sense_member
 from formnav.sim.monitor import (
     RunStats,
@@ -89,6 +104,10 @@ class LoopParams(NamedTuple):
     ``scan_log_every``: steps between the fleet scans stored in the log (0: none).
     ``monitor``: run the run monitor and the metrics (:mod:`formnav.sim.monitor`);
     off only to time the simulation without them (the stats then stay as packed).
+    ``safety``: the options beyond the paper (scenario section ``safety``);
+    ``r_turn`` ``(B, N)``: each vehicle's turning radius where limit cycles are made
+    drivable (``safety.drivable_cycles``), 0 elsewhere; ``braking_reach``: the distance
+    within which neighbours count for the braking cap.
     """
 
     dt: float
@@ -105,9 +124,12 @@ class LoopParams(NamedTuple):
     optimal_assignment: bool
     scan_log_every: int
     monitor: bool
+    safety: SafetyParams
     k_r: FloatArray
     v_max_vehicle: FloatArray
     r_int: FloatArray
+    r_turn: FloatArray
+    braking_reach: float
     n_obstacles: IntArray
 
 
@@ -136,7 +158,7 @@ def _vehicle(
     )  # fmt: skip
     limits = VehicleLimits(
         lim.wheelbase[b, i], lim.v_min[b, i], lim.v_max[b, i], lim.gamma_max[b, i],
-        lim.a_max[b, i],
+        lim.a_max[b, i], lim.gamma_rate[b, i],
     )  # fmt: skip
     return gains, limits
 
@@ -164,7 +186,7 @@ def _member_steps(
     scan_log = params.scan_log_every
     if rscan.shape[0] == 0:
         scan_log = 0
-    psi_all, near_all, keys, order, dist_all, ids_all, spare_all = work
+    psi_all, near_all, keys, order, dist_all, ids_all, spare_all, gap_all = work
     n = x.shape[1]
     dt = params.dt
     n_obs = params.n_obstacles[b]
@@ -185,6 +207,7 @@ def _member_steps(
     )  # fmt: skip
     psi = psi_all[b]
     nearest = near_all[b]
+    gap = gap_all[b]
     r_int = params.r_int[b]
     k_r = params.k_r[b]
     xb, yb, thb = x[b], y[b], th[b]
@@ -229,6 +252,9 @@ def _member_steps(
     enclosing, rot, prim = mworld.enclosing[b], mworld.rot[b], mworld.prim[b]
     ellipses_w, edges_w, n_world = mworld.ellipses[b], mworld.edges[b], mworld.n_obstacles[b]
     monitoring = params.monitor
+    safety = params.safety
+    following = safety.follower_avoidance and aparams.enabled
+    r_turn = params.r_turn[b]
     for k in range(k0, k1):
         t = k * dt
         # 0 monitor: pairs, contacts and clearances at the poses of t
@@ -283,6 +309,7 @@ def _member_steps(
                 avoid.m, cycle, avoid.obstacle, avoid.alpha, avoid.return_pending,
                 avoid.obstacle_id, aparams.during, aparams.after, aparams.margin,
                 aparams.formation_margin, aparams.detect_range, dist[0], dist[1],
+                r_turn[0],
             )  # fmt: skip
             if req >= 0:
                 if params.optimal_assignment and not assigned:
@@ -311,8 +338,16 @@ def _member_steps(
         err = tracking_errors(x[b, 0], y[b, 0], th[b, 0], tx, ty, tth, ctrl.xi)
         goal_d[0] = np.hypot(ref.x - x[b, 0], ref.y - y[b, 0])  # to its own goal
         law = target_reaching_law(err, tv, tc, ctrl, lim)
+        lead_gamma = law.gamma
+        if safety.reverse_turn:
+            lead_gamma, avoid.turning[b, 0] = forward_steering(
+                lead_gamma, law.v_raw, err, tv, lim, avoid.turning[b, 0]
+            )
+        lead_gamma = rate_limit_steering(lead_gamma, gam[b, 0], lim, dt)
         # 5 penalty from the positions at t; leader's final command
-        if params.penalty_enabled:
+        if params.penalty_enabled and safety.deadlock == DEADLOCK_YIELD:
+            fleet_ahead_into(xb, yb, thb, r_int, params.r_ext, psi, nearest)
+        elif params.penalty_enabled:
             fleet_penalty_into(
                 xb, yb, thb, r_int, params.r_ext, params.combine, params.scope, psi, nearest,
                 keys_b, order_b,
@@ -320,27 +355,33 @@ def _member_steps(
         else:
             psi[:] = 1.0
             nearest[:] = np.inf
+        if safety.braking:
+            fleet_gaps_into(
+                xb, yb, thb, r_int, params.braking_reach,
+                safety.deadlock == DEADLOCK_YIELD, gap,
+            )  # fmt: skip
         stop = stop_latch(
             stop_rule.enabled, ref.v == 0.0 and not on, stopped[b, 0], err,
             stop_rule.d_stop[b, 0], stop_rule.d_pass[b, 0],
         )  # fmt: skip
         v_l = postprocess_speed(law.v, v[b, 0], psi[0], stop, lim, dt, params.limit_first)
-        c_l = np.tan(law.gamma) / lim.wheelbase
+        if safety.braking:
+            v_l = braking_cap(v_l, v[b, 0], gap[0], lim.a_max, dt)
+        c_l = np.tan(lead_gamma) / lim.wheelbase
         c_l_rate = 0.0
         if k > 0 and params.beta_rate:
             c_l_rate = (c_l - np.tan(gam[b, 0]) / lim.wheelbase) / dt
-        lead_gamma = law.gamma
         if monitoring:  # float()/bool(): the interpreted engine's kernels return 0-d arrays
             t_non_finite = tally_vehicle(
                 0, k, t, dt, x[b, 0], y[b, 0], float(err.d), float(err.etheta), float(err.ey),
-                float(law.gamma), float(law.gamma_raw), float(v_l), float(law.v_raw), psi[0],
+                float(lead_gamma), float(law.gamma_raw), float(v_l), float(law.v_raw), psi[0],
                 bool(stop), True, lim.gamma_max, lim.v_min, lim.v_max, vt, mparams,
                 t_non_finite, sample,
             )  # fmt: skip
         rec_now = every > 0 and k % every == 0
         s = k // every - s0 if every > 0 else 0
         if rec_now:
-            _record(rf, s, b, 0, (x[b, 0], y[b, 0], th[b, 0], v_l, law.gamma, law.v_raw,
+            _record(rf, s, b, 0, (x[b, 0], y[b, 0], th[b, 0], v_l, lead_gamma, law.v_raw,
                     law.gamma_raw, tx, ty, tth, tv, tc, err.ex, err.ey, err.etheta, err.d,
                     lyapunov(err, ctrl), psi[0], nearest[0], 0.0, fs.l[b, 0]))  # fmt: skip
             ri[0, s, b, 0] = 1 if on else 0
@@ -362,34 +403,64 @@ def _member_steps(
             if params.h_dot_in_speed:
                 node_v = node_speed_sfr(v_l, h, li, c_l, h_dot)
             ctrl, lim = _vehicle(ctrl_all, lim_all, b, i)
-            err = tracking_errors(x[b, i], y[b, i], th[b, i], node.x, node.y, node.theta, ctrl.xi)
-            goal_d[i] = err.d
-            law = target_reaching_law(err, node_v, node.c, ctrl, lim)
+            ftx, fty, ftth, ftv, ftc = node.x, node.y, node.theta, node_v, node.c
+            f_on = False
+            if following:  # its own limit cycle while its way to the node is blocked
+                look = safety.follower_lookahead
+                f_on = follower_member(
+                    b, i, x[b, i], y[b, i], node.x + look * np.cos(node.theta),
+                    node.y + look * np.sin(node.theta), obs, obs_ids, n_obs, avoid,
+                    aparams.margin, 0.0, aparams.detect_range, dist[0], dist[1],
+                )  # fmt: skip
+                if f_on:
+                    fc = avoid.f_cycle[b, i]
+                    grow = 0.0
+                    if r_turn[i] > 0.0:
+                        grow = drivable_growth(fc[2], fc[3], r_turn[i])
+                    ftx, fty = x[b, i], y[b, i]
+                    ftth, ftc = cycle_target(
+                        ftx, fty, fc[0], fc[1], fc[2] + grow, fc[3] + grow, fc[4],
+                        avoid.f_m[b, i], aparams.mu0, aparams.literal,
+                        aparams.curvature_feedforward,
+                    )  # fmt: skip
+                    ftv = aparams.speed_factor * params.v_max_vehicle[b]
+            err = tracking_errors(x[b, i], y[b, i], th[b, i], ftx, fty, ftth, ctrl.xi)
+            goal_d[i] = np.hypot(node.x - x[b, i], node.y - y[b, i])  # to its node
+            law = target_reaching_law(err, ftv, ftc, ctrl, lim)
+            gamma_i = law.gamma
+            if safety.reverse_turn:
+                gamma_i, avoid.turning[b, i] = forward_steering(
+                    gamma_i, law.v_raw, err, ftv, lim, avoid.turning[b, i]
+                )
+            gamma_i = rate_limit_steering(gamma_i, gam[b, i], lim, dt)
             stop_i = stop_latch(
-                stop_rule.enabled, node_v == 0.0, stopped[b, i], err, stop_rule.d_stop[b, i],
+                stop_rule.enabled, node_v == 0.0 and not f_on, stopped[b, i], err,
+                stop_rule.d_stop[b, i],
                 stop_rule.d_pass[b, i],
             )  # fmt: skip
             v_i = postprocess_speed(law.v, v[b, i], psi[i], stop_i, lim, dt, params.limit_first)
+            if safety.braking:
+                v_i = braking_cap(v_i, v[b, i], gap[i], lim.a_max, dt)
             if monitoring:
                 t_non_finite = tally_vehicle(
                     i, k, t, dt, x[b, i], y[b, i], float(err.d), float(err.etheta),
-                    float(err.ey), float(law.gamma), float(law.gamma_raw), float(v_i),
+                    float(err.ey), float(gamma_i), float(law.gamma_raw), float(v_i),
                     float(law.v_raw), psi[i], bool(stop_i), bool(node.feasible), lim.gamma_max,
                     lim.v_min, lim.v_max, vt, mparams, t_non_finite, sample,
                 )  # fmt: skip
             if rec_now:
-                _record(rf, s, b, i, (x[b, i], y[b, i], th[b, i], v_i, law.gamma, law.v_raw,
-                        law.gamma_raw, node.x, node.y, node.theta, node_v, node.c, err.ex,
+                _record(rf, s, b, i, (x[b, i], y[b, i], th[b, i], v_i, gamma_i, law.v_raw,
+                        law.gamma_raw, ftx, fty, ftth, ftv, ftc, err.ex,
                         err.ey, err.etheta, err.d, lyapunov(err, ctrl), psi[i], nearest[i], h,
                         li))  # fmt: skip
-                ri[0, s, b, i] = 0
+                ri[0, s, b, i] = 1 if f_on else 0
                 rb[0, s, b, i] = stop_i
                 rb[1, s, b, i] = node.feasible
             # 8 integrate (followers first: their virtual targets used the leader at t)
             x[b, i], y[b, i], th[b, i] = integrate_arc(
-                x[b, i], y[b, i], th[b, i], v_i, law.gamma, lim.wheelbase, dt
+                x[b, i], y[b, i], th[b, i], v_i, gamma_i, lim.wheelbase, dt
             )
-            v[b, i], gam[b, i], stopped[b, i] = v_i, law.gamma, stop_i
+            v[b, i], gam[b, i], stopped[b, i] = v_i, gamma_i, stop_i
         x[b, 0], y[b, 0], th[b, 0] = integrate_arc(
             xl, yl, thl, v_l, lead_gamma, lim_all.wheelbase[b, 0], dt
         )

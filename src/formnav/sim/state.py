@@ -26,11 +26,12 @@ from formnav.config import (
     SineTarget,
     StaticTarget,
     control_params,
+    safety_params,
     stop_rule,
     vehicle_limits,
 )
 from formnav.model.geometry import wrap_to_pi
-from formnav.model.params import ControlParams, StopRule, VehicleLimits
+from formnav.model.params import ControlParams, SafetyParams, StopRule, VehicleLimits
 from formnav.model.paths import Path, fillet_path
 from formnav.model.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
 from formnav.model.targets import CIRCLE, LINE, PATH, SINE, STATIC, TargetTrack
@@ -103,6 +104,8 @@ class Setup:
         Eq. (23) applied.
     limit_first : bool
         ``penalty.order: limit_first``: the acceleration limit before ψ.
+    safety : SafetyParams
+        The options of the scenario's ``safety`` section.
     combine, scope : int
         Penalty options (``formnav.model.penalty`` codes).
     lead, foll : Part
@@ -146,6 +149,7 @@ class Setup:
     r_ext: float
     penalty_enabled: bool
     limit_first: bool
+    safety: SafetyParams
     combine: int
     scope: int
     lead: Part
@@ -189,6 +193,7 @@ STRUCTURE_KEYS = (
     "perception",
     "avoidance",
     "outcome",
+    "safety",
 )
 
 
@@ -306,7 +311,7 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
     b_size, n = shape
     lims = [vehicle_limits(c.vehicle) for c in configs]
     limits = VehicleLimits(
-        *(_stack_field([float(lim[j]) for lim in lims], shape) for j in range(5))
+        *(_stack_field([float(lim[j]) for lim in lims], shape) for j in range(len(lims[0])))
     )
     caps = [c.fleet.leader.v_cap for c in configs]
     if any(cap is not None for cap in caps):
@@ -410,6 +415,7 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         r_ext=first.penalty.r_ext,
         penalty_enabled=first.penalty.enabled and n > 1,
         limit_first=first.penalty.order == "limit_first",
+        safety=safety_params(first.safety),
         combine=COMBINE_PRODUCT if first.penalty.combine == "product" else COMBINE_MIN,
         scope=SCOPE_FRONT if first.penalty.scope == "front" else SCOPE_ALL,
         lead=part(limits, control, stop, slice(0, 1)),
@@ -474,7 +480,7 @@ def initial_state(configs: Sequence[ScenarioConfig], max_tracks: int | None = No
         gamma=np.zeros((b_size, n)),
         stopped=np.zeros((b_size, n), dtype=bool),
         formation=formation,
-        avoid=AvoidState.initial(b_size),
+        avoid=AvoidState.initial(b_size, n),
         store=empty_stores(
             b_size, _store_capacity(configs, max_tracks), configs[0].perception.max_points
         ),
