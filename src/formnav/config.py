@@ -27,6 +27,7 @@ from formnav.model.params import (
     CURVATURE_CODES,
     DEADLOCK_CODES,
     ControlParams,
+    FaultParams,
     SafetyParams,
     StopRule,
     VehicleLimits,
@@ -34,19 +35,23 @@ from formnav.model.params import (
 
 __all__ = [
     "PRESETS",
+    "ActuatorFault",
     "AvoidanceConfig",
     "CircleObstacle",
     "CircleTarget",
     "ControlConfig",
     "CorridorConfig",
     "EllipseObstacle",
+    "FaultsConfig",
     "FleetConfig",
     "FollowerSpec",
     "FollowersConfig",
     "FormationConfig",
     "GainsConfig",
+    "LeaderLinkFault",
     "LidarConfig",
     "LineTarget",
+    "LocalizationFault",
     "PathTarget",
     "PenaltyConfig",
     "PerceptionConfig",
@@ -65,6 +70,7 @@ __all__ = [
     "VehicleConfig",
     "VehicleSpec",
     "control_params",
+    "fault_params",
     "safety_params",
     "stop_rule",
     "vehicle_limits",
@@ -792,6 +798,87 @@ class SafetyConfig(_Model):
     )
 
 
+class LocalizationFault(_Model):
+    """Error of each vehicle's own pose estimate, which its controllers and the penalty use.
+
+    The vehicles move with their true poses; the run monitor, the LIDAR and every metric
+    use those.  The estimate is the true pose plus ``bias`` plus Gaussian noise: a
+    first-order Gauss–Markov process of correlation time ``tau`` (``exp(−dt/τ)`` of
+    the previous error plus a fresh draw, stationary from the start; ``tau = 0``:
+    white, drawn anew every step), seeded from the scenario's ``seed``.
+    """
+
+    angle_fields: ClassVar[tuple[str, ...]] = ("sigma_theta", "bias_theta")
+
+    sigma_xy: float = Field(0.0, ge=0.0, le=10.0, description="noise σ on x and on y [m]")
+    sigma_theta: float = Field(0.0, ge=0.0, le=1.0, description="noise σ on the heading [rad]")
+    tau: float = Field(
+        1.0, ge=0.0, le=3600.0, description="correlation time of the noise [s]; 0: white"
+    )
+    bias: tuple[float, float] = Field(
+        (0.0, 0.0), description="constant offset of every position estimate [m, m]"
+    )
+    bias_theta: float = Field(
+        0.0, ge=-0.5, le=0.5, description="constant offset of every heading estimate [rad]"
+    )
+
+    @model_validator(mode="after")
+    def _bias_bounds(self) -> LocalizationFault:
+        if max(abs(self.bias[0]), abs(self.bias[1])) > 100.0:
+            raise field_error("bias", "give offsets within ±100 m")
+        return self
+
+
+class LeaderLinkFault(_Model):
+    """The link that carries the leader's state to the followers (SPEC §7: R_ext's reason).
+
+    Each step the leader sends its pose, speed, curvature and curvature rate; a
+    message arrives ``delay`` later, or is lost with probability ``loss``.  The
+    followers keep the newest message received, extrapolate it along its arc to the
+    present, and come to a safe stop (braking at a_max, steering held) while it is
+    older than ``max_age``.
+    """
+
+    delay: float = Field(0.0, ge=0.0, le=10.0, description="latency of the link [s] (whole steps)")
+    loss: float = Field(0.0, ge=0.0, lt=1.0, description="probability that a message is lost")
+    max_age: float = Field(
+        1.0, gt=0.0, le=60.0, description="followers stop once their leader state is older [s]"
+    )
+
+    @model_validator(mode="after")
+    def _age(self) -> LeaderLinkFault:
+        if self.max_age <= self.delay:
+            raise field_error(
+                "max_age",
+                f"{self.max_age} s does not exceed the delay ({self.delay} s): every message "
+                "would arrive too old; give max_age above delay",
+            )
+        return self
+
+
+class ActuatorFault(_Model):
+    """First-order lags between the commands and the applied speed and steering."""
+
+    tau_v: float = Field(
+        0.0, ge=0.0, le=10.0, description="time constant of the speed [s]; 0: none"
+    )
+    tau_gamma: float = Field(
+        0.0, ge=0.0, le=10.0, description="time constant of the steering [s]; 0: none"
+    )
+
+
+class FaultsConfig(_Model):
+    """Fault models (the paper's future work); every one off by default."""
+
+    localization: LocalizationFault = Field(
+        default_factory=LocalizationFault, description="own-pose estimation error"
+    )
+    leader_link: LeaderLinkFault = Field(
+        default_factory=LeaderLinkFault, description="delay and loss of the leader's state"
+    )
+    actuator: ActuatorFault = Field(default_factory=ActuatorFault, description="actuator lag")
+
+
 class ScenarioConfig(_Model):
     """A whole scenario file, validated, in SI units and radians."""
 
@@ -834,6 +921,9 @@ class ScenarioConfig(_Model):
     )
     safety: SafetyConfig = Field(
         default_factory=SafetyConfig, description="safety options beyond the paper"
+    )
+    faults: FaultsConfig = Field(
+        default_factory=FaultsConfig, description="fault models (localisation, link, actuators)"
     )
 
     @model_validator(mode="after")
@@ -979,6 +1069,34 @@ def control_params(cfg: ControlConfig) -> ControlParams:
 def stop_rule(cfg: StopRuleConfig) -> StopRule:
     """Numeric :class:`~formnav.model.params.StopRule` of a stop-rule configuration."""
     return StopRule(cfg.enabled, cfg.d_stop, cfg.d_pass)
+
+
+def fault_params(cfg: FaultsConfig, dt: float) -> FaultParams:
+    """Numeric :class:`~formnav.model.params.FaultParams` of a faults configuration."""
+    loc, link, act = cfg.localization, cfg.leader_link, cfg.actuator
+    localization = (
+        loc.sigma_xy > 0.0 or loc.sigma_theta > 0.0 or loc.bias != (0.0, 0.0)
+        or loc.bias_theta != 0.0
+    )  # fmt: skip
+
+    def lag(tau: float) -> float:
+        return 1.0 if tau <= 0.0 else float(-math.expm1(-dt / tau))
+
+    return FaultParams(
+        localization=bool(localization),
+        sigma_xy=float(loc.sigma_xy),
+        sigma_theta=float(loc.sigma_theta),
+        loc_a=0.0 if loc.tau <= 0.0 else math.exp(-dt / loc.tau),
+        bias_x=float(loc.bias[0]),
+        bias_y=float(loc.bias[1]),
+        bias_theta=float(loc.bias_theta),
+        link=bool(link.delay > 0.0 or link.loss > 0.0),
+        delay_steps=round(link.delay / dt),
+        loss=float(link.loss),
+        max_age=float(link.max_age),
+        lag_v=lag(act.tau_v),
+        lag_gamma=lag(act.tau_gamma),
+    )
 
 
 def safety_params(cfg: SafetyConfig) -> SafetyParams:

@@ -56,6 +56,13 @@ class AvoidState(NamedTuple):
     turning : (B, N) bool array
         Each vehicle turning towards a target out of its reach
         (:func:`formnav.model.control.forward_steering`, ``safety.reverse: turn``).
+    link_ring, link_last : (B, D + 1, 7) and (B, 7) float arrays
+        The leader's states sent in the last ``D + 1`` steps and the newest one the
+        followers received, as ``(t, x, y, θ, v, c, ċ)`` (``faults.leader_link``;
+        ``t = −inf``: none yet).
+    loc_noise : (B, N, 3) float array
+        Each vehicle's normalised pose-estimate error (``faults.localization``; NaN
+        before the first step).
     """
 
     active: BoolArray
@@ -74,10 +81,13 @@ class AvoidState(NamedTuple):
     f_alpha: FloatArray
     f_id: IntArray
     turning: BoolArray
+    link_ring: FloatArray
+    link_last: FloatArray
+    loc_noise: FloatArray
 
     @staticmethod
-    def initial(b_size: int, n: int) -> AvoidState:
-        """Nobody avoiding (``n`` vehicles per member)."""
+    def initial(b_size: int, n: int, link_slots: int = 1) -> AvoidState:
+        """Nobody avoiding (``n`` vehicles per member, ``link_slots`` states in the link)."""
         return AvoidState(
             active=np.zeros(b_size, dtype=bool),
             m=np.ones(b_size),
@@ -95,6 +105,9 @@ class AvoidState(NamedTuple):
             f_alpha=np.zeros((b_size, n)),
             f_id=np.full((b_size, n), -1, dtype=np.int64),
             turning=np.zeros((b_size, n), dtype=bool),
+            link_ring=np.full((b_size, link_slots, 7), -np.inf),
+            link_last=np.full((b_size, 7), -np.inf),
+            loc_noise=np.full((b_size, n, 3), np.nan),
         )
 
     def copy(self) -> AvoidState:

@@ -322,6 +322,7 @@ def forward_steering(
     v_t: ArrayOrFloat,
     limits: VehicleLimits,
     turning: BoolArray | bool,
+    d_near: ArrayOrFloat,
 ) -> tuple[FloatArray, BoolArray]:
     r"""Steering of a forward-only vehicle whose target is out of its reach (``safety.reverse``).
 
@@ -334,7 +335,9 @@ def forward_steering(
     keeps turning (``turning``, latched) until the target is ahead or can catch up.
     Turning is full lock towards the target's side (``sign e_y``, left when straight
     behind), or straight ahead while the target is inside the turning circle on
-    that side (radius ``l_b / tan γmax``), which full lock could never reach.
+    that side (radius ``l_b / tan γmax``), which full lock could never reach.  A
+    target closer than ``d_near`` (the stop rule's ``d_pass``: a target just passed)
+    is left to the law and the stop rule.
 
     Parameters
     ----------
@@ -347,6 +350,8 @@ def forward_steering(
     limits : VehicleLimits
     turning : (...) bool array
         Whether the vehicle was turning at the previous step.
+    d_near : float or (...) array
+        Distance below which the rule never acts [m].
 
     Returns
     -------
@@ -359,7 +364,7 @@ def forward_steering(
 
     >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0, np.inf)
     >>> e = tracking_errors(0.0, 0.0, 0.0, -20.0, 0.0, np.pi, 1e-3)
-    >>> g, on = forward_steering(-0.2, -2.0, e, 0.0, lim, False)
+    >>> g, on = forward_steering(-0.2, -2.0, e, 0.0, lim, False, 1.0)
     >>> round(float(np.degrees(g)), 6), bool(on)
     (30.0, True)
     """
@@ -367,6 +372,9 @@ def forward_steering(
     side = where(errors.ey < 0.0, -1.0, 1.0)
     inside = np.hypot(errors.ex, errors.ey - side * r_min) < r_min
     turn = where(inside, 0.0, side * limits.gamma_max)
-    out_of_reach = np.logical_and(errors.ex < 0.0, v_t * np.cos(errors.etheta) <= limits.v_min)
+    out_of_reach = np.logical_and(
+        np.logical_and(errors.ex < 0.0, errors.d >= d_near),
+        v_t * np.cos(errors.etheta) <= limits.v_min,
+    )
     on = np.logical_and(out_of_reach, np.logical_or(turning, v_raw < limits.v_min))
     return asf(where(on, turn, gamma)), on

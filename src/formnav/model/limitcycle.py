@@ -209,7 +209,7 @@ def drivable_growth(a: ArrayOrFloat, b: ArrayOrFloat, r_turn: ArrayOrFloat) -> F
     --------
     >>> r = 2.6 / np.tan(np.radians(30.0))
     >>> g = float(drivable_growth(6.0, 2.0, r))
-    >>> round((2.0 + g) ** 2 / (6.0 + g) - r, 9)  # the bend is the turning radius
+    >>> round(float((2.0 + g) ** 2 / (6.0 + g) - r), 9)  # the bend is the turning radius
     0.0
     >>> float(drivable_growth(6.0, 6.0, r))  # a circle of 6 m is drivable already
     0.0

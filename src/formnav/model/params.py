@@ -134,3 +134,43 @@ class SafetyParams(NamedTuple):
     follower_avoidance: bool
     drivable_cycles: bool
     follower_lookahead: float
+
+
+class FaultParams(NamedTuple):
+    """Fault models of a batch (scenario section ``faults``), all off at their defaults.
+
+    Attributes
+    ----------
+    localization : bool
+        Each vehicle's controllers see its pose plus ``bias`` plus noise, drawn every step.
+    sigma_xy, sigma_theta : float [m, rad]
+        Standard deviations of the noise on x and y, and on θ.
+    loc_a : float
+        ``exp(−dt/τ)`` of the noise's first-order Gauss–Markov process (0: white).
+    bias_x, bias_y, bias_theta : float [m, m, rad]
+        Constant offsets of every pose estimate.
+    link : bool
+        The followers receive the leader's state over a link with delay and loss.
+    delay_steps : int
+        Steps between the leader's state and its arrival at the followers.
+    loss : float
+        Probability that a step's message is lost.
+    max_age : float [s]
+        Followers stop safely once their newest leader state is older than this.
+    lag_v, lag_gamma : float
+        ``1 − exp(−dt/τ)`` of the first-order actuator lags (1: none).
+    """
+
+    localization: bool
+    sigma_xy: float
+    sigma_theta: float
+    loc_a: float
+    bias_x: float
+    bias_y: float
+    bias_theta: float
+    link: bool
+    delay_steps: int
+    loss: float
+    max_age: float
+    lag_v: float
+    lag_gamma: float

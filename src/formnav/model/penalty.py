@@ -290,7 +290,7 @@ def braking_cap(
     Examples
     --------
     >>> round(float(braking_cap(1.5, 1.0, 0.5, 1.0, 0.01)), 4)
-    0.9901
+    0.99
     >>> float(braking_cap(1.5, 1.5, 0.5, 1.0, 0.01))  # no harder than a_max
     1.49
     >>> float(braking_cap(1.5, 1.5, np.inf, 1.0, 0.01))

@@ -325,6 +325,9 @@ def run_info(log: RunLog, b: int = 0, argv: Sequence[str] | None = None) -> dict
         "command": list(argv) if argv is not None else None,
         "r_ext_m": cfg.penalty.r_ext,
         "formation_shapes": list(cfg.formation.shapes),
+        "preset": cfg.preset,
+        "safety": cfg.safety.model_dump(mode="json"),
+        "faults": cfg.faults.model_dump(mode="json"),
         "vehicles": vehicles,
     }
 

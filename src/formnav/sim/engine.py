@@ -87,6 +87,7 @@ def pack(setup: Setup, state: FleetState, monitor: bool = True) -> dict[str, Any
         scan_log_every=int(setup.scan_log_every),
         monitor=bool(monitor),
         safety=setup.safety,
+        faults=setup.faults,
         k_r=np.asarray(setup.k_r, dtype=np.float64).reshape(b_size).copy(),
         v_max_vehicle=np.asarray(setup.v_max_vehicle, dtype=np.float64).reshape(b_size).copy(),
         r_int=full(setup.r_int),
@@ -131,10 +132,11 @@ def pack(setup: Setup, state: FleetState, monitor: bool = True) -> dict[str, Any
                  np.zeros(shape, dtype=np.int64),
                  np.zeros((2, b_size, max(k_max, capacity(stores)))),
                  np.tile(np.arange(k_max), (b_size, 1)), np.zeros((b_size, 4, 2)),
-                 np.full(shape, np.inf)),
+                 np.full(shape, np.inf), state.x.copy(), state.y.copy(), state.theta.copy()),
         "lid": lid,
         "sto": stores,
         "noise": np.zeros((b_size, 0, 2, rows, n_beams)),
+        "fdraw": (np.zeros((b_size, 0, n, 3)), np.zeros((b_size, 0))),
         "refs": np.zeros((b_size, 0, 5)),
         "stats": state.stats.copy(), "mworld": monitor_world(setup.worlds),
         "mparams": setup.monitor,
@@ -178,6 +180,26 @@ def draw_noise(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
         for j in range(len(scans)):
             noise[b, j] = scan_noise(rng, n, r)
     packed["noise"] = noise
+
+
+def draw_faults(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
+    """Pre-draw the fault models' noise of steps ``[k0, k1)``: ``packed["fdraw"]``.
+
+    Standard normals ``(steps, N, 3)`` of the pose estimates and uniforms ``(steps,)`` of
+    the link's losses, each from its own stream of the member (``setup.fault_rngs``),
+    step after step, so the draws do not depend on the chunk size.
+    """
+    b_size, n = packed["st"][0].shape
+    f = setup.faults
+    steps = k1 - k0
+    loc = np.zeros((b_size, steps if f.localization else 0, n, 3))
+    lost = np.zeros((b_size, steps if f.link and f.loss > 0.0 else 0))
+    for b, (rng_loc, rng_link) in enumerate(setup.fault_rngs[:b_size]):
+        if loc.shape[1]:
+            loc[b] = rng_loc.standard_normal((steps, n, 3))
+        if lost.shape[1]:
+            lost[b] = rng_link.random(steps)
+    packed["fdraw"] = (loc, lost)
 
 
 def record_layout(
@@ -299,6 +321,7 @@ def advance(
         runs again with more room).
     """
     draw_noise(packed, setup, k0, k1)
+    draw_faults(packed, setup, k0, k1)
     table_references(packed, setup, k0, k1)
     run_steps(packed, k0, k1, every, rec, s0=s0, interpret=interpret)
     if packed["lid"].status.any():
@@ -382,6 +405,8 @@ def simulate_packed(
     if setup.perception_lidar and (spec.noise_sigma > 0.0 or spec.dropout > 0.0):
         per_scan = 16 * b_size * n * setup.lidar.beams.shape[0]  # bytes of one scan's draws
         chunk = max(spec.scan_every, min(chunk, NOISE_BYTES // per_scan * spec.scan_every))
+    if setup.faults.localization:
+        chunk = max(1, min(chunk, NOISE_BYTES // (24 * b_size * n)))
     for k0 in range(0, steps, chunk):
         k1 = min(steps, k0 + chunk)
         advance(packed, setup, k0, k1, every, rec, interpret=interpret)

@@ -64,8 +64,15 @@ from formnav.model.formation import (
     sfr_longitudinal,
     virtual_targets,
 )
+from formnav.model.geometry import wrap_to_pi
 from formnav.model.limitcycle import cycle_target, drivable_growth
-from formnav.model.params import DEADLOCK_YIELD, ControlParams, SafetyParams, VehicleLimits
+from formnav.model.params import (
+    DEADLOCK_YIELD,
+    ControlParams,
+    FaultParams,
+    SafetyParams,
+    VehicleLimits,
+)
 from formnav.model.penalty import (
     braking_cap,
     fleet_ahead_into,
@@ -104,6 +111,7 @@ class LoopParams(NamedTuple):
     ``scan_log_every``: steps between the fleet scans stored in the log (0: none).
     ``monitor``: run the run monitor and the metrics (:mod:`formnav.sim.monitor`);
     off only to time the simulation without them (the stats then stay as packed).
+    ``faults``: the fault models (scenario section ``faults``);
     ``safety``: the options beyond the paper (scenario section ``safety``);
     ``r_turn`` ``(B, N)``: each vehicle's turning radius where limit cycles are made
     drivable (``safety.drivable_cycles``), 0 elsewhere; ``braking_reach``: the distance
@@ -125,6 +133,7 @@ class LoopParams(NamedTuple):
     scan_log_every: int
     monitor: bool
     safety: SafetyParams
+    faults: FaultParams
     k_r: FloatArray
     v_max_vehicle: FloatArray
     r_int: FloatArray
@@ -141,7 +150,7 @@ INT_FIELDS = ("mode", "shape")
 #: Order of the packed arrays (:func:`formnav.sim.engine.pack`) in the compiled loop's ``batch``.
 BATCH_FIELDS = ("st", "fs", "avoid", "aparams", "params", "scan", "lim", "ctrl", "stop",
                 "track", "shape_nodes", "switch_times", "switch_to", "obstacles", "work", "lid",
-                "sto", "noise", "refs", "stats", "mworld", "mparams", "mwork")  # fmt: skip
+                "sto", "noise", "refs", "stats", "mworld", "mparams", "mwork", "fdraw")  # fmt: skip
 BOOL_FIELDS = ("stopped", "feasible")
 NRF = len(FLOAT_FIELDS)
 
@@ -179,14 +188,14 @@ def _member_steps(
     """
     (st, fs, avoid, aparams, params, scan, lim_all, ctrl_all, stop_rule, tracks, shape_nodes,
      switch_times, switch_to, obstacles, work, lid, sto, noise, refs, stats, mworld, mparams,
-     mwork) = batch  # fmt: skip
+     mwork, fdraw) = batch  # fmt: skip
     x, y, th, v, gam, stopped = st
     cycle = avoid.cycle
     rf, ri, rb, rcyc, rm, rscan, rpose = rec
     scan_log = params.scan_log_every
     if rscan.shape[0] == 0:
         scan_log = 0
-    psi_all, near_all, keys, order, dist_all, ids_all, spare_all, gap_all = work
+    psi_all, near_all, keys, order, dist_all, ids_all, spare_all, gap_all, ex_, ey_, eth_ = work
     n = x.shape[1]
     dt = params.dt
     n_obs = params.n_obstacles[b]
@@ -255,6 +264,16 @@ def _member_steps(
     safety = params.safety
     following = safety.follower_avoidance and aparams.enabled
     r_turn = params.r_turn[b]
+    near_pass = stop_rule.enabled  # targets within d_pass are left to the stop rule
+    faults = params.faults
+    # the poses the controllers see: the true ones, or each vehicle's own estimate
+    px, py, pth = x, y, th
+    if faults.localization:
+        px, py, pth = ex_, ey_, eth_
+    pxb, pyb, pthb = px[b], py[b], pth[b]
+    loc_draw, lost_draw = fdraw[0], fdraw[1]
+    loc_b = np.sqrt(1.0 - faults.loc_a * faults.loc_a)
+    ring, last = avoid.link_ring[b], avoid.link_last[b]
     for k in range(k0, k1):
         t = k * dt
         # 0 monitor: pairs, contacts and clearances at the poses of t
@@ -265,6 +284,15 @@ def _member_steps(
                 below_r_int_s, below_margin_s, min_pair_margin, enclosing, rot, n_world, prim,
                 ellipses_w, edges_w, mparams, fp, fp_step, bounds,
             )  # fmt: skip
+        if faults.localization:  # each vehicle's own pose estimate at t
+            for i in range(n):
+                nz = avoid.loc_noise[b, i]
+                for c in range(3):  # first-order Gauss-Markov, stationary from the start
+                    w = loc_draw[b, k - k0, i, c]
+                    nz[c] = w if np.isnan(nz[c]) else faults.loc_a * nz[c] + loc_b * w
+                px[b, i] = x[b, i] + faults.bias_x + faults.sigma_xy * nz[0]
+                py[b, i] = y[b, i] + faults.bias_y + faults.sigma_xy * nz[1]
+                pth[b, i] = wrap_to_pi(th[b, i] + faults.bias_theta + faults.sigma_theta * nz[2])
         # 1 sense: oracle ellipses (ids = indices), or the tracks of the fleet's scans
         width = avoid.free_width[b]
         if scanning and k % scan_every == 0:
@@ -297,7 +325,7 @@ def _member_steps(
         due = t + SWITCH_TIME_TOL >= next_t
         assigned = params.optimal_assignment and (due or narrow >= 0)
         if assigned:  # once per step: the poses do not change before the selection's switch
-            nodes = assigned_nodes(b, x, y, th, shape_nodes)
+            nodes = assigned_nodes(b, px, py, pth, shape_nodes)
         if due:
             scheduled_member(b, t, switch_times, switch_to, nodes, k_r, params.smooth_l, fs)
             next_t = next_switch_time(b, switch_times, fs)
@@ -305,7 +333,7 @@ def _member_steps(
             apply_switch(b, narrow, t, nodes, k_r, params.smooth_l, fs)
         if aparams.enabled:
             req = select_member(
-                b, ref.x, ref.y, x, y, obs, obs_ids, n_obs, fs.l, fs.shape[b], avoid.active,
+                b, ref.x, ref.y, px, py, obs, obs_ids, n_obs, fs.l, fs.shape[b], avoid.active,
                 avoid.m, cycle, avoid.obstacle, avoid.alpha, avoid.return_pending,
                 avoid.obstacle_id, aparams.during, aparams.after, aparams.margin,
                 aparams.formation_margin, aparams.detect_range, dist[0], dist[1],
@@ -313,7 +341,7 @@ def _member_steps(
             )  # fmt: skip
             if req >= 0:
                 if params.optimal_assignment and not assigned:
-                    nodes = assigned_nodes(b, x, y, th, shape_nodes)
+                    nodes = assigned_nodes(b, px, py, pth, shape_nodes)
                 apply_switch(b, req, t, nodes, k_r, params.smooth_l, fs)
         # 3 leader set-point
         on = avoid.active[b]
@@ -327,7 +355,7 @@ def _member_steps(
             )  # fmt: skip
         tx, ty, tth, tv, tc = ref.x, ref.y, ref.theta, ref.v, ref.c
         if on:
-            tx, ty = x[b, 0], y[b, 0]
+            tx, ty = px[b, 0], py[b, 0]
             tth, tc = cycle_target(
                 tx, ty, cycle[b, 0], cycle[b, 1], cycle[b, 2], cycle[b, 3], cycle[b, 4],
                 avoid.m[b], aparams.mu0, aparams.literal, aparams.curvature_feedforward,
@@ -335,21 +363,28 @@ def _member_steps(
             tv = aparams.speed_factor * params.v_max_vehicle[b]
         # 4 leader law
         ctrl, lim = _vehicle(ctrl_all, lim_all, b, 0)
-        err = tracking_errors(x[b, 0], y[b, 0], th[b, 0], tx, ty, tth, ctrl.xi)
+        err = tracking_errors(px[b, 0], py[b, 0], pth[b, 0], tx, ty, tth, ctrl.xi)
         goal_d[0] = np.hypot(ref.x - x[b, 0], ref.y - y[b, 0])  # to its own goal
         law = target_reaching_law(err, tv, tc, ctrl, lim)
         lead_gamma = law.gamma
         if safety.reverse_turn:
             lead_gamma, avoid.turning[b, 0] = forward_steering(
-                lead_gamma, law.v_raw, err, tv, lim, avoid.turning[b, 0]
+                lead_gamma,
+                law.v_raw,
+                err,
+                tv,
+                lim,
+                avoid.turning[b, 0],
+                stop_rule.d_pass[b, 0] if near_pass else 0.0,
             )
         lead_gamma = rate_limit_steering(lead_gamma, gam[b, 0], lim, dt)
+        lead_gamma = gam[b, 0] + faults.lag_gamma * (lead_gamma - gam[b, 0])
         # 5 penalty from the positions at t; leader's final command
         if params.penalty_enabled and safety.deadlock == DEADLOCK_YIELD:
-            fleet_ahead_into(xb, yb, thb, r_int, params.r_ext, psi, nearest)
+            fleet_ahead_into(pxb, pyb, pthb, r_int, params.r_ext, psi, nearest)
         elif params.penalty_enabled:
             fleet_penalty_into(
-                xb, yb, thb, r_int, params.r_ext, params.combine, params.scope, psi, nearest,
+                pxb, pyb, pthb, r_int, params.r_ext, params.combine, params.scope, psi, nearest,
                 keys_b, order_b,
             )  # fmt: skip
         else:
@@ -357,7 +392,7 @@ def _member_steps(
             nearest[:] = np.inf
         if safety.braking:
             fleet_gaps_into(
-                xb, yb, thb, r_int, params.braking_reach,
+                pxb, pyb, pthb, r_int, params.braking_reach,
                 safety.deadlock == DEADLOCK_YIELD, gap,
             )  # fmt: skip
         stop = stop_latch(
@@ -367,6 +402,7 @@ def _member_steps(
         v_l = postprocess_speed(law.v, v[b, 0], psi[0], stop, lim, dt, params.limit_first)
         if safety.braking:
             v_l = braking_cap(v_l, v[b, 0], gap[0], lim.a_max, dt)
+        v_l = v[b, 0] + faults.lag_v * (v_l - v[b, 0])
         c_l = np.tan(lead_gamma) / lim.wheelbase
         c_l_rate = 0.0
         if k > 0 and params.beta_rate:
@@ -393,22 +429,41 @@ def _member_steps(
             for i in range(n):
                 ri[1, s, b, i] = fs.shape[b]
         # 6-7 followers: SFR coordinates, virtual targets, laws, limits
-        xl, yl, thl = x[b, 0], y[b, 0], th[b, 0]
+        xl, yl, thl = px[b, 0], py[b, 0], pth[b, 0]
+        vl, cl, cl_rate = v_l, c_l, c_l_rate
+        stale = False
+        if faults.link:  # the followers' newest leader state, extrapolated to t
+            slot = k % ring.shape[0]
+            ring[slot, 0], ring[slot, 1], ring[slot, 2], ring[slot, 3] = t, xl, yl, thl
+            ring[slot, 4], ring[slot, 5], ring[slot, 6] = v_l, c_l, c_l_rate
+            if k >= faults.delay_steps and (
+                lost_draw.shape[1] == 0 or lost_draw[b, k - k0] >= faults.loss
+            ):
+                src = (k - faults.delay_steps) % ring.shape[0]
+                for q in range(7):
+                    last[q] = ring[src, q]
+            age = t - last[0]
+            stale = not age <= faults.max_age
+            if not stale:
+                xl, yl, thl = integrate_arc(
+                    last[1], last[2], last[3], last[4], np.arctan(last[5]), 1.0, age
+                )
+                vl, cl, cl_rate = last[4], last[5], 0.0
         for i in range(1, n):
             elapsed = t - fs.t_switch[b, 0]
             h, h_dot = sfr_longitudinal(fs.h_new[b, i], fs.e_h[b, i], k_r, elapsed)
             li, _ = sfr_lateral(fs.l[b, i], fs.e_l[b, i], k_r, elapsed)
-            node = virtual_targets(xl, yl, thl, v_l, c_l, c_l_rate, h, li)
+            node = virtual_targets(xl, yl, thl, vl, cl, cl_rate, h, li)
             node_v = node.v
             if params.h_dot_in_speed:
-                node_v = node_speed_sfr(v_l, h, li, c_l, h_dot)
+                node_v = node_speed_sfr(vl, h, li, cl, h_dot)
             ctrl, lim = _vehicle(ctrl_all, lim_all, b, i)
             ftx, fty, ftth, ftv, ftc = node.x, node.y, node.theta, node_v, node.c
             f_on = False
             if following:  # its own limit cycle while its way to the node is blocked
                 look = safety.follower_lookahead
                 f_on = follower_member(
-                    b, i, x[b, i], y[b, i], node.x + look * np.cos(node.theta),
+                    b, i, px[b, i], py[b, i], node.x + look * np.cos(node.theta),
                     node.y + look * np.sin(node.theta), obs, obs_ids, n_obs, avoid,
                     aparams.margin, 0.0, aparams.detect_range, dist[0], dist[1],
                 )  # fmt: skip
@@ -417,22 +472,35 @@ def _member_steps(
                     grow = 0.0
                     if r_turn[i] > 0.0:
                         grow = drivable_growth(fc[2], fc[3], r_turn[i])
-                    ftx, fty = x[b, i], y[b, i]
+                    ftx, fty = px[b, i], py[b, i]
                     ftth, ftc = cycle_target(
                         ftx, fty, fc[0], fc[1], fc[2] + grow, fc[3] + grow, fc[4],
                         avoid.f_m[b, i], aparams.mu0, aparams.literal,
                         aparams.curvature_feedforward,
                     )  # fmt: skip
                     ftv = aparams.speed_factor * params.v_max_vehicle[b]
-            err = tracking_errors(x[b, i], y[b, i], th[b, i], ftx, fty, ftth, ctrl.xi)
-            goal_d[i] = np.hypot(node.x - x[b, i], node.y - y[b, i])  # to its node
+            err = tracking_errors(px[b, i], py[b, i], pth[b, i], ftx, fty, ftth, ctrl.xi)
+            gx_i, gy_i = node.x, node.y  # the monitor's node: from the true leader state
+            if faults.localization or faults.link:
+                true_node = virtual_targets(x[b, 0], y[b, 0], th[b, 0], v_l, c_l, c_l_rate, h, li)
+                gx_i, gy_i = true_node.x, true_node.y
+            goal_d[i] = np.hypot(gx_i - x[b, i], gy_i - y[b, i])  # to its node
             law = target_reaching_law(err, ftv, ftc, ctrl, lim)
             gamma_i = law.gamma
             if safety.reverse_turn:
                 gamma_i, avoid.turning[b, i] = forward_steering(
-                    gamma_i, law.v_raw, err, ftv, lim, avoid.turning[b, i]
+                    gamma_i,
+                    law.v_raw,
+                    err,
+                    ftv,
+                    lim,
+                    avoid.turning[b, i],
+                    stop_rule.d_pass[b, i] if near_pass else 0.0,
                 )
             gamma_i = rate_limit_steering(gamma_i, gam[b, i], lim, dt)
+            if stale:  # no recent leader state: hold the steering
+                gamma_i = gam[b, i]
+            gamma_i = gam[b, i] + faults.lag_gamma * (gamma_i - gam[b, i])
             stop_i = stop_latch(
                 stop_rule.enabled, node_v == 0.0 and not f_on, stopped[b, i], err,
                 stop_rule.d_stop[b, i],
@@ -441,6 +509,9 @@ def _member_steps(
             v_i = postprocess_speed(law.v, v[b, i], psi[i], stop_i, lim, dt, params.limit_first)
             if safety.braking:
                 v_i = braking_cap(v_i, v[b, i], gap[i], lim.a_max, dt)
+            if stale:  # and stop, braking at a_max
+                v_i = max(v[b, i] - lim.a_max * dt, 0.0)
+            v_i = v[b, i] + faults.lag_v * (v_i - v[b, i])
             if monitoring:
                 t_non_finite = tally_vehicle(
                     i, k, t, dt, x[b, i], y[b, i], float(err.d), float(err.etheta),
@@ -462,7 +533,7 @@ def _member_steps(
             )
             v[b, i], gam[b, i], stopped[b, i] = v_i, gamma_i, stop_i
         x[b, 0], y[b, 0], th[b, 0] = integrate_arc(
-            xl, yl, thl, v_l, lead_gamma, lim_all.wheelbase[b, 0], dt
+            x[b, 0], y[b, 0], th[b, 0], v_l, lead_gamma, lim_all.wheelbase[b, 0], dt
         )
         v[b, 0], gam[b, 0], stopped[b, 0] = v_l, lead_gamma, stop
         # 9 monitor: progress, settling, deadlock, non-finite values

@@ -26,12 +26,19 @@ from formnav.config import (
     SineTarget,
     StaticTarget,
     control_params,
+    fault_params,
     safety_params,
     stop_rule,
     vehicle_limits,
 )
 from formnav.model.geometry import wrap_to_pi
-from formnav.model.params import ControlParams, SafetyParams, StopRule, VehicleLimits
+from formnav.model.params import (
+    ControlParams,
+    FaultParams,
+    SafetyParams,
+    StopRule,
+    VehicleLimits,
+)
 from formnav.model.paths import Path, fillet_path
 from formnav.model.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
 from formnav.model.targets import CIRCLE, LINE, PATH, SINE, STATIC, TargetTrack
@@ -106,6 +113,11 @@ class Setup:
         ``penalty.order: limit_first``: the acceleration limit before ψ.
     safety : SafetyParams
         The options of the scenario's ``safety`` section.
+    faults : FaultParams
+        The fault models of the scenario's ``faults`` section.
+    fault_rngs : tuple of tuple of numpy.random.Generator
+        Per member, the localisation noise's and the link losses' streams (from
+        ``SeedSequence(seed, spawn_key=(1,))`` and ``(2,)``).
     combine, scope : int
         Penalty options (``formnav.model.penalty`` codes).
     lead, foll : Part
@@ -150,6 +162,7 @@ class Setup:
     penalty_enabled: bool
     limit_first: bool
     safety: SafetyParams
+    faults: FaultParams
     combine: int
     scope: int
     lead: Part
@@ -163,6 +176,7 @@ class Setup:
     avoid: AvoidParams
     v_max_vehicle: FloatArray
     rngs: tuple[np.random.Generator, ...]
+    fault_rngs: tuple[tuple[np.random.Generator, np.random.Generator], ...]
 
 
 def _stack_field(values: list[float], shape: tuple[int, int]) -> float | FloatArray:
@@ -194,6 +208,7 @@ STRUCTURE_KEYS = (
     "avoidance",
     "outcome",
     "safety",
+    "faults",
 )
 
 
@@ -416,6 +431,7 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         penalty_enabled=first.penalty.enabled and n > 1,
         limit_first=first.penalty.order == "limit_first",
         safety=safety_params(first.safety),
+        faults=fault_params(first.faults, first.time.dt),
         combine=COMBINE_PRODUCT if first.penalty.combine == "product" else COMBINE_MIN,
         scope=SCOPE_FRONT if first.penalty.scope == "front" else SCOPE_ALL,
         lead=part(limits, control, stop, slice(0, 1)),
@@ -447,6 +463,13 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         avoid=avoid,
         v_max_vehicle=np.asarray([[c.vehicle.v_max] for c in configs]),
         rngs=tuple(np.random.default_rng(sq) for sq in seeds),
+        fault_rngs=tuple(
+            (
+                np.random.default_rng(np.random.SeedSequence(c.seed, spawn_key=(1,))),
+                np.random.default_rng(np.random.SeedSequence(c.seed, spawn_key=(2,))),
+            )
+            for c in configs
+        ),
     )
 
 
@@ -480,7 +503,9 @@ def initial_state(configs: Sequence[ScenarioConfig], max_tracks: int | None = No
         gamma=np.zeros((b_size, n)),
         stopped=np.zeros((b_size, n), dtype=bool),
         formation=formation,
-        avoid=AvoidState.initial(b_size, n),
+        avoid=AvoidState.initial(
+            b_size, n, round(configs[0].faults.leader_link.delay / configs[0].time.dt) + 1
+        ),
         store=empty_stores(
             b_size, _store_capacity(configs, max_tracks), configs[0].perception.max_points
         ),

@@ -1,0 +1,342 @@
+"""Safety options beyond the paper (scenario section ``safety``, the ``robust`` preset).
+
+The kernels on hand-made states, the preset's key filling, and each option on the
+constructed case that makes the paper's method fail (``tests/cases``): a static goal
+behind or beside the start, a follower entering the penalty band at ``v_max``, a node
+that sweeps through an obstacle, a limit cycle tighter than the turning radius, and
+five and seven vehicles whose nodes swap sides and freeze.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from formnav import ScenarioError, load_scenario, simulate
+from formnav.config import PRESETS
+from formnav.model.control import forward_steering, tracking_errors
+from formnav.model.limitcycle import drivable_growth
+from formnav.model.params import VehicleLimits
+from formnav.model.penalty import braking_cap, fleet_ahead_into, fleet_gaps_into
+from formnav.model.vehicle import rate_limit_steering
+from formnav.results.log import RunLog
+from formnav.results.metrics import compute_metrics
+from formnav.scenario import apply_preset
+
+CASES = Path(__file__).parent / "cases"
+LIM = VehicleLimits(2.6, 0.1, 1.5, math.radians(30.0), 1.0, math.inf)
+R_TURN = 2.6 / math.tan(math.radians(30.0))
+
+
+def _run(name: str, *overrides: str, engine: str = "numba") -> tuple[RunLog, dict]:
+    cfg = load_scenario(CASES / f"{name}.yaml", list(overrides))
+    log = simulate(cfg, engine=engine)
+    return log, compute_metrics(log)
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+def test_forward_steering_turns_towards_a_target_behind_and_latches() -> None:
+    behind_left = tracking_errors(0.0, 0.0, 0.0, -20.0, 5.0, math.pi, 1e-3)
+    gamma, on = forward_steering(-0.3, -2.0, behind_left, 0.0, LIM, False, 1.0)
+    assert bool(on)
+    assert float(gamma) == pytest.approx(LIM.gamma_max)
+    behind_right = tracking_errors(0.0, 0.0, 0.0, -20.0, -5.0, math.pi, 1e-3)
+    gamma, on = forward_steering(0.3, -2.0, behind_right, 0.0, LIM, False, 1.0)
+    assert bool(on)
+    assert float(gamma) == pytest.approx(-LIM.gamma_max)
+    # inside the left turning circle (centre (0, 4.5)): straight ahead first
+    inside = tracking_errors(0.0, 0.0, 0.0, -1.0, 3.0, 0.0, 1e-3)
+    gamma, on = forward_steering(0.3, -2.0, inside, 0.0, LIM, False, 1.0)
+    assert bool(on)
+    assert float(gamma) == 0.0
+    # latched: the law's speed above v_min no longer releases it while the target is behind
+    gamma, on = forward_steering(-0.3, 0.5, behind_left, 0.0, LIM, True, 1.0)
+    assert bool(on)
+    assert float(gamma) == pytest.approx(LIM.gamma_max)
+    gamma, on = forward_steering(-0.3, 0.5, behind_left, 0.0, LIM, False, 1.0)
+    assert not bool(on)
+    assert float(gamma) == -0.3
+
+
+def test_forward_steering_keeps_the_law_when_the_target_catches_up_or_is_ahead() -> None:
+    behind = tracking_errors(0.0, 0.0, 0.0, -1.0, 0.5, 0.0, 1e-3)
+    gamma, on = forward_steering(0.2, -0.5, behind, 1.0, LIM, False, 1.0)  # v_T = 1 > v_min
+    assert not bool(on)
+    assert float(gamma) == 0.2
+    ahead = tracking_errors(0.0, 0.0, 0.0, 5.0, 5.0, math.pi, 1e-3)
+    gamma, on = forward_steering(0.2, -0.5, ahead, 0.0, LIM, True, 1.0)
+    assert not bool(on)
+    assert float(gamma) == 0.2
+
+
+def test_forward_steering_broadcasts_over_a_batch() -> None:
+    e = tracking_errors(
+        np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)),
+        np.array([[-20.0, 5.0, -20.0], [-20.0, -20.0, 5.0]]),
+        np.array([[5.0, 0.0, -5.0], [5.0, -5.0, 0.0]]), np.full((2, 3), math.pi), 1e-3,
+    )  # fmt: skip
+    gamma, on = forward_steering(np.zeros((2, 3)), -np.ones((2, 3)), e, 0.0, LIM, False, 1.0)
+    assert gamma.shape == on.shape == (2, 3)
+    assert on.tolist() == [[True, False, True], [True, True, False]]
+    for b, i in np.ndindex(2, 3):
+        g, o = forward_steering(
+            0.0,
+            -1.0,
+            tracking_errors(0.0, 0.0, 0.0, float(e.ex[b, i]), float(e.ey[b, i]), math.pi, 1e-3),
+            0.0,
+            LIM,
+            False,
+            1.0,
+        )
+        assert (float(g), bool(o)) == (float(gamma[b, i]), bool(on[b, i]))
+
+
+def test_rate_limit_steering_bounds_each_step() -> None:
+    lim = LIM._replace(gamma_rate=math.radians(60.0))
+    out = rate_limit_steering(np.array([0.5, -0.5, 0.001]), np.zeros(3), lim, 0.01)
+    step = math.radians(0.6)
+    np.testing.assert_allclose(out, [step, -step, 0.001])
+    np.testing.assert_array_equal(rate_limit_steering(0.5, 0.0, LIM, 0.01), 0.5)  # inf: none
+
+
+def test_braking_cap_stops_within_the_gap() -> None:
+    """Braking at a_max from the capped speed covers at most the gap (discrete steps)."""
+    dt, a = 0.01, 1.0
+    for gap in (0.05, 0.3, 1.0, 2.5):
+        v = float(braking_cap(50.0, 0.0, gap, a, dt))  # from rest: the floor is 0
+        travelled, speed = 0.0, v
+        while speed > 0.0:
+            travelled += speed * dt
+            speed = max(speed - a * dt, 0.0)
+        assert travelled <= gap + 1e-12
+    assert float(braking_cap(1.5, 1.5, -0.2, a, dt)) == pytest.approx(1.49)  # a_max holds
+    assert float(braking_cap(0.005, 0.0, -0.2, a, dt)) == 0.0
+
+
+def test_drivable_growth_reaches_the_turning_radius() -> None:
+    a = np.array([[6.0, 3.0], [10.0, 1.0]])
+    b = np.array([[2.0, 3.0], [0.5, 0.8]])
+    g = drivable_growth(a, b, R_TURN)
+    big, small = np.maximum(a, b) + g, np.minimum(a, b) + g
+    bend = small**2 / big
+    assert np.all(bend >= R_TURN - 1e-9)
+    tight = (np.minimum(a, b) ** 2 / np.maximum(a, b)) < R_TURN
+    np.testing.assert_allclose(bend[tight], R_TURN, rtol=1e-12)  # the least growth
+    assert np.all(g[~tight] == 0.0)
+
+
+def test_ahead_penalty_ignores_vehicles_behind() -> None:
+    x, y = np.array([0.0, -2.1]), np.zeros(2)
+    theta = np.zeros(2)  # vehicle 1 follows vehicle 0, 2.1 m behind
+    psi, near = np.ones(2), np.full(2, np.inf)
+    fleet_ahead_into(x, y, theta, np.array([2.2, 2.0]), 2.7, psi, near)
+    assert psi[0] == 1.0  # the one behind does not hold vehicle 0 (paper: psi = 0)
+    assert psi[1] == pytest.approx((2.1 - 2.0) / 0.7)
+    np.testing.assert_allclose(near, [2.1, 2.1])
+
+
+def test_gaps_share_the_distance_only_where_both_close() -> None:
+    r = np.array([2.0, 2.0])
+    gap = np.zeros(2)
+    # head-on: both close, half each; paper rule: half each whatever the headings
+    fleet_gaps_into(np.array([0.0, 4.0]), np.zeros(2), np.array([0.0, math.pi]), r, 10.0,
+                    True, gap)  # fmt: skip
+    np.testing.assert_allclose(gap, [1.0, 1.0])
+    # one behind the other, same heading: only the rear one closes, with the whole gap
+    fleet_gaps_into(np.array([0.0, 4.0]), np.zeros(2), np.zeros(2), r, 10.0, True, gap)
+    np.testing.assert_allclose(gap, [2.0, np.inf])
+    fleet_gaps_into(np.array([0.0, 4.0]), np.zeros(2), np.zeros(2), r, 10.0, False, gap)
+    np.testing.assert_allclose(gap, [1.0, 1.0])
+    fleet_gaps_into(np.array([0.0, 40.0]), np.zeros(2), np.zeros(2), r, 10.0, False, gap)
+    assert np.all(np.isinf(gap))  # beyond reach
+
+
+# --------------------------------------------------------------------------- presets
+
+
+def test_robust_preset_fills_only_what_the_file_leaves_out() -> None:
+    cfg = load_scenario("paper", ["preset=robust"])
+    for key, value in PRESETS["robust"].items():
+        section, name = key.split(".")
+        assert getattr(getattr(cfg, section), name) == value
+    kept = load_scenario("paper", ["preset=robust", "safety.braking=false"])
+    assert kept.safety.braking is False
+    assert kept.safety.follower_avoidance is True
+    paper = load_scenario("paper")
+    assert paper.preset == "paper"
+    assert paper.safety.reverse == "turn"
+    assert not (paper.safety.braking)
+    assert not (paper.safety.follower_avoidance)
+    assert apply_preset({"preset": "robust", "safety": 3})["safety"] == 3  # left to the schema
+
+
+def test_unknown_preset_names_the_key() -> None:
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario("paper", ["preset=safe"])
+    assert any(p.startswith("preset") and "robust" in p for p in exc.value.problems)
+
+
+def test_dumped_robust_scenario_loads_back_equal() -> None:
+    from formnav.scenario import dump_scenario, parse_yaml
+
+    cfg = load_scenario("paper", ["preset=robust", "safety.braking=false"])
+    again = load_scenario(parse_yaml(dump_scenario(cfg), "dump"))
+    assert again == cfg
+
+
+# --------------------------------------------------------------------------- runs
+
+
+@pytest.mark.parametrize("case", ["goal-behind", "goal-beside"])
+def test_a_goal_behind_or_beside_is_reached(case: str) -> None:
+    _, paper = _run(case)
+    assert paper["outcome"]["outcome"] == "success"
+    _, literal = _run(case, "safety.reverse=clip")  # the literal law drives away
+    assert literal["outcome"]["outcome"] == "timeout"
+    assert literal["outcome"]["final_goal_distance_m"]["L"] > 20.0
+
+
+def test_braking_keeps_r_int_for_a_pair_entering_the_band_at_v_max() -> None:
+    log, paper = _run("band-at-vmax")
+    assert paper["outcome"]["min_pair_distance_m"] < 2.0  # breach under the paper's order
+    assert float(np.max(log.data["v"][:, 0, 1])) == pytest.approx(1.5)
+    log, braked = _run("band-at-vmax", "safety.braking=true")
+    o = braked["outcome"]
+    assert o["min_pair_distance_m"] >= 2.0
+    assert o["time_below_r_int_s"] == 0.0
+    assert float(np.max(log.data["v"][:, 0, 1])) == pytest.approx(1.5)  # at v_max before
+    dv = np.abs(np.diff(log.data["v"][:, 0, :], axis=0))
+    assert float(dv.max()) <= 1.0 * 0.01 + 1e-12  # never brakes harder than a_max
+
+
+def test_follower_avoidance_keeps_a_follower_off_an_obstacle_its_node_sweeps_through() -> None:
+    _, paper = _run("sweep-through")
+    assert paper["outcome"]["outcome"] == "collision"
+    log, safe = _run("sweep-through", "safety.follower_avoidance=true")
+    assert safe["outcome"]["outcome"] == "success"
+    assert min(safe["min_clearance_m"].values()) > 0.25  # paper: 0 (contact)
+    mode = log.data["mode"][:, 0, :]
+    assert mode[:, 2].max() == 1
+    assert mode[-1, 2] == 0
+    assert not mode[:, 1].any()  # the other wing never needed to
+
+
+def test_drivable_cycles_follow_the_turning_radius() -> None:
+    _, paper = _run("tight-cycle")
+    assert paper["outcome"]["outcome"] == "collision"
+    log, safe = _run("tight-cycle", "safety.drivable_cycles=true")
+    assert safe["outcome"]["outcome"] == "success"
+    cyc = log.data["cycle"][:, 0]
+    on = log.data["mode"][:, 0, 0] == 1
+    a, b = np.maximum(cyc[on, 2], cyc[on, 3]), np.minimum(cyc[on, 2], cyc[on, 3])
+    assert float(np.min(b**2 / a)) >= R_TURN - 1e-9
+
+
+@pytest.mark.parametrize("case", ["deadlock-5", "deadlock-7", "v-mirror-5"])
+def test_robust_preset_resolves_the_side_swap_freeze(case: str) -> None:
+    _, paper = _run(case)
+    assert paper["outcome"]["outcome"] in ("deadlock", "collision")
+    _, robust = _run(case, "preset=robust")
+    o = robust["outcome"]
+    assert o["outcome"] == "success"
+    assert o["time_below_r_int_s"] == 0.0
+    assert o["deadlock_time_s"] == 0.0
+
+
+def test_steering_rate_limit_bounds_the_largest_step() -> None:
+    cfg = load_scenario("paper", ["vehicle.gamma_rate_max_deg=90", "time.duration=60"])
+    metrics = compute_metrics(simulate(cfg))
+    steps = [v["max_gamma_step_deg"] for v in metrics["vehicles"].values()]
+    assert max(steps) <= 0.9 + 1e-9
+    paper = compute_metrics(simulate(load_scenario("paper", ["time.duration=60"])))
+    assert max(v["max_gamma_step_deg"] for v in paper["vehicles"].values()) > 10.0
+
+
+def test_engines_agree_with_every_option_on() -> None:
+    over = [
+        "safety.follower_avoidance=true", "safety.braking=true", "safety.deadlock=yield",
+        "vehicle.gamma_rate_max_deg=90", "time.duration=52",
+    ]  # fmt: skip
+    fast, _ = _run("sweep-through", *over)
+    slow, _ = _run("sweep-through", *over, engine="numpy")
+    for key in ("x", "y", "theta", "v", "gamma"):
+        np.testing.assert_allclose(fast.data[key], slow.data[key], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(fast.data["mode"], slow.data["mode"])
+    assert fast.data["mode"][:, 0, 2].max() == 1  # the follower's own cycle was exercised
+
+
+# --------------------------------------------------------------------------- faults
+
+FAULTS = [
+    "faults.localization.sigma_xy=0.05", "faults.localization.sigma_theta_deg=1",
+    "faults.localization.bias=[0.2, -0.1]", "faults.leader_link.delay=0.2",
+    "faults.leader_link.loss=0.3", "faults.actuator.tau_v=0.2", "faults.actuator.tau_gamma=0.1",
+]  # fmt: skip
+
+
+def test_faults_are_seeded_and_agree_on_both_engines() -> None:
+    over = [*FAULTS, "time.duration=20"]
+    fast = simulate(load_scenario("paper", over))
+    again = simulate(load_scenario("paper", over))
+    slow = simulate(load_scenario("paper", over), engine="numpy")
+    other = simulate(load_scenario("paper", [*over, "seed=1"]))
+    for key in ("x", "y", "theta", "v", "gamma"):
+        np.testing.assert_array_equal(fast.data[key], again.data[key])
+        np.testing.assert_allclose(fast.data[key], slow.data[key], rtol=0, atol=1e-9)
+    assert not np.array_equal(fast.data["x"], other.data["x"])  # the seed draws the noise
+    clean = simulate(load_scenario("paper", ["time.duration=20"]))
+    assert not np.allclose(fast.data["x"], clean.data["x"])
+
+
+def test_a_biased_estimate_moves_the_true_fleet_by_the_bias() -> None:
+    """Every vehicle's estimate is off by the same bias: the true fleet ends offset by it."""
+    bias = (0.3, 0.2)
+    cfg = load_scenario("paper", [f"faults.localization.bias=[{bias[0]}, {bias[1]}]"])
+    m = compute_metrics(simulate(cfg))["outcome"]
+    assert m["outcome"] == "success"
+    # the followers' nodes come from the leader's biased estimate and the followers
+    # steer their own biased estimates there: the true formation is exact
+    assert m["final_goal_distance_m"]["F1"] < 0.05
+    assert m["final_goal_distance_m"]["F2"] < 0.05
+
+
+def test_a_lost_link_brings_the_followers_to_a_safe_stop() -> None:
+    over = ["faults.leader_link.loss=0.9999", "faults.leader_link.max_age=0.5"]
+    log = simulate(load_scenario("paper", [*over, "time.duration=20"]))
+    v = log.data["v"][:, 0, 1:]
+    assert float(v.max()) <= 1.0 * 0.5 + 0.01  # moved only while a message was fresh
+    dv = np.diff(log.data["v"][:, 0, 1:], axis=0)
+    assert float(dv.min()) >= -0.01 - 1e-12  # braking at a_max, no harder
+    assert float(v[-100:].max()) == 0.0
+
+
+def test_a_delayed_link_is_extrapolated_to_the_present() -> None:
+    """On a straight line at constant speed the extrapolated leader state is exact."""
+    base = ["fleet.leader.target={kind: line, x: 0.0, y: 0.0, speed: 1.0}", "obstacles=[]",
+            "fleet.leader.start.v=1.0", "time.duration=40"]  # fmt: skip
+    clean = simulate(load_scenario("formation-straight", base))
+    late = simulate(load_scenario("formation-straight", [*base, "faults.leader_link.delay=0.5"]))
+    k = len(clean.t) - 1
+    np.testing.assert_allclose(late.data["target_x"][k, 0, 1:], clean.data["target_x"][k, 0, 1:],
+                               atol=1e-6)  # fmt: skip
+
+
+def test_actuator_lag_follows_a_first_order_response() -> None:
+    """From rest the command ramps at a_max; the lagged speed follows at α·a_max·dt per step."""
+    cfg = load_scenario("formation-straight", ["faults.actuator.tau_v=0.5", "time.duration=3"])
+    v = simulate(cfg).data["v"][:, 0, 0]
+    alpha = -math.expm1(-0.01 / 0.5)
+    np.testing.assert_allclose(np.diff(v[:50]), alpha * 1.0 * 0.01, rtol=1e-9)
+    free = simulate(load_scenario("formation-straight", ["time.duration=3"])).data["v"][:, 0, 0]
+    np.testing.assert_allclose(np.diff(free[:50]), 0.01, rtol=1e-9)
+
+
+def test_link_max_age_must_exceed_the_delay() -> None:
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario("paper", ["faults.leader_link.delay=1.0", "faults.leader_link.max_age=0.5"])
+    assert any("faults.leader_link.max_age" in p for p in exc.value.problems)
