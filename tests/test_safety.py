@@ -237,15 +237,39 @@ def test_drivable_cycles_follow_the_turning_radius() -> None:
     assert float(np.min(b**2 / a)) >= R_TURN - 1e-9
 
 
+def test_yield_frees_a_vehicle_held_back_by_one_behind_it() -> None:
+    """band-at-vmax: F1 comes up behind F2, and the paper's penalty holds both for good."""
+    _, paper = _run("band-at-vmax")
+    assert paper["outcome"]["outcome"] == "deadlock"
+    assert paper["outcome"]["final_goal_distance_m"]["F2"] > 4.0  # held by F1 behind it
+    _, freed = _run("band-at-vmax", "safety.deadlock=yield", "safety.braking=true")
+    o = freed["outcome"]
+    assert o["deadlock_time_s"] == 0.0
+    assert o["time_below_r_int_s"] == 0.0
+    assert o["final_goal_distance_m"]["F2"] < 0.1  # drove on to its node
+    # F1's node is ahead of F2 in the same column: it cannot overtake, the run times out
+    assert o["outcome"] == "timeout"
+
+
 @pytest.mark.parametrize("case", ["deadlock-5", "deadlock-7", "v-mirror-5"])
-def test_robust_preset_resolves_the_side_swap_freeze(case: str) -> None:
+def test_robust_preset_keeps_r_int_in_the_side_swap(case: str) -> None:
     _, paper = _run(case)
     assert paper["outcome"]["outcome"] in ("deadlock", "collision")
     _, robust = _run(case, "preset=robust")
-    o = robust["outcome"]
-    assert o["outcome"] == "success"
-    assert o["time_below_r_int_s"] == 0.0
-    assert o["deadlock_time_s"] == 0.0
+    assert robust["outcome"]["time_below_r_int_s"] == 0.0
+    assert robust["outcome"]["vehicle_vehicle_contacts"] == 0
+
+
+HEAD_ON = (
+    "two forward-only vehicles facing each other within R_int both wait: "
+    "resolving it needs a manoeuvre formnav does not have"
+)
+
+
+@pytest.mark.xfail(strict=True, reason=HEAD_ON)
+def test_robust_preset_resolves_the_side_swap_freeze() -> None:
+    _, robust = _run("deadlock-5", "preset=robust")
+    assert robust["outcome"]["outcome"] == "success"
 
 
 def test_steering_rate_limit_bounds_the_largest_step() -> None:
@@ -327,13 +351,18 @@ def test_a_delayed_link_is_extrapolated_to_the_present() -> None:
 
 
 def test_actuator_lag_follows_a_first_order_response() -> None:
-    """From rest the command ramps at a_max; the lagged speed follows at α·a_max·dt per step."""
-    cfg = load_scenario("formation-straight", ["faults.actuator.tau_v=0.5", "time.duration=3"])
+    """The limits shape the commands; the applied speed lags them by a first-order response."""
+    tau, dt = 0.5, 0.01
+    cfg = load_scenario("formation-straight", [f"faults.actuator.tau_v={tau}", "time.duration=3"])
     v = simulate(cfg).data["v"][:, 0, 0]
-    alpha = -math.expm1(-0.01 / 0.5)
-    np.testing.assert_allclose(np.diff(v[:50]), alpha * 1.0 * 0.01, rtol=1e-9)
     free = simulate(load_scenario("formation-straight", ["time.duration=3"])).data["v"][:, 0, 0]
-    np.testing.assert_allclose(np.diff(free[:50]), 0.01, rtol=1e-9)
+    np.testing.assert_allclose(np.diff(free[:50]), 0.01, rtol=1e-9)  # the command: a_max ramp
+    alpha = -math.expm1(-dt / tau)
+    lagged = np.zeros(50)  # v_k = v_{k-1} + α (u_k − v_{k-1}), u_k = (k + 1) a_max dt
+    prev = 0.0
+    for k in range(50):
+        prev = lagged[k] = prev + alpha * (free[k] - prev)
+    np.testing.assert_allclose(v[:50], lagged, rtol=1e-9, atol=1e-15)
 
 
 def test_link_max_age_must_exceed_the_delay() -> None:

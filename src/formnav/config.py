@@ -1038,7 +1038,6 @@ PRESETS: dict[str, dict[str, Any]] = {
         "safety.deadlock": "yield",
         "safety.follower_avoidance": True,
         "safety.drivable_cycles": True,
-        "formation.assignment": "optimal",
     },
 }
 

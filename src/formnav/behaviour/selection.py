@@ -63,6 +63,9 @@ class AvoidState(NamedTuple):
     loc_noise : (B, N, 3) float array
         Each vehicle's normalised pose-estimate error (``faults.localization``; NaN
         before the first step).
+    cmd : (B, N, 2) float array
+        Each vehicle's last speed and steering *commands* under actuator lags
+        (``faults.actuator``; NaN: none yet, the applied values stand for them).
     """
 
     active: BoolArray
@@ -84,6 +87,7 @@ class AvoidState(NamedTuple):
     link_ring: FloatArray
     link_last: FloatArray
     loc_noise: FloatArray
+    cmd: FloatArray
 
     @staticmethod
     def initial(b_size: int, n: int, link_slots: int = 1) -> AvoidState:
@@ -108,6 +112,7 @@ class AvoidState(NamedTuple):
             link_ring=np.full((b_size, link_slots, 7), -np.inf),
             link_last=np.full((b_size, 7), -np.inf),
             loc_noise=np.full((b_size, n, 3), np.nan),
+            cmd=np.full((b_size, n, 2), np.nan),
         )
 
     def copy(self) -> AvoidState:

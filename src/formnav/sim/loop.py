@@ -274,6 +274,8 @@ def _member_steps(
     loc_draw, lost_draw = fdraw[0], fdraw[1]
     loc_b = np.sqrt(1.0 - faults.loc_a * faults.loc_a)
     ring, last = avoid.link_ring[b], avoid.link_last[b]
+    cmd = avoid.cmd
+    lag_v, lag_g = faults.lag_v < 1.0, faults.lag_gamma < 1.0
     for k in range(k0, k1):
         t = k * dt
         # 0 monitor: pairs, contacts and clearances at the poses of t
@@ -377,7 +379,9 @@ def _member_steps(
                 avoid.turning[b, 0],
                 stop_rule.d_pass[b, 0] if near_pass else 0.0,
             )
-        lead_gamma = rate_limit_steering(lead_gamma, gam[b, 0], lim, dt)
+        g_prev = _last_command(gam[b, 0], cmd[b, 0, 1], lag_g)
+        lead_gamma = rate_limit_steering(lead_gamma, g_prev, lim, dt)
+        cmd[b, 0, 1] = lead_gamma
         lead_gamma = gam[b, 0] + faults.lag_gamma * (lead_gamma - gam[b, 0])
         # 5 penalty from the positions at t; leader's final command
         if params.penalty_enabled and safety.deadlock == DEADLOCK_YIELD:
@@ -399,9 +403,11 @@ def _member_steps(
             stop_rule.enabled, ref.v == 0.0 and not on, stopped[b, 0], err,
             stop_rule.d_stop[b, 0], stop_rule.d_pass[b, 0],
         )  # fmt: skip
-        v_l = postprocess_speed(law.v, v[b, 0], psi[0], stop, lim, dt, params.limit_first)
+        u_prev = _last_command(v[b, 0], cmd[b, 0, 0], lag_v)
+        v_l = postprocess_speed(law.v, u_prev, psi[0], stop, lim, dt, params.limit_first)
         if safety.braking:
-            v_l = braking_cap(v_l, v[b, 0], gap[0], lim.a_max, dt)
+            v_l = braking_cap(v_l, u_prev, gap[0], lim.a_max, dt)
+        cmd[b, 0, 0] = v_l
         v_l = v[b, 0] + faults.lag_v * (v_l - v[b, 0])
         c_l = np.tan(lead_gamma) / lim.wheelbase
         c_l_rate = 0.0
@@ -497,20 +503,24 @@ def _member_steps(
                     avoid.turning[b, i],
                     stop_rule.d_pass[b, i] if near_pass else 0.0,
                 )
-            gamma_i = rate_limit_steering(gamma_i, gam[b, i], lim, dt)
+            g_prev = _last_command(gam[b, i], cmd[b, i, 1], lag_g)
+            gamma_i = rate_limit_steering(gamma_i, g_prev, lim, dt)
             if stale:  # no recent leader state: hold the steering
-                gamma_i = gam[b, i]
+                gamma_i = g_prev
+            cmd[b, i, 1] = gamma_i
             gamma_i = gam[b, i] + faults.lag_gamma * (gamma_i - gam[b, i])
             stop_i = stop_latch(
                 stop_rule.enabled, node_v == 0.0 and not f_on, stopped[b, i], err,
                 stop_rule.d_stop[b, i],
                 stop_rule.d_pass[b, i],
             )  # fmt: skip
-            v_i = postprocess_speed(law.v, v[b, i], psi[i], stop_i, lim, dt, params.limit_first)
+            u_prev = _last_command(v[b, i], cmd[b, i, 0], lag_v)
+            v_i = postprocess_speed(law.v, u_prev, psi[i], stop_i, lim, dt, params.limit_first)
             if safety.braking:
-                v_i = braking_cap(v_i, v[b, i], gap[i], lim.a_max, dt)
+                v_i = braking_cap(v_i, u_prev, gap[i], lim.a_max, dt)
             if stale:  # and stop, braking at a_max
-                v_i = max(v[b, i] - lim.a_max * dt, 0.0)
+                v_i = max(u_prev - lim.a_max * dt, 0.0)
+            cmd[b, i, 0] = v_i
             v_i = v[b, i] + faults.lag_v * (v_i - v[b, i])
             if monitoring:
                 t_non_finite = tally_vehicle(
@@ -550,6 +560,18 @@ def _member_steps(
     _store_sums(b, stats, t_collision, below_r_int_s, below_margin_s, min_pair_margin,
                 t_non_finite, t_deadlock, deadlock_s)  # fmt: skip
     _store_tally(b, stats, shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s)
+
+
+@jit(inline=True)
+def _last_command(applied: float, command: float, lagged: bool) -> float:
+    """The previous command the limits act on.
+
+    Under an actuator lag the limits shape the command sequence (the command itself);
+    without one, the value applied.
+    """
+    if lagged and not np.isnan(command):
+        return command
+    return applied
 
 
 @jit(inline=True)

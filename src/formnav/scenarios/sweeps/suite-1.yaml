@@ -1,7 +1,7 @@
 # Safety suite, level 1: the paper's triangle of three vehicles past one obstacle of any
 # kind (ellipse, circle, rectangle, polygon) placed on the way between x = 25 and 60 m,
 # from perturbed starts, offsets and gains.  The paper's method and the robust preset on
-# the same draws and seeds (common random numbers).  1,000 draws × 2 presets = 2,000 runs.
+# the same draws and seeds (common random numbers).  5,000 draws × 2 presets = 10,000 runs.
 # `formnav sweep suite-1 -o out/suite-1`, then `formnav sweep report out/suite-1`.
 name: suite-1
 scenario: avoid-formation
@@ -13,7 +13,7 @@ space:
   variants:
     paper: {}
     robust: {preset: robust}
-  samples: 1000
+  samples: 5000
   random:
     fleet.leader.start.x: {uniform: [-2.0, 2.0]}
     fleet.leader.start.y: {uniform: [-2.0, 2.0]}
