@@ -369,3 +369,27 @@ def test_link_max_age_must_exceed_the_delay() -> None:
     with pytest.raises(ScenarioError) as exc:
         load_scenario("paper", ["faults.leader_link.delay=1.0", "faults.leader_link.max_age=0.5"])
     assert any("faults.leader_link.max_age" in p for p in exc.value.problems)
+
+
+# --------------------------------------------------------------------------- suite
+
+
+@pytest.mark.parametrize("name", ["suite-1", "suite-2", "suite-3"])
+def test_suite_levels_resolve_to_valid_paired_runs(name: str) -> None:
+    """Each level's sweep file is valid; both presets run every draw with the same seed."""
+    pytest.importorskip("pyarrow", reason="the sweep extra (formnav[sweep]) is not installed")
+    from formnav.sweep.spec import load_sweep, packaged_sweeps, resolve_runs
+
+    assert name in packaged_sweeps()
+    spec, base, _ = load_sweep(name)
+    small = spec.model_copy(update={"space": spec.space.model_copy(update={"samples": 3})})
+    runs = resolve_runs(small, base)
+    assert len(runs) == 6
+    by_preset: dict[str, list[int]] = {}
+    for run in runs:
+        by_preset.setdefault(run.config.preset, []).append(run.seed)
+    assert sorted(by_preset) == ["paper", "robust"]
+    assert by_preset["paper"] == by_preset["robust"]  # common random numbers
+    robust = next(r.config for r in runs if r.config.preset == "robust")
+    assert robust.safety.braking
+    assert robust.safety.follower_avoidance
