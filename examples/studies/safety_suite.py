@@ -20,8 +20,8 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import pyarrow.parquet as pq  # noqa: E402
+import matplotlib.pyplot as plt
+import pyarrow.parquet as pq
 
 ROOT = Path(__file__).resolve().parents[2]
 LEVELS = {
@@ -79,7 +79,9 @@ def main(argv: list[str]) -> int:
         "leader at its goal and every follower settled on its node); *deadlock*, the",
         "outcome `deadlock`.  Margins in m, the smallest over the runs.",
         "",
-        "| level | preset | runs | safety | goal | success | deadlock | collision | runs below R_int | non-finite | smallest pair margin to R_int | smallest clearance to the enclosing ellipse |",
+        "| level | preset | runs | safety | goal | success | deadlock | collision "
+        "| runs below R_int | non-finite | smallest pair margin to R_int "
+        "| smallest clearance to the enclosing ellipse |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]  # fmt: skip
     for level, (rows, _) in results.items():
@@ -106,7 +108,7 @@ def main(argv: list[str]) -> int:
     (ROOT / "docs" / "safety-results.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.2), sharey=True, layout="constrained")
     for ax, key in zip(axes, ("safety", "goal", "success", "deadlock"), strict=True):
-        for k, (level, (rows, _)) in enumerate(results.items()):
+        for k, (rows, _) in enumerate(results.values()):
             for j, r in enumerate(rows):
                 ax.barh(k + 0.38 * j, r[key], height=0.36,
                         color="tab:gray" if r["preset"] == "paper" else "tab:green",
