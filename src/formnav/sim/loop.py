@@ -369,7 +369,9 @@ def _member_steps(
         goal_d[0] = np.hypot(ref.x - x[b, 0], ref.y - y[b, 0])  # to its own goal
         law = target_reaching_law(err, tv, tc, ctrl, lim)
         lead_gamma = law.gamma
-        if safety.reverse_turn:
+        # (each guard below only skips a call that would change nothing: the interpreted
+        # engine pays for every call into a compiled stage)
+        if safety.reverse_turn and (avoid.turning[b, 0] or law.v_raw < lim.v_min):
             lead_gamma, avoid.turning[b, 0] = forward_steering(
                 lead_gamma,
                 law.v_raw,
@@ -379,8 +381,11 @@ def _member_steps(
                 avoid.turning[b, 0],
                 stop_rule.d_pass[b, 0] if near_pass else 0.0,
             )
-        g_prev = _last_command(gam[b, 0], cmd[b, 0, 1], lag_g)
-        lead_gamma = rate_limit_steering(lead_gamma, g_prev, lim, dt)
+        g_prev = gam[b, 0]
+        if lag_g and not np.isnan(cmd[b, 0, 1]):  # the limits shape the commands
+            g_prev = cmd[b, 0, 1]
+        if lim.gamma_rate < np.inf:
+            lead_gamma = rate_limit_steering(lead_gamma, g_prev, lim, dt)
         cmd[b, 0, 1] = lead_gamma
         lead_gamma = gam[b, 0] + faults.lag_gamma * (lead_gamma - gam[b, 0])
         # 5 penalty from the positions at t; leader's final command
@@ -403,7 +408,9 @@ def _member_steps(
             stop_rule.enabled, ref.v == 0.0 and not on, stopped[b, 0], err,
             stop_rule.d_stop[b, 0], stop_rule.d_pass[b, 0],
         )  # fmt: skip
-        u_prev = _last_command(v[b, 0], cmd[b, 0, 0], lag_v)
+        u_prev = v[b, 0]
+        if lag_v and not np.isnan(cmd[b, 0, 0]):
+            u_prev = cmd[b, 0, 0]
         v_l = postprocess_speed(law.v, u_prev, psi[0], stop, lim, dt, params.limit_first)
         if safety.braking:
             v_l = braking_cap(v_l, u_prev, gap[0], lim.a_max, dt)
@@ -493,7 +500,7 @@ def _member_steps(
             goal_d[i] = np.hypot(gx_i - x[b, i], gy_i - y[b, i])  # to its node
             law = target_reaching_law(err, ftv, ftc, ctrl, lim)
             gamma_i = law.gamma
-            if safety.reverse_turn:
+            if safety.reverse_turn and (avoid.turning[b, i] or law.v_raw < lim.v_min):
                 gamma_i, avoid.turning[b, i] = forward_steering(
                     gamma_i,
                     law.v_raw,
@@ -503,8 +510,11 @@ def _member_steps(
                     avoid.turning[b, i],
                     stop_rule.d_pass[b, i] if near_pass else 0.0,
                 )
-            g_prev = _last_command(gam[b, i], cmd[b, i, 1], lag_g)
-            gamma_i = rate_limit_steering(gamma_i, g_prev, lim, dt)
+            g_prev = gam[b, i]
+            if lag_g and not np.isnan(cmd[b, i, 1]):
+                g_prev = cmd[b, i, 1]
+            if lim.gamma_rate < np.inf:
+                gamma_i = rate_limit_steering(gamma_i, g_prev, lim, dt)
             if stale:  # no recent leader state: hold the steering
                 gamma_i = g_prev
             cmd[b, i, 1] = gamma_i
@@ -514,7 +524,9 @@ def _member_steps(
                 stop_rule.d_stop[b, i],
                 stop_rule.d_pass[b, i],
             )  # fmt: skip
-            u_prev = _last_command(v[b, i], cmd[b, i, 0], lag_v)
+            u_prev = v[b, i]
+            if lag_v and not np.isnan(cmd[b, i, 0]):
+                u_prev = cmd[b, i, 0]
             v_i = postprocess_speed(law.v, u_prev, psi[i], stop_i, lim, dt, params.limit_first)
             if safety.braking:
                 v_i = braking_cap(v_i, u_prev, gap[i], lim.a_max, dt)
@@ -560,18 +572,6 @@ def _member_steps(
     _store_sums(b, stats, t_collision, below_r_int_s, below_margin_s, min_pair_margin,
                 t_non_finite, t_deadlock, deadlock_s)  # fmt: skip
     _store_tally(b, stats, shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s)
-
-
-@jit(inline=True)
-def _last_command(applied: float, command: float, lagged: bool) -> float:
-    """The previous command the limits act on.
-
-    Under an actuator lag the limits shape the command sequence (the command itself);
-    without one, the value applied.
-    """
-    if lagged and not np.isnan(command):
-        return command
-    return applied
 
 
 @jit(inline=True)
