@@ -1,6 +1,13 @@
-"""Shared test set-up: headless matplotlib, a seeded ``rng``, hypothesis settings."""
+"""Shared test set-up: headless matplotlib, a seeded ``rng``, hypothesis settings, artifacts."""
 
 from __future__ import annotations
+
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -39,3 +46,49 @@ ENGINES_UNDER_TEST = ("numba", pytest.param("numpy", marks=pytest.mark.slow))
 def engine(request: pytest.FixtureRequest) -> str:
     """The engine a simulation test runs on (each test runs on both)."""
     return str(request.param)
+
+
+#: Where tests keep what a person may want to look at afterwards (screenshots):
+#: ``$FORMNAV_TEST_ARTIFACTS`` or ``test-artifacts/`` at the top of the checkout.
+ARTIFACTS_ENV = "FORMNAV_TEST_ARTIFACTS"
+
+
+def artifact_root() -> Path:
+    """The folder of the test artifacts (created on demand by :func:`artifact_dir`)."""
+    default = Path(__file__).resolve().parent.parent / "test-artifacts"
+    return Path(os.environ.get(ARTIFACTS_ENV) or default)
+
+
+@pytest.fixture(scope="session")
+def artifact_dir() -> Callable[[str], Path]:
+    """``artifact_dir(name)``: an emptied folder ``<artifact root>/<name>`` for a test's files."""
+
+    def make(name: str) -> Path:
+        folder = artifact_root() / name
+        if folder.exists():
+            shutil.rmtree(folder)
+        folder.mkdir(parents=True)
+        return folder
+
+    return make
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    session.config.stash[_START] = time.time()
+
+
+def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pytest.Config) -> None:
+    """Name the test artifacts written during this session (xdist workers included)."""
+    start = config.stash.get(_START, None)
+    root = artifact_root()
+    if start is None or not root.is_dir():
+        return
+    fresh = sorted(p for p in root.rglob("*") if p.is_file() and p.stat().st_mtime >= start)
+    if fresh:
+        folders = sorted({str(p.parent) for p in fresh})
+        terminalreporter.write_sep("-", f"test artifacts: {len(fresh)} file(s)")
+        for folder in folders:
+            terminalreporter.write_line(f"  {folder}/")
+
+
+_START = pytest.StashKey[float]()

@@ -19,7 +19,7 @@ from formnav.config import ScenarioConfig
 from formnav.results.log import RunLog
 from formnav.results.metrics import compute_metrics, run_metrics
 from formnav.scenario import ScenarioError, load_scenario, packaged_scenarios
-from formnav.sim.run import EngineError, batch_metrics, simulate, simulate_batch
+from formnav.sim.run import EngineError, batch_metrics, simulate, simulate_batch, warmup
 
 __all__ = [
     "EngineError",
@@ -34,4 +34,5 @@ __all__ = [
     "run_metrics",
     "simulate",
     "simulate_batch",
+    "warmup",
 ]

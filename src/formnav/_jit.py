@@ -18,8 +18,9 @@ import: a function compiles on its first call.
   compile in memory only.
 
 The cache folder is ``$NUMBA_CACHE_DIR`` or ``~/.cache/formnav/numba``, then
-``src-<digest>``: numba keys a cached function on its own file only, so a change
-in a kernel it calls (another file) would otherwise reuse stale machine code.
+``src-<digest>`` (:func:`source_digest`, over the sources compiled code depends on):
+numba keys a cached function on its own file only, so a change in a kernel it calls
+(another file) would otherwise reuse stale machine code.
 Each source version gets its own folder; nothing is deleted and concurrent
 processes cannot race on a stale entry.
 """
@@ -175,14 +176,33 @@ def jit(
     return wrap(fn) if fn is not None else wrap
 
 
+#: What compiled code can see: the layers holding compiled functions, the modules they
+#: import, and the configuration (its values reach the records).  The source digest
+#: covers exactly these, so a change in the results, plots, CLI or sweeps keeps the cache.
+COMPILED_SOURCES = ("_jit.py", "_kern.py", "_typing.py", "config.py", "model", "behaviour",
+                    "sensing", "sim")  # fmt: skip
+
+
 def source_digest() -> str:
-    """SHA-256 (16 hex digits) of every Python source file of the installed package."""
+    """SHA-256 (16 hex digits) of the Python sources compiled code depends on.
+
+    Every ``.py`` file of :data:`COMPILED_SOURCES` (files and subpackages of formnav).
+    """
     package = Path(__file__).resolve().parent
     digest = hashlib.sha256()
-    for path in sorted(package.rglob("*.py")):
+    paths: list[Path] = []
+    for name in COMPILED_SOURCES:
+        where = package / name
+        paths += sorted(where.rglob("*.py")) if where.is_dir() else [where]
+    for path in paths:
         digest.update(path.relative_to(package).as_posix().encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
+
+
+def engine_cached() -> bool:
+    """Whether this source version's disk cache holds the compiled time loop already."""
+    return any(cache_dir().rglob("loop.run_members-*.nbi"))
 
 
 def cache_dir() -> Path:

@@ -1,10 +1,10 @@
 """The ``formnav`` command: thin adapters over the library.
 
-Subcommands: ``run``, ``animate``, ``validate``, ``scenarios``, ``sweep``.  ``main(argv)``
-returns an exit code: 0 on success, 2 on a usage, scenario or run-directory
-error, 1 when outputs cannot be written, 3 when ``run --fail-on`` names what the
-run's outcome shows (the outputs are written first), 130 / 143 when interrupted by
-Ctrl-C / SIGTERM (one line on stderr; the output directory is left as it was).
+Subcommands: ``run``, ``animate``, ``replay``, ``warmup``, ``validate``, ``scenarios``, ``sweep``,
+``export-ros``.  ``main(argv)`` returns an exit code: 0 on success, 2 on a usage,
+scenario or run-directory error, 1 when outputs cannot be written, 3 when ``run --fail-on``
+names what the run's outcome shows (the outputs are written first), 130 / 143 when
+interrupted by Ctrl-C / SIGTERM (one line on stderr; the output directory is left as it was).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from formnav.config import ScenarioConfig
 from formnav.results.io import (
     ANIMATION_NAME,
     LOG_NAME,
+    REPLAY_NAME,
     TRAJECTORY_FORMATS,
     OutputError,
     check_writable,
@@ -32,6 +33,7 @@ from formnav.results.io import (
 )
 from formnav.results.log import LogError, RunLog
 from formnav.results.report import summary_table
+from formnav.results.rosbag import DEFAULT_RATE_HZ as ROS_RATE_HZ
 from formnav.scenario import (
     ScenarioError,
     dump_scenario,
@@ -76,6 +78,11 @@ def _parser() -> argparse.ArgumentParser:
         help=f"also write {ANIMATION_NAME} (at most about {ANIMATION_TARGET_S:g} s long)",
     )
     run.add_argument(
+        "--replay",
+        action="store_true",
+        help=f"also write {REPLAY_NAME}, a one-file browser replay of the run",
+    )
+    run.add_argument(
         "--engine",
         choices=ENGINES,
         default="auto",
@@ -116,11 +123,51 @@ def _parser() -> argparse.ArgumentParser:
     )
     anim.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
 
+    rep = sub.add_parser(
+        "replay",
+        help=f"write a run directory's {LOG_NAME} as a one-file browser replay (HTML)",
+        description="One self-contained HTML page (no server, no network): play/pause, a time "
+        "slider, speed, zoom and pan, footprints, trails, targets, obstacles, ellipses, the "
+        "limit cycle, LIDAR returns and each vehicle's d, eθ, v, γ and ψ.",
+    )
+    rep.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="written by `formnav run`")
+    rep.add_argument(
+        "-o", "--out", type=Path, metavar="FILE", help=f"FILE.html (default RUN_DIR/{REPLAY_NAME})"
+    )
+    rep.add_argument(
+        "--rate",
+        type=_positive_float,
+        default=None,
+        metavar="HZ",
+        help="at most HZ samples per simulated second (default 25; --every-sample keeps all)",
+    )
+    rep.add_argument(
+        "--every-sample", action="store_true", help="keep every logged sample (larger file)"
+    )
+    rep.add_argument(
+        "--batch-index", type=int, default=0, metavar="B", help="batch member to show (0)"
+    )
+    rep.add_argument("-q", "--quiet", action="store_true", help="no summary line")
+
     val = sub.add_parser("validate", help="check a scenario and print it resolved (SI, radians)")
     val.add_argument("scenario", help="a scenario file or a packaged name")
     val.add_argument("--set", dest="overrides", action="append", default=[], metavar="K=V")
 
     sub.add_parser("scenarios", help="list the packaged scenarios")
+
+    warm = sub.add_parser(
+        "warmup",
+        help="compile the engine into the on-disk cache now (once per install or worker)",
+        description="Compiles formnav's engine ahead of the first run (a minute or two), so "
+        "later runs, and the workers of a cluster sharing the cache, start at once.",
+    )
+    warm.add_argument(
+        "--engine",
+        choices=("numba", "numpy", "both"),
+        default="numba",
+        help="the compiled loop (default), the stages the interpreted loop calls, or both",
+    )
+    warm.add_argument("-q", "--quiet", action="store_true", help="no summary line")
 
     sw = sub.add_parser(
         "sweep",
@@ -161,7 +208,38 @@ def _parser() -> argparse.ArgumentParser:
         help="report: the metric columns to draw (default a few margins and errors)",
     )
     sw.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+
+    ros = sub.add_parser(
+        "export-ros",
+        help="write a run directory's log as a ROS 2 bag (MCAP), needs formnav[ros]",
+        description="Write one batch member of RUN_DIR/log.npz as a rosbag2 folder in MCAP "
+        "storage (odometry, targets, tf, LIDAR scans, markers; simulated time from 0 s: play "
+        "it with use_sim_time). See docs/interop.md.",
+    )
+    ros.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="written by `formnav run`")
+    ros.add_argument(
+        "-o", "--out", type=Path, required=True, metavar="BAG_DIR", help="bag folder to write"
+    )
+    ros.add_argument(
+        "--batch-index", type=int, default=0, metavar="B", help="batch member to export (0)"
+    )
+    ros.add_argument(
+        "--rate",
+        type=_rate,
+        default=ROS_RATE_HZ,
+        metavar="HZ|all",
+        help=f"export rate: the logged samples nearest to HZ (default {ROS_RATE_HZ:g}), or "
+        "`all` for every logged sample",
+    )
+    ros.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     return parser
+
+
+def _rate(text: str) -> float | None:
+    """``--rate``: a positive number of Hz, or ``all`` (every logged sample: ``None``)."""
+    if text.strip().lower() == "all":
+        return None
+    return _positive_float(text)
 
 
 #: ``run --animate`` and ``animate`` pick a speed so that playback lasts at most this long [s].
@@ -311,6 +389,17 @@ def _simulate_and_write(
             progress=not args.quiet,
         )
 
+    def replay(folder: Path) -> None:
+        from formnav.viz.replay import write_replay
+
+        write_replay(log, folder / REPLAY_NAME)
+
+    def extras(folder: Path) -> None:
+        if args.replay:
+            replay(folder)
+        if args.animate:
+            animation(folder)
+
     try:
         return write_run_dir(
             log,
@@ -318,7 +407,7 @@ def _simulate_and_write(
             figures=not args.no_figures,
             argv=["formnav", *argv],
             trajectory=args.trajectory,
-            extra=animation if args.animate else None,
+            extra=extras if args.animate or args.replay else None,
         )
     except (KeyboardInterrupt, _Terminated) as exc:
         raise _interrupted(
@@ -397,6 +486,71 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export_ros(args: argparse.Namespace) -> int:
+    from formnav.results.rosbag import export_ros, require_rosbags
+
+    require_rosbags()  # OutputError: pip install 'formnav[ros]'
+    log = _load_run_dir(args.run_dir)
+    b_size = log.shape[1]
+    if not 0 <= args.batch_index < b_size:
+        raise RunDirError(
+            f"--batch-index {args.batch_index} is out of range: the log has {b_size} member(s)"
+        )
+    try:
+        bag = export_ros(
+            log, args.out, args.batch_index, rate_hz=args.rate, progress=not args.quiet
+        )
+    except (KeyboardInterrupt, _Terminated) as exc:
+        raise _interrupted(
+            exc,
+            "while writing the bag",
+            f"the partial bag was removed and '{args.out}' is as it was",
+        ) from None
+    if not args.quiet:
+        print(
+            f"{bag.path}: {len(bag.topics)} topics, {bag.messages} messages, "
+            f"{bag.duration_s:.2f} s of simulated time (use_sim_time)"
+        )
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from formnav.viz.replay import DEFAULT_RATE_HZ, write_replay
+
+    out = args.out if args.out is not None else args.run_dir / REPLAY_NAME
+    if out.suffix.lower() not in (".html", ".htm"):
+        raise RunDirError(f"cannot write '{out}': use a file name ending in .html")
+    if args.every_sample and args.rate is not None:
+        raise RunDirError("--rate and --every-sample exclude each other; give one of them")
+    log = _load_run_dir(args.run_dir)
+    b_size = log.shape[1]
+    if not 0 <= args.batch_index < b_size:
+        raise RunDirError(
+            f"--batch-index {args.batch_index} is out of range: the log has {b_size} member(s)"
+        )
+    if not out.parent.is_dir():
+        raise OutputError(f"cannot write '{out}': directory '{out.parent}' does not exist")
+    rate = None if args.every_sample else (args.rate or DEFAULT_RATE_HZ)
+    path = write_replay(log, out, b=args.batch_index, rate_hz=rate)
+    if not args.quiet:
+        size = path.stat().st_size
+        print(f"{path}: {size / 1e6:.2f} MB; open it in a browser (no server needed)")
+    return 0
+
+
+def _cmd_warmup(args: argparse.Namespace) -> int:
+    from formnav.sim.run import warmup
+
+    engines = ("numba", "numpy") if args.engine == "both" else (args.engine,)
+    if not args.quiet:
+        print("formnav: compiling the engine (a minute or two the first time)…", file=sys.stderr)
+    done = warmup(engines)
+    if not args.quiet:
+        what = "compiled" if done.compiled else "already compiled; loaded"
+        print(f"engine {what} in {done.seconds:.1f} s; cache: {done.cache}")
+    return 0
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     cfg = load_scenario(args.scenario, list(args.overrides))
     sys.stdout.write(dump_scenario(cfg))
@@ -431,9 +585,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"formnav: {exc}", file=sys.stderr)
         return 1
     except OSError as exc:  # an output file or directory that cannot be written
-        if args.command != "animate":
+        if args.command not in ("animate", "replay"):
             raise
-        print(f"formnav: cannot write the animation: {exc}", file=sys.stderr)
+        what = "animation" if args.command == "animate" else "replay"
+        print(f"formnav: cannot write the {what}: {exc}", file=sys.stderr)
         return 1
 
 
@@ -442,10 +597,16 @@ def _command(args: argparse.Namespace, argv: Sequence[str]) -> int:
         return _cmd_run(args, argv)
     if args.command == "animate":
         return _cmd_animate(args)
+    if args.command == "replay":
+        return _cmd_replay(args)
+    if args.command == "warmup":
+        return _cmd_warmup(args)
     if args.command == "validate":
         return _cmd_validate(args)
     if args.command == "sweep":
         return _cmd_sweep(args, argv)
+    if args.command == "export-ros":
+        return _cmd_export_ros(args)
     return _cmd_scenarios()
 
 

@@ -3,7 +3,8 @@
 A run directory holds ``trajectory.csv`` (and/or ``trajectory.parquet``), ``run.json``,
 ``metrics.json``, ``scenario.resolved.yaml``, ``log.npz`` (the whole
 :class:`~formnav.results.log.RunLog`, read back with
-:meth:`~formnav.results.log.RunLog.load`), ``figures/`` and, on request, ``animation.gif``.
+:meth:`~formnav.results.log.RunLog.load`), ``figures/`` and, on request, ``animation.gif``
+and ``replay.html``.
 
 Writing never destroys what a user made and a folder never mixes two runs:
 
@@ -47,6 +48,7 @@ __all__ = [
     "ANIMATION_NAME",
     "LOG_NAME",
     "OWN_FILES",
+    "REPLAY_NAME",
     "TRAJECTORY_FORMATS",
     "UNFINISHED_NAME",
     "OutputError",
@@ -64,9 +66,12 @@ __all__ = [
 LOG_NAME = "log.npz"
 #: Default animation of a run directory (``formnav run --animate``, ``formnav animate``).
 ANIMATION_NAME = "animation.gif"
+#: Default browser replay of a run directory (``formnav run --replay``, ``formnav replay``).
+REPLAY_NAME = "replay.html"
 #: Files formnav writes (and may replace) at the top of a run directory; ``run.json``
 #: is written last and marks a complete run.  ``animation.gif`` is written only by
-#: ``formnav run --animate`` (or ``formnav animate``).
+#: ``formnav run --animate`` (or ``formnav animate``), ``replay.html`` by ``formnav run
+#: --replay`` (or ``formnav replay``).
 OWN_FILES: tuple[str, ...] = (
     "trajectory.csv",
     "trajectory.parquet",
@@ -74,6 +79,7 @@ OWN_FILES: tuple[str, ...] = (
     "metrics.json",
     LOG_NAME,
     ANIMATION_NAME,
+    REPLAY_NAME,
     "run.json",
 )
 #: Marker file of a run directory whose outputs are still being written.

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import shutil
+import sys
+import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +20,16 @@ from formnav.sensing.stage import TrackStoreFull
 from formnav.sim.records import FleetState
 from formnav.sim.state import Setup, build_setup, initial_state
 
-__all__ = ["ENGINES", "KEEP", "EngineError", "batch_metrics", "simulate", "simulate_batch"]
+__all__ = [
+    "ENGINES",
+    "KEEP",
+    "EngineError",
+    "Warmup",
+    "batch_metrics",
+    "simulate",
+    "simulate_batch",
+    "warmup",
+]
 
 
 def _as_config(source: ScenarioConfig | str | Path) -> ScenarioConfig:
@@ -138,6 +150,8 @@ def _run(
     else:
         check_disk(sum(log_bytes(configs, setup, keep, scans)), spill)
     ready()  # the compile cache (both engines call compiled stages)
+    if not interpret:
+        _first_contact(setup, state, progress)
     with tqdm(
         total=steps, disable=not progress, desc=label, unit="step", unit_scale=True, leave=False
     ) as bar:
@@ -152,6 +166,99 @@ def _run(
             configs, setup, state, keep=keep, tick=tick, interpret=interpret, scans=scans,
             spill=spill,
         )  # fmt: skip
+
+
+def _loop_loaded() -> bool:
+    """Whether this process has the compiled time loop in memory already."""
+    from formnav.sim import loop
+
+    return bool(getattr(loop.run_members, "overloads", None))
+
+
+def _first_contact(setup: Setup, state: FleetState, progress: bool) -> float:
+    """Compile (or load) the loop before the progress bar starts; return the seconds it took.
+
+    The progress bar's rate then counts simulation only.  The first run of a source
+    version compiles the loop, which takes a minute or two; it says so on stderr.
+    """
+    if _loop_loaded():
+        return 0.0
+    from formnav._jit import cache_dir, engine_cached
+    from formnav.sim.engine import compile_seconds
+
+    cached = engine_cached()
+    if progress and not cached:
+        print(
+            "formnav: compiling the engine once (a minute or two); later runs start at once "
+            "(`formnav warmup` does it ahead)",
+            file=sys.stderr,
+            flush=True,
+        )
+    seconds = compile_seconds(setup, state)
+    if progress and not cached:
+        print(
+            f"formnav: engine compiled in {seconds:.0f} s, cached in {cache_dir()}",
+            file=sys.stderr,
+            flush=True,
+        )
+    return seconds
+
+
+@dataclass(frozen=True)
+class Warmup:
+    """What :func:`warmup` did.
+
+    Attributes
+    ----------
+    seconds : float
+        Wall time of the whole warm-up [s].
+    compiled : bool
+        ``True`` if the engine was compiled, ``False`` if it was loaded from the cache
+        (or was already in memory).
+    cache : Path
+        The on-disk cache folder of this source version.
+    engines : tuple of str
+        The engines warmed up.
+    """
+
+    seconds: float
+    compiled: bool
+    cache: Path
+    engines: tuple[str, ...]
+
+
+#: What :func:`warmup` runs: the packaged ``paper`` scenario for a few steps, with oracle
+#: and with LIDAR perception, so every compiled stage a run calls is in the cache.
+WARMUP_OVERRIDES: tuple[tuple[str, ...], ...] = (
+    ("time.duration=0.3",),
+    ("time.duration=0.3", "perception.mode=lidar"),
+)
+
+
+def warmup(engines: Sequence[str] = ("numba",)) -> Warmup:
+    """Compile formnav's engines into the on-disk cache now, so later runs start at once.
+
+    Runs the packaged ``paper`` scenario for 0.3 s with oracle and with LIDAR
+    perception on each engine of ``engines`` (``numba``: the compiled loop;
+    ``numpy``: the stages the interpreted loop calls).  On a cluster, call it on each
+    worker in turn (for example ``client.run(warmup, workers=[w])`` for each ``w``), or
+    once on a machine sharing the workers' ``NUMBA_CACHE_DIR``.
+
+    Raises
+    ------
+    EngineError
+        For an unknown engine name.
+    """
+    from formnav._jit import engine_cached, ready
+
+    names = tuple(choose_engine(e) for e in engines)
+    folder = ready()
+    compiled = not engine_cached() and "numba" in names
+    t0 = time.perf_counter()
+    for engine in names:
+        for overrides in WARMUP_OVERRIDES:
+            simulate(load_scenario("paper", list(overrides)), engine=engine)
+    return Warmup(time.perf_counter() - t0, compiled, folder, names)
 
 
 #: A run log may take at most this share of the memory available when the run starts.
