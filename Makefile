@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint bench bench-numpy clean help
+.PHONY: demo test test-fast lint bench bench-numpy docs gallery clean help
 
 help:
 	@echo "make demo   set up .venv and run the paper scenario into out/paper/ (figures, animation, metrics)"
@@ -12,6 +12,8 @@ help:
 	@echo "make test-fast  the same without the slow tests (smoke runs, numpy-engine runs)"
 	@echo "make bench  the speed table, scaling plot, the metrics' share and the IR-SIM/navground comparison"
 	@echo "make bench-numpy  per-step costs of the numpy engine and per-scan LIDAR costs"
+	@echo "make docs   build the documentation site offline into docs/_build/html (warnings are errors)"
+	@echo "make gallery  run every packaged scenario into docs/gallery/ (figures, replays) and docs/gallery.md"
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -22,7 +24,7 @@ $(STAMP): $(PY) pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/formnav run paper -o out/paper --animate
+	$(VENV)/bin/formnav run paper -o out/paper --animate --replay
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
@@ -46,6 +48,12 @@ bench-numpy: $(STAMP)
 	$(PY) benchmarks/bench_step.py
 	$(PY) benchmarks/bench_lidar.py
 	$(PY) benchmarks/bench_fast_lidar.py
+
+docs: $(STAMP)
+	$(VENV)/bin/sphinx-build -W --keep-going -n -j auto -b html docs docs/_build/html
+
+gallery: $(STAMP)
+	MPLBACKEND=Agg $(PY) examples/gallery.py
 
 clean:
 	rm -rf out .pytest_cache .mypy_cache .ruff_cache

@@ -7,7 +7,7 @@ Every function is pure and broadcasts over leading axes (one vehicle, a fleet
 
 Symbol table (code → paper):
 
-==============  ==================================================
+=============== ==================================================
 ``ex, ey``      errors in the vehicle frame, Eq. (2)
 ``etheta``      ``eθ = wrap(θT − θ)``, Eq. (2)
 ``d``           target distance, Eq. (3)
@@ -17,7 +17,7 @@ Symbol table (code → paper):
 ``c_ideal``     total curvature ``cT/cos eθ + cc`` (Eq. (13))
 ``c_app``       applied curvature ``tan(γ)/lb`` after saturation
 ``kd … ktheta`` ``K = (Kd, Kl, Ko, Kx, KRT, Kθ)``
-==============  ==================================================
+=============== ==================================================
 """
 
 from __future__ import annotations

@@ -2,13 +2,13 @@ r"""Tricycle (kinematic car) model -- Eq. (1) in [P1] -- with its limits.
 
 Symbol table (code → paper):
 
-============  =========================================
+============= =========================================
 ``x, y``      rear-axle reference point [m]
 ``theta``     heading θ [rad]
 ``v``         linear speed v [m/s]
 ``gamma``     front-wheel steering angle γ [rad]
 ``wheelbase`` lb [m]
-============  =========================================
+============= =========================================
 
 Every function broadcasts over leading axes; per-vehicle arrays are ``(..., N)``.
 """
