@@ -31,7 +31,12 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check src tests benchmarks
 	$(VENV)/bin/mypy src
 
-test: lint
+# the engine compiles (once per source version, into the on-disk cache) while lint runs;
+# the test workers then load it instead of each compiling it again
+test: $(STAMP)
+	@$(VENV)/bin/formnav warmup --engine both -q & warm=$$!; \
+	  $(MAKE) --no-print-directory lint || { kill $$warm; exit 1; }; \
+	  wait $$warm
 	MPLBACKEND=Agg $(PY) -m pytest -q -n 2
 
 test-fast: lint

@@ -125,6 +125,10 @@ def entry(name: str, description: str, metrics: dict[str, Any], note: str) -> st
         f"![Trajectories of {name}](gallery/{name}.png)\n\n"
         f"[Browser replay of {name}](gallery/{name}.html) (one self-contained page: play, "
         f"zoom, step, inspect a vehicle; {note})\n\n"
+        "```{raw} html\n"
+        f'<iframe src="gallery/{name}.html" loading="lazy" title="Replay of {name}" '
+        'style="width: 100%; height: 480px; border: 1px solid #d7dde1;"></iframe>\n'
+        "```\n\n"
         f"| | |\n|---|---|\n{table}\n"
     )
 

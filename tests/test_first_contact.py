@@ -82,3 +82,15 @@ def test_warmup_command_and_api(capsys: pytest.CaptureFixture[str]) -> None:
     assert str(done.cache) in out.out
     with pytest.raises(formnav.EngineError, match="unknown engine"):
         formnav.warmup(["cuda"])
+
+
+def test_warmup_each_worker_of_a_cluster(capsys: pytest.CaptureFixture[str]) -> None:
+    distributed = pytest.importorskip("distributed", reason="the cluster warm-up needs Dask")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        assert main(["warmup", "--scheduler", cluster.scheduler_address]) == 0
+        workers = sorted(cluster.scheduler.workers)
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if "engine" in ln]
+    assert len(lines) == 2
+    assert sorted(ln.split(": engine ")[0] for ln in lines) == workers

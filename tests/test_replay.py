@@ -172,10 +172,15 @@ def test_replay_in_headless_chromium(paper_log: RunLog, tmp_path: Path, artifact
     page_path = write_replay(paper_log, tmp_path / "paper.html")
     shots = artifact_dir("replay")
     print(f"replay screenshots in {shots}")
-    t1, t2 = 40.0, 100.0
+    t1, t2 = 40.0, 80.0
     k1, k2 = (int(np.searchsorted(paper_log.t, t, side="right")) - 1 for t in (t1, t2))
     x1, y1 = paper_log["x"][k1, 0, 0], paper_log["y"][k1, 0, 0]
     x2, y2 = paper_log["x"][k2, 0, 0], paper_log["y"][k2, 0, 0]
+    # nothing else in the leader's colour near the two places: its virtual target (a cross
+    # in its colour) stays well away from where the leader is at the other time
+    for k, (x, y) in ((k1, (x2, y2)), (k2, (x1, y1))):
+        tx, ty = paper_log["target_x"][k, 0, 0], paper_log["target_y"][k, 0, 0]
+        assert np.hypot(tx - x, ty - y) > 5.0
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=exe, args=list(CHROMIUM_ARGS))
         try:

@@ -167,6 +167,11 @@ def _parser() -> argparse.ArgumentParser:
         default="numba",
         help="the compiled loop (default), the stages the interpreted loop calls, or both",
     )
+    warm.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="warm up every worker of this Dask cluster, one after the other",
+    )
     warm.add_argument("-q", "--quiet", action="store_true", help="no summary line")
 
     sw = sub.add_parser(
@@ -544,11 +549,33 @@ def _cmd_warmup(args: argparse.Namespace) -> int:
     engines = ("numba", "numpy") if args.engine == "both" else (args.engine,)
     if not args.quiet:
         print("formnav: compiling the engine (a minute or two the first time)…", file=sys.stderr)
-    done = warmup(engines)
+    if args.scheduler is None:
+        done = {"this process": warmup(engines)}
+    else:
+        done = _warmup_cluster(args.scheduler, engines)
     if not args.quiet:
-        what = "compiled" if done.compiled else "already compiled; loaded"
-        print(f"engine {what} in {done.seconds:.1f} s; cache: {done.cache}")
+        for where, report in done.items():
+            what = "compiled" if report.compiled else "already compiled; loaded"
+            print(f"{where}: engine {what} in {report.seconds:.1f} s; cache: {report.cache}")
     return 0
+
+
+def _warmup_cluster(scheduler: str, engines: tuple[str, ...]) -> dict[str, Any]:
+    """:func:`formnav.warmup` on each worker of a Dask cluster, one after the other.
+
+    Not in parallel: concurrent first compilations into one cache can fail.
+    """
+    from formnav.sim.run import warmup
+    from formnav.sweep import SweepError, open_client
+
+    try:
+        with open_client(scheduler, None) as (client, _):
+            out: dict[str, Any] = {}
+            for worker in sorted(client.scheduler_info()["workers"]):
+                out.update(client.run(warmup, engines, workers=[worker]))
+            return out
+    except SweepError as exc:
+        raise EngineError(str(exc)) from None
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
