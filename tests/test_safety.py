@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from formnav import ScenarioError, load_scenario, simulate
+from formnav.behaviour.selection import AvoidState, follower_member
 from formnav.config import PRESETS
 from formnav.model.control import forward_steering, tracking_errors
 from formnav.model.limitcycle import drivable_growth
@@ -393,3 +394,24 @@ def test_suite_levels_resolve_to_valid_paired_runs(name: str) -> None:
     robust = next(r.config for r in runs if r.config.preset == "robust")
     assert robust.safety.braking
     assert robust.safety.follower_avoidance
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_follower_cycle_follows_a_growing_perceived_obstacle(compiled: bool) -> None:
+    """A perceived ellipse that grows while the follower goes round it: its cycle is the
+    latest ellipse enlarged by the margin (not the first one's size, moved)."""
+    run = follower_member if compiled else follower_member.py_func
+    avoid = AvoidState.initial(1, 2)
+    margin = 0.8
+    obs = np.array([[10.0, 0.0, 1.0, 0.5, 0.0]])
+    ids = np.array([7])
+    near, dist = np.zeros(1), np.zeros(1)
+    # the follower at the origin, its node beyond the obstacle: the way is blocked
+    assert run(0, 1, 0.0, 0.0, 20.0, 0.0, obs, ids, 1, avoid, margin, 0.0, 15.0, near, dist)
+    np.testing.assert_allclose(avoid.f_cycle[0, 1], [10.0, 0.0, 1.8, 1.3, 0.0])
+    m0, alpha0 = avoid.f_m[0, 1], avoid.f_alpha[0, 1]
+    grown = np.array([[10.5, 0.2, 2.0, 1.2, 0.1]])  # more of it seen: larger, re-centred
+    assert run(0, 1, 1.0, 0.0, 20.0, 0.0, grown, ids, 1, avoid, margin, 0.0, 15.0, near, dist)
+    np.testing.assert_allclose(avoid.f_cycle[0, 1], [10.5, 0.2, 2.8, 2.0, 0.1])
+    assert (avoid.f_m[0, 1], avoid.f_alpha[0, 1]) == (m0, alpha0)  # frozen at activation
+    assert avoid.f_id[0, 1] == 7

@@ -148,6 +148,24 @@ class AvoidParams(NamedTuple):
 
 
 @jit(inline=True)
+def find_obstacle(obs_ids: IntArray, n_obs: int, obstacle_id: int) -> int:
+    """Row of the obstacle ``obstacle_id`` among the ``n_obs`` in view (``-1``: not in view)."""
+    for q in range(n_obs):
+        if obs_ids[q] == obstacle_id:
+            return q
+    return -1
+
+
+@jit(inline=True)
+def enlarge_into(cycle: FloatArray, ellipse: FloatArray, enlargement: float) -> None:
+    """``cycle[:] = ellipse`` with both semi-axes enlarged by ``enlargement`` [m]."""
+    for j in range(5):
+        cycle[j] = ellipse[j]
+    cycle[2] += enlargement
+    cycle[3] += enlargement
+
+
+@jit(inline=True)
 def select_member(
     b: int,
     gx: float,
@@ -195,18 +213,11 @@ def select_member(
     if active[b]:
         # A perceived obstacle grows as more of it is seen (lidar): follow its latest
         # ellipse, with the enlargement and direction frozen at activation.
-        same = -1
-        for q in range(n_obs):
-            if obs_ids[q] == obstacle_id[b]:
-                same = q
-                break
+        same = find_obstacle(obs_ids, n_obs, obstacle_id[b])
         if same >= 0:
             growth = cycle[b, 2] - obstacle[b, 2]
-            for j in range(5):
-                obstacle[b, j] = obs[same, j]
-                cycle[b, j] = obs[same, j]
-            cycle[b, 2] += growth
-            cycle[b, 3] += growth
+            enlarge_into(obstacle[b], obs[same], 0.0)
+            enlarge_into(cycle[b], obs[same], growth)
         # deactivation: x' > 0 (past the obstacle) and [leader, goal] clear of the cycle
         xp, _ = obstacle_frame(xl, yl, cycle[b, 0], cycle[b, 1], alpha[b])
         if xp > 0.0 and not way_blocked(xl, yl, gx, gy, row5(cycle, b), 0.0):
@@ -232,11 +243,8 @@ def select_member(
         if k >= 0:
             again = obs_ids[k] == obstacle_id[b]
             active[b] = True
-            for j in range(5):
-                obstacle[b, j] = obs[k, j]
-                cycle[b, j] = obs[k, j]
-            cycle[b, 2] += enlargement
-            cycle[b, 3] += enlargement
+            enlarge_into(obstacle[b], obs[k], 0.0)
+            enlarge_into(cycle[b], obs[k], enlargement)
             if not again:
                 # direction and frame are chosen once per obstacle: re-activating on the
                 # same obstacle (its ellipse grew) keeps going round the same way
@@ -415,19 +423,14 @@ def follower_member(
     growth), hinders that way, with the direction and the obstacle→node frame frozen
     at activation; it hands back once past the obstacle (``x' > 0``) with the way
     clear of the cycle.  A perceived obstacle that grows is followed as for the
-    leader.  The state is ``avoid``'s ``f_*`` fields at ``[b, i]``.
+    leader: the cycle is its latest ellipse enlarged by ``margin + grow``.  The state
+    is ``avoid``'s ``f_*`` fields at ``[b, i]``.
     """
     cyc = avoid.f_cycle[b, i]
     if avoid.f_active[b, i]:
-        for q in range(n_obs):
-            if obs_ids[q] == avoid.f_id[b, i]:
-                g = cyc[2] - obs[q, 2]
-                h = cyc[3] - obs[q, 3]
-                for j in range(5):
-                    cyc[j] = obs[q, j]
-                cyc[2] += g
-                cyc[3] += h
-                break
+        same = find_obstacle(obs_ids, n_obs, avoid.f_id[b, i])
+        if same >= 0:
+            enlarge_into(cyc, obs[same], margin + grow)
         xp, _ = obstacle_frame(xi, yi, cyc[0], cyc[1], avoid.f_alpha[b, i])
         blocked_now = way_blocked(xi, yi, gx, gy, (cyc[0], cyc[1], cyc[2], cyc[3], cyc[4]), 0.0)
         if xp > 0.0 and not blocked_now:
@@ -437,10 +440,7 @@ def follower_member(
     if k < 0:
         return False
     avoid.f_active[b, i] = True
-    for j in range(5):
-        cyc[j] = obs[k, j]
-    cyc[2] += margin + grow
-    cyc[3] += margin + grow
+    enlarge_into(cyc, obs[k], margin + grow)
     if obs_ids[k] != avoid.f_id[b, i]:
         avoid.f_alpha[b, i] = np.arctan2(gy - obs[k, 1], gx - obs[k, 0])
         _, yp = obstacle_frame(xi, yi, obs[k, 0], obs[k, 1], avoid.f_alpha[b, i])
