@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from formnav import ScenarioError, load_scenario, simulate
-from formnav.behaviour.selection import AvoidState, follower_member
+from formnav.behaviour.selection import SIDE_COMMIT, AvoidState, follower_member, settle_side
 from formnav.config import PRESETS
 from formnav.model.control import forward_steering, tracking_errors
 from formnav.model.limitcycle import drivable_growth
@@ -415,3 +415,57 @@ def test_follower_cycle_follows_a_growing_perceived_obstacle(compiled: bool) -> 
     np.testing.assert_allclose(avoid.f_cycle[0, 1], [10.5, 0.2, 2.8, 2.0, 0.1])
     assert (avoid.f_m[0, 1], avoid.f_alpha[0, 1]) == (m0, alpha0)  # frozen at activation
     assert avoid.f_id[0, 1] == 7
+
+
+# --------------------------------------------------------------------------- stable side
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_settle_side_flips_only_beyond_the_band_and_before_commitment(compiled: bool) -> None:
+    run = settle_side if compiled else settle_side.py_func
+    goal = (60.0, 0.0)
+    start = np.array([[18.0, 0.0]])
+
+    def case(cy: float, leader_x: float) -> float:
+        m, alpha = np.array([1.0]), np.array([0.0])  # chosen on a first, near-face ellipse
+        cycle = np.array([[30.0, cy, 4.0, 2.5, 0.6]])  # the grown ellipse
+        run(0, leader_x, 0.0, *goal, cycle, m, alpha, start, 0.2)
+        return float(m[0])
+
+    # the activation point lies 0.35 m on the other side of the grown ellipse's centre
+    m_far = case(0.35, 19.0)
+    assert m_far != 1.0
+    # the same within the hysteresis band: no change
+    assert case(0.08, 19.0) == 1.0
+    # the leader has come near the cycle: committed, no change
+    assert case(0.35, 30.0 - 0.9 * SIDE_COMMIT * 4.0) == 1.0
+    # on the side already chosen: no change
+    m_same = case(-0.35, 19.0)
+    assert m_same == 1.0
+
+
+def _side_passed(log: RunLog, x_obs: float, y_obs: float) -> float:
+    x, y = log["x"][:, 0, 0], log["y"][:, 0, 0]
+    return float(np.sign(y[np.argmin(np.abs(x - x_obs))] - y_obs))
+
+
+def test_stable_side_passes_a_lidar_obstacle_on_the_oracle_side(engine: str) -> None:
+    """A first ellipse fitted to the near face puts the centre on the wrong side of the path;
+    judged again as the ellipse grows, the leader passes where the oracle passes."""
+    obstacle = "obstacles=[{kind: ellipse, center: [30.0, -0.3], a: 3.0, b: 1.5, omega_deg: -35}]"
+    oracle = simulate(load_scenario("avoid-single", [obstacle]), engine=engine)
+    lidar = [obstacle, "perception.mode=lidar"]
+    first = simulate(load_scenario("avoid-single", lidar), engine=engine)
+    settled = simulate(
+        load_scenario("avoid-single", [*lidar, "safety.stable_side=true"]), engine=engine
+    )
+    side = _side_passed(oracle, 30.0, -0.3)
+    assert _side_passed(first, 30.0, -0.3) == -side  # the problem, as measured
+    assert _side_passed(settled, 30.0, -0.3) == side
+    for log in (first, settled):
+        assert compute_metrics(log)["collisions"] == 0
+    # with the oracle's fixed ellipse the option changes nothing
+    same = simulate(
+        load_scenario("avoid-single", [obstacle, "safety.stable_side=true"]), engine=engine
+    )
+    np.testing.assert_array_equal(same["x"], oracle["x"])

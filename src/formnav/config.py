@@ -796,6 +796,19 @@ class SafetyConfig(_Model):
         description="enlarge each limit cycle until its tightest bend is within the turning "
         "radius wheelbase/tan(gamma_max), and detect obstacles early enough for it",
     )
+    stable_side: bool = Field(
+        False,
+        description="the leader judges the side to pass a perceived (LIDAR) obstacle again as "
+        "its ellipse grows, from where it took the obstacle up, until it comes near the "
+        "cycle (a first ellipse fitted to the near face has its centre off the obstacle's)",
+    )
+    side_band: float = Field(
+        0.2,
+        ge=0.0,
+        le=10.0,
+        description="with stable_side: the side changes only when the point where the leader "
+        "took the obstacle up lies more than this far on the other side [m] (hysteresis)",
+    )
 
 
 class LocalizationFault(_Model):
@@ -1038,6 +1051,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "safety.deadlock": "yield",
         "safety.follower_avoidance": True,
         "safety.drivable_cycles": True,
+        "safety.stable_side": True,
     },
 }
 
@@ -1107,4 +1121,6 @@ def safety_params(cfg: SafetyConfig) -> SafetyParams:
         cfg.follower_avoidance,
         cfg.drivable_cycles,
         float(cfg.follower_lookahead),
+        cfg.stable_side,
+        float(cfg.side_band),
     )

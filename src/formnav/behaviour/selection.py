@@ -66,6 +66,10 @@ class AvoidState(NamedTuple):
     cmd : (B, N, 2) float array
         Each vehicle's last speed and steering *commands* under actuator lags
         (``faults.actuator``; NaN: none yet, the applied values stand for them).
+    activation_point : (B, 2) float array
+        Where the leader was when it took up the avoided obstacle (NaN before any
+        avoidance): the side is judged from there as the ellipse grows
+        (``safety.stable_side``).
     """
 
     active: BoolArray
@@ -88,6 +92,7 @@ class AvoidState(NamedTuple):
     link_last: FloatArray
     loc_noise: FloatArray
     cmd: FloatArray
+    activation_point: FloatArray
 
     @staticmethod
     def initial(b_size: int, n: int, link_slots: int = 1) -> AvoidState:
@@ -113,6 +118,7 @@ class AvoidState(NamedTuple):
             link_last=np.full((b_size, 7), -np.inf),
             loc_noise=np.full((b_size, n, 3), np.nan),
             cmd=np.full((b_size, n, 2), np.nan),
+            activation_point=np.full((b_size, 2), np.nan),
         )
 
     def copy(self) -> AvoidState:
@@ -165,6 +171,45 @@ def enlarge_into(cycle: FloatArray, ellipse: FloatArray, enlargement: float) -> 
     cycle[3] += enlargement
 
 
+#: ``safety.stable_side``: the side may change only while the leader is farther than this
+#: many times the cycle's semi-major axis from its centre (it has not yet committed).
+SIDE_COMMIT = 1.5
+
+
+@jit(inline=True)
+def settle_side(
+    b: int,
+    xl: float,
+    yl: float,
+    gx: float,
+    gy: float,
+    cycle: FloatArray,
+    m: FloatArray,
+    alpha: FloatArray,
+    activation_point: FloatArray,
+    side_band: float,
+) -> None:
+    """``safety.stable_side``: judge the side again on the obstacle's latest ellipse.
+
+    A perceived (LIDAR) ellipse starts as a fit of the near face, its centre off the
+    obstacle's, and grows as more of it is seen.  Until the leader comes within
+    :data:`SIDE_COMMIT` times the cycle's semi-major axis of its centre, the side is
+    judged again from where the leader took up the obstacle (``activation_point``) in
+    the frame of the latest ellipse; it changes only when that point is more than
+    ``side_band`` [m] on the other side (hysteresis), so a centre that wavers near the
+    line does not flip it.  The frame (``alpha``) follows the side.  With an ellipse that
+    does not change (oracle perception), nothing changes.
+    """
+    cx, cy = cycle[b, 0], cycle[b, 1]
+    if np.hypot(xl - cx, yl - cy) <= SIDE_COMMIT * max(cycle[b, 2], cycle[b, 3]):
+        return
+    a_new = np.arctan2(gy - cy, gx - cx)
+    _, yp = obstacle_frame(activation_point[b, 0], activation_point[b, 1], cx, cy, a_new)
+    if abs(yp) > side_band and avoidance_direction(yp) != m[b]:
+        m[b] = avoidance_direction(yp)
+        alpha[b] = a_new
+
+
 @jit(inline=True)
 def select_member(
     b: int,
@@ -192,6 +237,8 @@ def select_member(
     near: FloatArray,
     dist: FloatArray,
     r_turn: float,
+    activation_point: FloatArray,
+    side_band: float,
 ) -> int:
     """The leader's action selection for member ``b`` (SPEC §6.3, §6.6); its switch request or −1.
 
@@ -218,6 +265,8 @@ def select_member(
             growth = cycle[b, 2] - obstacle[b, 2]
             enlarge_into(obstacle[b], obs[same], 0.0)
             enlarge_into(cycle[b], obs[same], growth)
+            if side_band >= 0.0:
+                settle_side(b, xl, yl, gx, gy, cycle, m, alpha, activation_point, side_band)
         # deactivation: x' > 0 (past the obstacle) and [leader, goal] clear of the cycle
         xp, _ = obstacle_frame(xl, yl, cycle[b, 0], cycle[b, 1], alpha[b])
         if xp > 0.0 and not way_blocked(xl, yl, gx, gy, row5(cycle, b), 0.0):
@@ -251,6 +300,8 @@ def select_member(
                 alpha[b] = np.arctan2(gy - obs[k, 1], gx - obs[k, 0])
                 _, yp = obstacle_frame(xl, yl, obs[k, 0], obs[k, 1], alpha[b])
                 m[b] = avoidance_direction(yp)
+                activation_point[b, 0] = xl
+                activation_point[b, 1] = yl
             obstacle_id[b] = obs_ids[k]
             return_pending[b] = False
             if during_b >= 0 and shape != during_b:
@@ -370,6 +421,7 @@ def select(
             int(shape[b]), new.active, new.m, new.cycle, new.obstacle, new.alpha,
             new.return_pending, new.obstacle_id, params.during, params.after, params.margin,
             params.formation_margin, params.detect_range, work, work.copy(), 0.0,
+            new.activation_point, -1.0,
         )  # fmt: skip
     return new, requests
 

@@ -126,6 +126,11 @@ class SafetyParams(NamedTuple):
     follower_lookahead : float [m]
         How far ahead of its node, along the node's heading, a follower looks for
         obstacles.
+    stable_side : bool
+        The leader judges its side again on a perceived ellipse as it grows, with
+        hysteresis (:func:`formnav.behaviour.selection.settle_side`).
+    side_band : float [m]
+        That hysteresis.
     """
 
     reverse_turn: bool
@@ -134,6 +139,8 @@ class SafetyParams(NamedTuple):
     follower_avoidance: bool
     drivable_cycles: bool
     follower_lookahead: float
+    stable_side: bool
+    side_band: float
 
 
 class FaultParams(NamedTuple):

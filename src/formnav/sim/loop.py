@@ -339,7 +339,8 @@ def _member_steps(
                 avoid.m, cycle, avoid.obstacle, avoid.alpha, avoid.return_pending,
                 avoid.obstacle_id, aparams.during, aparams.after, aparams.margin,
                 aparams.formation_margin, aparams.detect_range, dist[0], dist[1],
-                r_turn[0],
+                r_turn[0], avoid.activation_point,
+                safety.side_band if safety.stable_side else -1.0,
             )  # fmt: skip
             if req >= 0:
                 if params.optimal_assignment and not assigned:
