@@ -89,20 +89,9 @@ nitpick_ignore_regex = [
     ),
 ]
 
-# References in src docstrings that cannot resolve, each ignored by name (not by type), to be
-# fixed in the docstrings: functions that moved from behaviour.rules to behaviour.ellipse,
-# a private or unlisted function, constants without a `#:` comment, a TypeVar.
+# The TypeVar of kernel(fn: F) -> F and jit: not documented objects of their own.
 nitpick_ignore = [
-    ("py:func", "formnav.behaviour.rules.to_normalised"),
-    ("py:func", "formnav.behaviour.rules.way_blocked"),
-    ("py:func", "formnav.behaviour.rules.ellipse_signed_distance"),
-    ("py:func", "formnav.behaviour.rules.select_obstacle"),
-    ("py:func", "formnav.behaviour.selection._boundary_distance"),
-    ("py:func", "formnav.results.metrics.obstacle_metrics"),  # not in its __all__
-    ("py:data", "MAX_LEVELS"),  # formnav.sweep.report
-    ("py:data", "BINS"),  # formnav.sweep.report
-    ("py:data", "MAX_PLOT_SAMPLES"),  # formnav.viz.plots
-    ("py:class", "formnav._kern.F"),  # the TypeVar of kernel(fn: F) -> F
+    ("py:class", "formnav._kern.F"),
     ("py:class", "formnav._jit.F"),
 ]
 

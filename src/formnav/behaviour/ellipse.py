@@ -30,7 +30,7 @@ def row5(arr: np.ndarray, k: int) -> tuple[float, float, float, float, float]:
 def to_normalised(
     px: float, py: float, cx: float, cy: float, a: float, b: float, om: float
 ) -> tuple[float, float]:
-    """:func:`formnav.behaviour.rules.to_normalised` for one point and one ellipse."""
+    """:func:`formnav.model.geometry.to_normalised` for one point and one ellipse."""
     dx, dy = px - cx, py - cy
     c, s = np.cos(om), np.sin(om)
     return (c * dx + s * dy) / a, (-s * dx + c * dy) / b
@@ -82,7 +82,7 @@ def way_blocked(
 
 @jit(inline=True)
 def blocked(start: float, deepest: float) -> bool:
-    """The rule of :func:`formnav.behaviour.rules.way_blocked` on the two squared normalised radii.
+    """The rule of :func:`formnav.reference.behaviour.way_blocked` on two squared normalised radii.
 
     From outside the ellipse the segment meets it; from inside, it goes deeper.
     """
@@ -118,7 +118,7 @@ def _newton_distance(px: float, py: float, a: float, b: float, t: float) -> floa
 def ellipse_signed_distance(
     x: float, y: float, e: tuple[float, float, float, float, float], axis_starts: bool
 ) -> float:
-    """:func:`formnav.behaviour.rules.ellipse_signed_distance` of one point to one ellipse.
+    """:func:`formnav.model.geometry.ellipse_signed_distance` of one point to one ellipse.
 
     ``axis_starts`` adds the two axis starts of the Newton search, as the numpy
     version does for every ellipse of a call as soon as one of them contains the point.
@@ -147,9 +147,9 @@ def select_obstacle(
     near: np.ndarray,
     dist: np.ndarray,
 ) -> int:
-    """Obstacle to avoid, or −1: :func:`formnav.behaviour.rules.select_obstacle`, less work.
+    """Obstacle to avoid, or −1: :func:`formnav.reference.behaviour.select_obstacle`, less work.
 
-    The same result as on the distances of :func:`formnav.behaviour.selection._boundary_distance`.
+    The same result as on the distances of :func:`formnav.reference.behaviour.boundary_distance`.
 
     Among the obstacles whose boundary is within ``detect_range`` (``≤``) and whose
     ellipse enlarged by ``enlargement`` hinders [leader, goal], the closest (ties: the

@@ -37,6 +37,7 @@ __all__ = [
     "CONVERGED_ETHETA_DEG",
     "D_SAMPLE_TIMES_S",
     "compute_metrics",
+    "obstacle_metrics",
     "run_metrics",
 ]
 

@@ -18,10 +18,11 @@ from formnav.results.outcomes import OUTCOMES
 from formnav.sweep.runner import load_table
 from formnav.sweep.spec import SweepError
 
-__all__ = ["DEFAULT_METRICS", "per_run", "rates_by", "write_report"]
+__all__ = ["BINS", "DEFAULT_METRICS", "MAX_LEVELS", "per_run", "rates_by", "write_report"]
 
 #: Distinct values drawn as they are; more are binned.
 MAX_LEVELS = 8
+#: Quantile bins of a parameter with more than :data:`MAX_LEVELS` distinct values.
 BINS = 4
 #: Metrics of a report when none are named.
 DEFAULT_METRICS = (

@@ -22,6 +22,7 @@ from formnav.results.log import RunLog
 from formnav.results.metrics import event_indices
 
 __all__ = [
+    "MAX_PLOT_SAMPLES",
     "PlotHandle",
     "plot_commands",
     "plot_distances",
