@@ -94,3 +94,25 @@ def test_warmup_each_worker_of_a_cluster(capsys: pytest.CaptureFixture[str]) -> 
     lines = [ln for ln in capsys.readouterr().out.splitlines() if "engine" in ln]
     assert len(lines) == 2
     assert sorted(ln.split(": engine ")[0] for ln in lines) == workers
+
+
+def test_prune_keeps_only_this_versions_cache(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    current = _jit.cache_dir()
+    assert current.parent == tmp_path
+    (current / "sim").mkdir(parents=True)
+    (current / "sim" / "loop.nbi").write_bytes(b"x" * 10)
+    for old in ("src-0000000000000000", "src-1111111111111111"):
+        (tmp_path / old / "sim").mkdir(parents=True)
+        (tmp_path / old / "sim" / "loop.nbc").write_bytes(b"x" * 1000)
+    (tmp_path / "notes.txt").write_text("a user's file")
+    assert _jit.prune_cache() == (2, 2000)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([current.name, "notes.txt"])
+    assert (current / "sim" / "loop.nbi").is_file()
+    assert _jit.prune_cache() == (0, 0)
+    # the command: warm up (this session's engine is loaded) and prune
+    (tmp_path / "src-2222222222222222").mkdir()
+    assert main(["warmup", "--prune"]) == 0
+    assert "pruned 1 cache folder(s)" in capsys.readouterr().out

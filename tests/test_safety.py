@@ -407,11 +407,11 @@ def test_follower_cycle_follows_a_growing_perceived_obstacle(compiled: bool) -> 
     ids = np.array([7])
     near, dist = np.zeros(1), np.zeros(1)
     # the follower at the origin, its node beyond the obstacle: the way is blocked
-    assert run(0, 1, 0.0, 0.0, 20.0, 0.0, obs, ids, 1, avoid, margin, 0.0, 15.0, near, dist)
+    assert run(0, 1, 0.0, 0.0, 20.0, 0.0, obs, ids, 1, avoid, margin, 0.0, 15.0, near, dist, -1.0)
     np.testing.assert_allclose(avoid.f_cycle[0, 1], [10.0, 0.0, 1.8, 1.3, 0.0])
     m0, alpha0 = avoid.f_m[0, 1], avoid.f_alpha[0, 1]
     grown = np.array([[10.5, 0.2, 2.0, 1.2, 0.1]])  # more of it seen: larger, re-centred
-    assert run(0, 1, 1.0, 0.0, 20.0, 0.0, grown, ids, 1, avoid, margin, 0.0, 15.0, near, dist)
+    assert run(0, 1, 1.0, 0.0, 20.0, 0.0, grown, ids, 1, avoid, margin, 0.0, 15.0, near, dist, -1.0)
     np.testing.assert_allclose(avoid.f_cycle[0, 1], [10.5, 0.2, 2.8, 2.0, 0.1])
     assert (avoid.f_m[0, 1], avoid.f_alpha[0, 1]) == (m0, alpha0)  # frozen at activation
     assert avoid.f_id[0, 1] == 7
@@ -427,10 +427,14 @@ def test_settle_side_flips_only_beyond_the_band_and_before_commitment(compiled: 
     start = np.array([[18.0, 0.0]])
 
     def case(cy: float, leader_x: float) -> float:
-        m, alpha = np.array([1.0]), np.array([0.0])  # chosen on a first, near-face ellipse
-        cycle = np.array([[30.0, cy, 4.0, 2.5, 0.6]])  # the grown ellipse
-        run(0, leader_x, 0.0, *goal, cycle, m, alpha, start, 0.2)
-        return float(m[0])
+        cycle = np.array([30.0, cy, 4.0, 2.5, 0.6])  # the grown ellipse
+        # m = +1 and alpha = 0 were chosen on a first, near-face ellipse
+        m, alpha = run(leader_x, 0.0, *goal, cycle, 1.0, 0.0, *start[0], 0.2)
+        if m == 1.0:
+            assert alpha == 0.0
+        else:
+            assert alpha == pytest.approx(np.arctan2(-cy, 30.0))
+        return float(m)
 
     # the activation point lies 0.35 m on the other side of the grown ellipse's centre
     m_far = case(0.35, 19.0)
@@ -469,3 +473,19 @@ def test_stable_side_passes_a_lidar_obstacle_on_the_oracle_side(engine: str) -> 
         load_scenario("avoid-single", [obstacle, "safety.stable_side=true"]), engine=engine
     )
     np.testing.assert_array_equal(same["x"], oracle["x"])
+
+
+@pytest.mark.parametrize("band", [-1.0, 0.2])
+def test_follower_side_is_judged_again_with_stable_side(band: float) -> None:
+    avoid = AvoidState.initial(1, 2)
+    near, dist = np.zeros(1), np.zeros(1)
+    ids = np.array([3])
+    first = np.array([[10.0, 0.5, 1.0, 0.5, 0.0]])  # near face: the centre left of the path
+    assert follower_member(0, 1, 0.0, 0.0, 20.0, 0.0, first, ids, 1, avoid, 0.8, 0.0, 15.0,
+                           near, dist, band)  # fmt: skip
+    assert avoid.f_m[0, 1] == -1.0
+    np.testing.assert_array_equal(avoid.f_activation[0, 1], [0.0, 0.0])
+    grown = np.array([[10.5, -0.5, 2.0, 1.2, 0.0]])  # more seen: the centre right of it
+    assert follower_member(0, 1, 1.0, 0.0, 20.0, 0.0, grown, ids, 1, avoid, 0.8, 0.0, 15.0,
+                           near, dist, band)  # fmt: skip
+    assert avoid.f_m[0, 1] == (-1.0 if band < 0 else 1.0)

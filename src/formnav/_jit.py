@@ -200,6 +200,30 @@ def source_digest() -> str:
     return digest.hexdigest()[:16]
 
 
+def prune_cache() -> tuple[int, int]:
+    """Delete the cache folders of every other source version; return ``(folders, bytes)``.
+
+    Each source version compiles into its own ``src-<digest>`` folder (:func:`cache_dir`)
+    and none is ever deleted by a run, so the cache grows with every upgrade or edit.
+    The current version's folder is kept; a version deleted here compiles again when it
+    is next used.
+    """
+    import shutil
+
+    current = cache_dir()
+    base = current.parent
+    folders = freed = 0
+    if not base.is_dir():
+        return folders, freed
+    for path in sorted(base.glob("src-*")):
+        if path == current or not path.is_dir():
+            continue
+        freed += sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+        shutil.rmtree(path, ignore_errors=True)
+        folders += 1
+    return folders, freed
+
+
 def engine_cached() -> bool:
     """Whether this source version's disk cache holds the compiled time loop already."""
     return any(cache_dir().rglob("loop.run_members-*.nbi"))

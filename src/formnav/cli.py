@@ -168,6 +168,11 @@ def _parser() -> argparse.ArgumentParser:
         help="the compiled loop (default), the stages the interpreted loop calls, or both",
     )
     warm.add_argument(
+        "--prune",
+        action="store_true",
+        help="also delete the compile caches of every other formnav source version",
+    )
+    warm.add_argument(
         "--scheduler",
         metavar="tcp://HOST:PORT",
         help="warm up every worker of this Dask cluster, one after the other",
@@ -557,6 +562,12 @@ def _cmd_warmup(args: argparse.Namespace) -> int:
         for where, report in done.items():
             what = "compiled" if report.compiled else "already compiled; loaded"
             print(f"{where}: engine {what} in {report.seconds:.1f} s; cache: {report.cache}")
+    if args.prune:
+        from formnav._jit import prune_cache
+
+        folders, freed = prune_cache()
+        if not args.quiet:
+            print(f"pruned {folders} cache folder(s) of other versions, {freed / 1e6:.1f} MB")
     return 0
 
 

@@ -756,7 +756,7 @@ class OutcomeConfig(_Model):
 
 
 class SafetyConfig(_Model):
-    """Safety options beyond the paper; the ``robust`` preset turns them all on.
+    """Safety options beyond the paper; the ``robust`` preset turns them on but ``stable_side``.
 
     ``reverse: turn`` is on in both presets: the paper's vehicles cannot reverse
     either, and keeping the law's steering for a reversed motion while driving
@@ -798,9 +798,11 @@ class SafetyConfig(_Model):
     )
     stable_side: bool = Field(
         False,
-        description="the leader judges the side to pass a perceived (LIDAR) obstacle again as "
-        "its ellipse grows, from where it took the obstacle up, until it comes near the "
-        "cycle (a first ellipse fitted to the near face has its centre off the obstacle's)",
+        description="the leader (and a follower on its own cycle) judges the side to pass a "
+        "perceived (LIDAR) obstacle again as its ellipse grows, from where it took the "
+        "obstacle up, until it comes near the cycle (a first ellipse fitted to the near face "
+        "has its centre off the obstacle's); not in robust: with drivable_cycles it helps "
+        "no more",
     )
     side_band: float = Field(
         0.2,
@@ -903,7 +905,7 @@ class ScenarioConfig(_Model):
     preset: Literal["paper", "robust"] = Field(
         "paper",
         description="paper: the paper's method (every safety option off but safety.reverse); "
-        "robust: every safety option on (keys given in the file win)",
+        "robust: every safety option on but safety.stable_side (keys given in the file win)",
     )
     time: TimeConfig = Field(default_factory=TimeConfig, description="time base")
     vehicle: VehicleConfig = Field(default_factory=VehicleConfig, description="vehicle model")
@@ -1051,7 +1053,6 @@ PRESETS: dict[str, dict[str, Any]] = {
         "safety.deadlock": "yield",
         "safety.follower_avoidance": True,
         "safety.drivable_cycles": True,
-        "safety.stable_side": True,
     },
 }
 

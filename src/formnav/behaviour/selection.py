@@ -70,6 +70,8 @@ class AvoidState(NamedTuple):
         Where the leader was when it took up the avoided obstacle (NaN before any
         avoidance): the side is judged from there as the ellipse grows
         (``safety.stable_side``).
+    f_activation : (B, N, 2) float array
+        The same for each follower's own avoidance.
     """
 
     active: BoolArray
@@ -93,6 +95,7 @@ class AvoidState(NamedTuple):
     loc_noise: FloatArray
     cmd: FloatArray
     activation_point: FloatArray
+    f_activation: FloatArray
 
     @staticmethod
     def initial(b_size: int, n: int, link_slots: int = 1) -> AvoidState:
@@ -119,6 +122,7 @@ class AvoidState(NamedTuple):
             loc_noise=np.full((b_size, n, 3), np.nan),
             cmd=np.full((b_size, n, 2), np.nan),
             activation_point=np.full((b_size, 2), np.nan),
+            f_activation=np.full((b_size, n, 2), np.nan),
         )
 
     def copy(self) -> AvoidState:
@@ -178,36 +182,38 @@ SIDE_COMMIT = 1.5
 
 @jit(inline=True)
 def settle_side(
-    b: int,
-    xl: float,
-    yl: float,
+    x: float,
+    y: float,
     gx: float,
     gy: float,
     cycle: FloatArray,
-    m: FloatArray,
-    alpha: FloatArray,
-    activation_point: FloatArray,
+    m: float,
+    alpha: float,
+    x0: float,
+    y0: float,
     side_band: float,
-) -> None:
-    """``safety.stable_side``: judge the side again on the obstacle's latest ellipse.
+) -> tuple[float, float]:
+    """``safety.stable_side``: the side ``(m, alpha)`` judged again on the latest ellipse.
 
     A perceived (LIDAR) ellipse starts as a fit of the near face, its centre off the
-    obstacle's, and grows as more of it is seen.  Until the leader comes within
-    :data:`SIDE_COMMIT` times the cycle's semi-major axis of its centre, the side is
-    judged again from where the leader took up the obstacle (``activation_point``) in
-    the frame of the latest ellipse; it changes only when that point is more than
-    ``side_band`` [m] on the other side (hysteresis), so a centre that wavers near the
-    line does not flip it.  The frame (``alpha``) follows the side.  With an ellipse that
-    does not change (oracle perception), nothing changes.
+    obstacle's, and grows as more of it is seen.  Until the vehicle at ``(x, y)`` comes
+    within :data:`SIDE_COMMIT` times the semi-major axis of ``cycle`` (``(5,)``, the
+    latest enlarged ellipse) of its centre, the side is judged again from where the
+    vehicle took up the obstacle, ``(x0, y0)``, in the frame of that ellipse (towards the
+    goal ``(gx, gy)``); it changes only when that point is more than ``side_band`` [m] on
+    the other side (hysteresis), so a centre that wavers near the line does not flip it.
+    The frame ``alpha`` follows the side.  With an ellipse that does not change (oracle
+    perception), nothing changes.  Returns ``(m, alpha)``, changed or not.
     """
-    cx, cy = cycle[b, 0], cycle[b, 1]
-    if np.hypot(xl - cx, yl - cy) <= SIDE_COMMIT * max(cycle[b, 2], cycle[b, 3]):
-        return
+    cx, cy = cycle[0], cycle[1]
+    if np.hypot(x - cx, y - cy) <= SIDE_COMMIT * max(cycle[2], cycle[3]):
+        return m, alpha
     a_new = np.arctan2(gy - cy, gx - cx)
-    _, yp = obstacle_frame(activation_point[b, 0], activation_point[b, 1], cx, cy, a_new)
-    if abs(yp) > side_band and avoidance_direction(yp) != m[b]:
-        m[b] = avoidance_direction(yp)
-        alpha[b] = a_new
+    _, yp = obstacle_frame(x0, y0, cx, cy, a_new)
+    side = float(avoidance_direction(yp))
+    if abs(yp) > side_band and side != m:
+        return side, float(a_new)
+    return m, alpha
 
 
 @jit(inline=True)
@@ -266,7 +272,10 @@ def select_member(
             enlarge_into(obstacle[b], obs[same], 0.0)
             enlarge_into(cycle[b], obs[same], growth)
             if side_band >= 0.0:
-                settle_side(b, xl, yl, gx, gy, cycle, m, alpha, activation_point, side_band)
+                m[b], alpha[b] = settle_side(
+                    xl, yl, gx, gy, cycle[b], m[b], alpha[b], activation_point[b, 0],
+                    activation_point[b, 1], side_band,
+                )  # fmt: skip
         # deactivation: x' > 0 (past the obstacle) and [leader, goal] clear of the cycle
         xp, _ = obstacle_frame(xl, yl, cycle[b, 0], cycle[b, 1], alpha[b])
         if xp > 0.0 and not way_blocked(xl, yl, gx, gy, row5(cycle, b), 0.0):
@@ -465,6 +474,7 @@ def follower_member(
     detect_range: float,
     near: FloatArray,
     dist: FloatArray,
+    side_band: float,
 ) -> bool:
     """Follower ``i``'s own avoidance (``safety.follower_avoidance``); whether it is active.
 
@@ -475,14 +485,20 @@ def follower_member(
     growth), hinders that way, with the direction and the obstacle→node frame frozen
     at activation; it hands back once past the obstacle (``x' > 0``) with the way
     clear of the cycle.  A perceived obstacle that grows is followed as for the
-    leader: the cycle is its latest ellipse enlarged by ``margin + grow``.  The state
-    is ``avoid``'s ``f_*`` fields at ``[b, i]``.
+    leader: the cycle is its latest ellipse enlarged by ``margin + grow``, and with
+    ``side_band >= 0`` (``safety.stable_side``) its side is judged again as for the
+    leader (:func:`settle_side`).  The state is ``avoid``'s ``f_*`` fields at ``[b, i]``.
     """
     cyc = avoid.f_cycle[b, i]
     if avoid.f_active[b, i]:
         same = find_obstacle(obs_ids, n_obs, avoid.f_id[b, i])
         if same >= 0:
             enlarge_into(cyc, obs[same], margin + grow)
+            if side_band >= 0.0:
+                avoid.f_m[b, i], avoid.f_alpha[b, i] = settle_side(
+                    xi, yi, gx, gy, cyc, avoid.f_m[b, i], avoid.f_alpha[b, i],
+                    avoid.f_activation[b, i, 0], avoid.f_activation[b, i, 1], side_band,
+                )  # fmt: skip
         xp, _ = obstacle_frame(xi, yi, cyc[0], cyc[1], avoid.f_alpha[b, i])
         blocked_now = way_blocked(xi, yi, gx, gy, (cyc[0], cyc[1], cyc[2], cyc[3], cyc[4]), 0.0)
         if xp > 0.0 and not blocked_now:
@@ -497,5 +513,7 @@ def follower_member(
         avoid.f_alpha[b, i] = np.arctan2(gy - obs[k, 1], gx - obs[k, 0])
         _, yp = obstacle_frame(xi, yi, obs[k, 0], obs[k, 1], avoid.f_alpha[b, i])
         avoid.f_m[b, i] = avoidance_direction(yp)
+        avoid.f_activation[b, i, 0] = xi
+        avoid.f_activation[b, i, 1] = yi
     avoid.f_id[b, i] = obs_ids[k]
     return True

@@ -480,6 +480,7 @@ def _member_steps(
                     b, i, px[b, i], py[b, i], node.x + look * np.cos(node.theta),
                     node.y + look * np.sin(node.theta), obs, obs_ids, n_obs, avoid,
                     aparams.margin, 0.0, aparams.detect_range, dist[0], dist[1],
+                    safety.side_band if safety.stable_side else -1.0,
                 )  # fmt: skip
                 if f_on:
                     fc = avoid.f_cycle[b, i]
