@@ -32,7 +32,9 @@ import platform
 import shutil
 import sys
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -49,13 +51,17 @@ __all__ = [
     "LOG_NAME",
     "OWN_FILES",
     "REPLAY_NAME",
+    "RUN_DIR",
     "TRAJECTORY_FORMATS",
     "UNFINISHED_NAME",
     "OutputError",
+    "OutputKind",
     "check_writable",
     "open_spill",
+    "prepare_output_dir",
     "prepare_run_dir",
     "spill_dir",
+    "staged_output",
     "staging_dir",
     "write_run_dir",
     "write_trajectory_csv",
@@ -146,26 +152,63 @@ def _aside_dir(out_dir: Path) -> Path:
     return out_dir.parent / f".{out_dir.name}.formnav-old"
 
 
-def prepare_run_dir(out_dir: Path) -> Path:
-    """Check that ``out_dir`` may be (re)written; return its resolved path.
+@dataclass(frozen=True)
+class OutputKind:
+    """A kind of folder formnav writes whole (:func:`staged_output`): a run or a ROS bag.
 
-    Refuses a path that is a file, and a non-empty directory that is not a formnav run
-    directory (no ``run.json``).  The path is resolved first (``..``, symbolic links),
-    so ``some/missing/..`` is checked as the directory it names.
+    Attributes
+    ----------
+    noun : str
+        What the folder holds, in messages (``run``, ``bag``).
+    description : str
+        How the folder is recognised, in messages (``formnav run directory``).
+    command : str
+        The command that writes it (``formnav run``).
+    contents : str
+        What is written, in messages (``the outputs``, ``the bag``).
+    is_ours : callable
+        ``is_ours(path)``: whether an existing folder is one formnav wrote (and may replace).
+    carry_over : callable
+        ``carry_over(old, new)``: moves the files a user added to ``old`` into ``new``.
+    nested : bool
+        The content is made by its own writer as the folder ``<stage>/<name>`` (which must
+        not exist yet) rather than in the staging folder itself.
+    """
+
+    noun: str
+    description: str
+    command: str
+    contents: str
+    is_ours: Callable[[Path], bool]
+    carry_over: Callable[[Path, Path], None]
+    nested: bool = False
+
+
+def prepare_output_dir(out_dir: Path, kind: OutputKind) -> Path:
+    """Check that ``out_dir`` may be (re)written as a ``kind`` folder; return its resolved path.
+
+    Refuses a path that is a file, the root directory and a non-empty directory that is
+    not one formnav wrote (``kind.is_ours``).  The path is resolved first (``..``,
+    symbolic links), so ``some/missing/..`` is checked as the directory it names.
     """
     out_dir = Path(out_dir).expanduser().resolve()
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError(
             f"output path '{out_dir}' exists and is not a directory; choose another -o"
         )
-    if out_dir.is_dir() and any(out_dir.iterdir()) and not (out_dir / "run.json").is_file():
+    if out_dir.is_dir() and any(out_dir.iterdir()) and not kind.is_ours(out_dir):
         raise OutputError(
-            f"output directory '{out_dir}' is not empty and is not a formnav run directory; "
+            f"output directory '{out_dir}' is not empty and is not a {kind.description}; "
             "choose another -o so that nothing in it is overwritten"
         )
     if out_dir.parent == out_dir:
-        raise OutputError(f"cannot write a run into the root directory '{out_dir}'; use -o")
+        raise OutputError(f"cannot write a {kind.noun} into the root directory '{out_dir}'; use -o")
     return out_dir
+
+
+def prepare_run_dir(out_dir: Path) -> Path:
+    """:func:`prepare_output_dir` for a run directory (:data:`RUN_DIR`)."""
+    return prepare_output_dir(out_dir, RUN_DIR)
 
 
 def check_writable(out_dir: Path) -> Path:
@@ -187,18 +230,18 @@ def check_writable(out_dir: Path) -> Path:
     return out_dir
 
 
-def _clear_staging(stage: Path) -> None:
-    """Remove a partial or spill folder of an unfinished run (or refuse a stranger's)."""
+def _clear_staging(stage: Path, noun: str = "run") -> None:
+    """Remove a partial or spill folder of an unfinished output (or refuse a stranger's)."""
     if not stage.exists():
         return
     if not (stage / UNFINISHED_NAME).is_file():
         raise OutputError(
-            f"'{stage}' exists and is not an unfinished formnav run; move it away and rerun"
+            f"'{stage}' exists and is not an unfinished formnav {noun}; move it away and rerun"
         )
     shutil.rmtree(stage)
 
 
-def _carry_over(old: Path, new: Path) -> None:
+def _carry_over_run(old: Path, new: Path) -> None:
     """Move the files a user added to the run directory ``old`` into ``new``."""
     from formnav.viz.plots import FIGURE_NAMES
 
@@ -214,39 +257,105 @@ def _carry_over(old: Path, new: Path) -> None:
                 os.replace(entry, new / "figures" / entry.name)
 
 
-def _swap_in(stage: Path, out_dir: Path) -> None:
-    """Put the finished ``stage`` in the place of ``out_dir``.
+#: A run directory: recognised by its ``run.json``; figures a user added are kept too.
+RUN_DIR = OutputKind(
+    noun="run",
+    description="formnav run directory",
+    command="formnav run",
+    contents="the outputs",
+    is_ours=lambda path: (path / "run.json").is_file(),
+    carry_over=_carry_over_run,
+)
 
-    An earlier run moves aside, the new one takes its name, the files a user added to
+
+def _swap_in(content: Path, out_dir: Path, kind: OutputKind) -> None:
+    """Put the finished folder ``content`` in the place of ``out_dir``.
+
+    An earlier output moves aside, the new one takes its name, the files a user added to
     the earlier one are carried over, and the earlier one is deleted.
     """
-    (stage / UNFINISHED_NAME).unlink()
     if out_dir.is_dir() and not any(out_dir.iterdir()):
         out_dir.rmdir()
     if not out_dir.exists():
-        os.replace(stage, out_dir)
+        os.replace(content, out_dir)
         return
     aside = _aside_dir(out_dir)
     os.replace(out_dir, aside)
     try:
-        os.replace(stage, out_dir)
+        os.replace(content, out_dir)
     except BaseException:
         os.replace(aside, out_dir)
         raise
-    _carry_over(aside, out_dir)
+    kind.carry_over(aside, out_dir)
     shutil.rmtree(aside)
 
 
-def _recover(out_dir: Path) -> None:
+def _recover(out_dir: Path, kind: OutputKind) -> None:
     """Finish a replacement that a killed process left half done (``.<name>.formnav-old``)."""
     aside = _aside_dir(out_dir)
-    if not aside.is_dir():
+    if not aside.exists():
         return
-    if not out_dir.exists():  # stopped between the two renames: the earlier run comes back
+    if not kind.is_ours(aside):
+        raise OutputError(
+            f"'{aside}' exists and is not a {kind.description}; move it away and rerun"
+        )
+    if not out_dir.exists():  # stopped between the two renames: the earlier one comes back
         os.replace(aside, out_dir)
         return
-    _carry_over(aside, out_dir)
+    kind.carry_over(aside, out_dir)
     shutil.rmtree(aside)
+
+
+@contextmanager
+def staged_output(out_dir: Path, kind: OutputKind) -> Iterator[Path]:
+    """Yield where to write the outputs of ``out_dir``; put them in its place at the end.
+
+    ``out_dir`` comes from :func:`prepare_output_dir`.  The outputs are written to
+    :func:`staging_dir` (marked ``UNFINISHED``; with ``kind.nested``, to the folder
+    ``<stage>/<name of out_dir>``, which the writer creates) and replace ``out_dir``
+    only when the block ends without an error (:func:`_swap_in`).  An error, an
+    interrupt or a full disk removes the staging folder and leaves ``out_dir`` as it was.
+
+    Raises
+    ------
+    OutputError
+        Writing failed (the message names the file and says how to go on), or a
+        stranger's folder sits where the staging or aside folder goes.
+    """
+    stage = staging_dir(out_dir)
+    ours = False  # remove the staging folder on failure only once it is ours
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        _recover(out_dir, kind)
+        _clear_staging(stage, kind.noun)
+        stage.mkdir()
+        ours = True
+        (stage / UNFINISHED_NAME).write_text(
+            f"formnav is writing a {kind.noun} here, or was stopped while writing it; the "
+            f"next `{kind.command}` to '{out_dir}' replaces this folder.\n",
+            encoding="utf-8",
+        )
+        if kind.nested:
+            yield stage / out_dir.name
+            _swap_in(stage / out_dir.name, out_dir, kind)
+            shutil.rmtree(stage)
+        else:
+            yield stage
+            (stage / UNFINISHED_NAME).unlink()
+            _swap_in(stage, out_dir, kind)
+    except OSError as exc:
+        if ours:
+            shutil.rmtree(stage, ignore_errors=True)
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        hint = "free some space" if exc.errno == errno.ENOSPC else "check the location"
+        raise OutputError(
+            f"cannot write {kind.contents} to '{out_dir}': {exc.strerror or exc}{where}; "
+            f"'{out_dir}' is as it was; {hint} or choose another -o"
+        ) from None
+    except BaseException:
+        if ours:
+            shutil.rmtree(stage, ignore_errors=True)
+        raise
 
 
 def atomic_write(path: Path, write: Callable[[Path], Any]) -> None:
@@ -428,19 +537,8 @@ def write_run_dir(
         )
     out_dir = prepare_run_dir(Path(out_dir))
     metrics = run_metrics(log, b)
-    stage = staging_dir(out_dir)
-    ours = False  # remove the staging folder on failure only once it is ours
-    try:
-        out_dir.parent.mkdir(parents=True, exist_ok=True)
-        _recover(out_dir)
-        _clear_staging(stage)
-        (stage / "figures").mkdir(parents=True)
-        ours = True
-        (stage / UNFINISHED_NAME).write_text(
-            "formnav is writing this run, or was stopped while writing it; the next "
-            f"`formnav run` to '{out_dir}' replaces this folder.\n",
-            encoding="utf-8",
-        )
+    with staged_output(out_dir, RUN_DIR) as stage:
+        (stage / "figures").mkdir()
         if trajectory in ("csv", "both"):
             write_trajectory_csv(log, stage / "trajectory.csv", b)
         if trajectory in ("parquet", "both"):
@@ -455,18 +553,4 @@ def write_run_dir(
         if extra is not None:
             extra(stage)
         _atomic_write(stage / "run.json", json.dumps(run_info(log, b, argv), indent=2) + "\n")
-        _swap_in(stage, out_dir)
-    except OSError as exc:
-        if ours:
-            shutil.rmtree(stage, ignore_errors=True)
-        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
-        hint = "free some space" if exc.errno == errno.ENOSPC else "check the location"
-        raise OutputError(
-            f"cannot write the outputs to '{out_dir}': {exc.strerror or exc}{where}; "
-            f"'{out_dir}' is as it was; {hint} or choose another -o"
-        ) from None
-    except BaseException:
-        if ours:
-            shutil.rmtree(stage, ignore_errors=True)
-        raise
     return metrics

@@ -22,7 +22,8 @@ Conventions
   ellipses, footprints) in the first message and again every :data:`STATIC_MARKER_PERIOD_S`.
 * A scan's beam without a return (``lidar.max_range`` in the log) is ``+inf`` (REP 117).
 
-Writing is safe as for run directories (:mod:`formnav.results.io`): the bag is written
+Writing is safe as for run directories, by the same mechanism
+(:func:`formnav.results.io.staged_output` with :data:`ROS_BAG`): the bag is written
 into a hidden sibling ``.<name>.formnav-partial/`` (marked ``UNFINISHED``) and takes the
 place of ``bag_dir`` only once it is complete; an existing non-empty ``bag_dir`` is replaced
 only if it is a formnav bag (its ``metadata.yaml`` has the ``custom_data`` key
@@ -32,12 +33,9 @@ error removes the partial folder and leaves ``bag_dir`` as it was.
 
 from __future__ import annotations
 
-import errno
 import math
 import os
-import shutil
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -47,7 +45,7 @@ import yaml
 
 from formnav._typing import FloatArray, IntArray
 from formnav._version import __version__
-from formnav.results.io import UNFINISHED_NAME, OutputError, staging_dir
+from formnav.results.io import OutputError, OutputKind, prepare_output_dir, staged_output
 from formnav.results.log import RunLog
 
 __all__ = [
@@ -57,12 +55,12 @@ __all__ = [
     "ELLIPSE_POINTS",
     "MAP_FRAME",
     "MARKER_RATE_HZ",
+    "ROS_BAG",
     "STATIC_MARKER_PERIOD_S",
     "RosExport",
     "ellipse_points",
     "export_ros",
     "is_formnav_bag",
-    "prepare_bag_dir",
     "require_rosbags",
     "sample_indices",
 ]
@@ -210,36 +208,6 @@ def is_formnav_bag(path: Path) -> bool:
     return isinstance(custom, dict) and BAG_MARKER_KEY in custom
 
 
-def prepare_bag_dir(bag_dir: Path) -> Path:
-    """Check that ``bag_dir`` may be (re)written; return its resolved path.
-
-    Refuses a path that is a file, the root directory and a non-empty directory that is
-    not a formnav bag (:func:`is_formnav_bag`).
-
-    Raises
-    ------
-    OutputError
-        ``bag_dir`` may not be written; the message names it.
-    """
-    bag_dir = Path(bag_dir).expanduser().resolve()
-    if bag_dir.exists() and not bag_dir.is_dir():
-        raise OutputError(
-            f"output path '{bag_dir}' exists and is not a directory; choose another -o"
-        )
-    if bag_dir.is_dir() and any(bag_dir.iterdir()) and not is_formnav_bag(bag_dir):
-        raise OutputError(
-            f"output directory '{bag_dir}' is not empty and is not a ROS bag written by formnav; "
-            "choose another -o so that nothing in it is overwritten"
-        )
-    if bag_dir.parent == bag_dir:
-        raise OutputError(f"cannot write a bag into the root directory '{bag_dir}'; use -o")
-    return bag_dir
-
-
-def _aside_dir(bag_dir: Path) -> Path:
-    return bag_dir.parent / f".{bag_dir.name}.formnav-old"
-
-
 def _own_files(bag_dir: Path) -> set[str]:
     """``metadata.yaml`` and the storage files it lists (what a new bag replaces)."""
     own = {"metadata.yaml"}
@@ -259,80 +227,16 @@ def _carry_over(old: Path, new: Path) -> None:
             os.replace(entry, new / entry.name)
 
 
-def _recover(bag_dir: Path) -> None:
-    """Finish a replacement that a killed export left half done (``.<name>.formnav-old``)."""
-    aside = _aside_dir(bag_dir)
-    if not aside.exists():
-        return
-    if not is_formnav_bag(aside):
-        raise OutputError(f"'{aside}' exists and is not a formnav bag; move it away and rerun")
-    if not bag_dir.exists():  # stopped between the two renames: the earlier bag comes back
-        os.replace(aside, bag_dir)
-        return
-    _carry_over(aside, bag_dir)
-    shutil.rmtree(aside)
-
-
-def _swap_in(bag: Path, bag_dir: Path) -> None:
-    """Put the finished bag folder ``bag`` in the place of ``bag_dir``."""
-    if bag_dir.is_dir() and not any(bag_dir.iterdir()):
-        bag_dir.rmdir()
-    if not bag_dir.exists():
-        os.replace(bag, bag_dir)
-        return
-    aside = _aside_dir(bag_dir)
-    os.replace(bag_dir, aside)
-    try:
-        os.replace(bag, bag_dir)
-    except BaseException:
-        os.replace(aside, bag_dir)
-        raise
-    _carry_over(aside, bag_dir)
-    shutil.rmtree(aside)
-
-
-@contextmanager
-def _staged(bag_dir: Path) -> Iterator[Path]:
-    """Yield the path where the bag is to be created; put it in place of ``bag_dir`` at the end.
-
-    The bag is made in ``staging_dir(bag_dir) / bag_dir.name`` (so that its ``.mcap`` file
-    has the final name); on any error or interrupt the staging folder is removed.
-    """
-    stage = staging_dir(bag_dir)
-    ours = False
-    try:
-        bag_dir.parent.mkdir(parents=True, exist_ok=True)
-        _recover(bag_dir)
-        if stage.exists():
-            if not (stage / UNFINISHED_NAME).is_file():
-                raise OutputError(
-                    f"'{stage}' exists and is not an unfinished formnav output; move it away "
-                    "and rerun"
-                )
-            shutil.rmtree(stage)
-        stage.mkdir()
-        ours = True
-        (stage / UNFINISHED_NAME).write_text(
-            "formnav is writing a ROS bag here, or was stopped while writing it; the next "
-            f"`formnav export-ros` to '{bag_dir}' replaces this folder.\n",
-            encoding="utf-8",
-        )
-        yield stage / bag_dir.name
-        _swap_in(stage / bag_dir.name, bag_dir)
-        shutil.rmtree(stage)
-    except OSError as exc:
-        if ours:
-            shutil.rmtree(stage, ignore_errors=True)
-        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
-        hint = "free some space" if exc.errno == errno.ENOSPC else "check the location"
-        raise OutputError(
-            f"cannot write the bag to '{bag_dir}': {exc.strerror or exc}{where}; "
-            f"'{bag_dir}' is as it was; {hint} or choose another -o"
-        ) from None
-    except BaseException:
-        if ours:
-            shutil.rmtree(stage, ignore_errors=True)
-        raise
+#: A bag folder: recognised by :data:`BAG_MARKER_KEY`, made by rosbags' writer in the stage.
+ROS_BAG = OutputKind(
+    noun="bag",
+    description="ROS bag written by formnav",
+    command="formnav export-ros",
+    contents="the bag",
+    is_ours=is_formnav_bag,
+    carry_over=_carry_over,
+    nested=True,
+)
 
 
 class _Msgs:
@@ -599,7 +503,7 @@ def export_ros(
     if t_len == 0:
         raise ValueError("the run log holds no samples (simulated with keep='none'?)")
     plan = _Plan.make(log, b, rate_hz)
-    bag_dir = prepare_bag_dir(Path(bag_dir))
+    bag_dir = prepare_output_dir(Path(bag_dir), ROS_BAG)
     cfg = log.configs[b]
     custom = {
         BAG_MARKER_KEY: __version__,
@@ -609,7 +513,7 @@ def export_ros(
         "formnav_time": "simulated time from 0 s at the start of the run: use_sim_time",
     }
     msgs = _Msgs(get_typestore(Stores.ROS2_HUMBLE))
-    with _staged(bag_dir) as target:
+    with staged_output(bag_dir, ROS_BAG) as target:
         bag = Writer(target, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
         bag.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)  # zstd chunks
         for key, value in custom.items():
