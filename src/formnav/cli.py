@@ -455,6 +455,15 @@ def _load_run_dir(run_dir: Path) -> RunLog:
     return RunLog.load(run_dir / LOG_NAME)
 
 
+def _load_member(run_dir: Path, b: int) -> RunLog:
+    """:func:`_load_run_dir`, refusing a ``--batch-index`` the log does not have."""
+    log = _load_run_dir(run_dir)
+    b_size = log.shape[1]
+    if not 0 <= b < b_size:
+        raise RunDirError(f"--batch-index {b} is out of range: the log has {b_size} member(s)")
+    return log
+
+
 def _cmd_animate(args: argparse.Namespace) -> int:
     from formnav.viz.animate import SUPPORTED_SUFFIXES, animate
 
@@ -463,12 +472,7 @@ def _cmd_animate(args: argparse.Namespace) -> int:
         raise RunDirError(
             f"cannot write '{out}': use a file name ending in {' or '.join(SUPPORTED_SUFFIXES)}"
         )
-    log = _load_run_dir(args.run_dir)
-    b_size = log.shape[1]
-    if not 0 <= args.batch_index < b_size:
-        raise RunDirError(
-            f"--batch-index {args.batch_index} is out of range: the log has {b_size} member(s)"
-        )
+    log = _load_member(args.run_dir, args.batch_index)
     if not out.parent.is_dir():
         raise OutputError(f"cannot write '{out}': directory '{out.parent}' does not exist")
     if args.lidar_rays and log.scans is None:
@@ -500,12 +504,7 @@ def _cmd_export_ros(args: argparse.Namespace) -> int:
     from formnav.results.rosbag import export_ros, require_rosbags
 
     require_rosbags()  # OutputError: pip install 'formnav[ros]'
-    log = _load_run_dir(args.run_dir)
-    b_size = log.shape[1]
-    if not 0 <= args.batch_index < b_size:
-        raise RunDirError(
-            f"--batch-index {args.batch_index} is out of range: the log has {b_size} member(s)"
-        )
+    log = _load_member(args.run_dir, args.batch_index)
     try:
         bag = export_ros(
             log, args.out, args.batch_index, rate_hz=args.rate, progress=not args.quiet
@@ -532,12 +531,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         raise RunDirError(f"cannot write '{out}': use a file name ending in .html")
     if args.every_sample and args.rate is not None:
         raise RunDirError("--rate and --every-sample exclude each other; give one of them")
-    log = _load_run_dir(args.run_dir)
-    b_size = log.shape[1]
-    if not 0 <= args.batch_index < b_size:
-        raise RunDirError(
-            f"--batch-index {args.batch_index} is out of range: the log has {b_size} member(s)"
-        )
+    log = _load_member(args.run_dir, args.batch_index)
     if not out.parent.is_dir():
         raise OutputError(f"cannot write '{out}': directory '{out.parent}' does not exist")
     rate = None if args.every_sample else (args.rate or DEFAULT_RATE_HZ)
@@ -572,19 +566,14 @@ def _cmd_warmup(args: argparse.Namespace) -> int:
 
 
 def _warmup_cluster(scheduler: str, engines: tuple[str, ...]) -> dict[str, Any]:
-    """:func:`formnav.warmup` on each worker of a Dask cluster, one after the other.
-
-    Not in parallel: concurrent first compilations into one cache can fail.
-    """
+    """:func:`formnav.warmup` on each worker of a Dask cluster, one after the other."""
     from formnav.sim.run import warmup
     from formnav.sweep import SweepError, open_client
+    from formnav.sweep.runner import each_worker_in_turn
 
     try:
         with open_client(scheduler, None) as (client, _):
-            out: dict[str, Any] = {}
-            for worker in sorted(client.scheduler_info()["workers"]):
-                out.update(client.run(warmup, engines, workers=[worker]))
-            return out
+            return each_worker_in_turn(client, warmup, engines)
     except SweepError as exc:
         raise EngineError(str(exc)) from None
 

@@ -263,6 +263,7 @@ def _member_steps(
     monitoring = params.monitor
     safety = params.safety
     following = safety.follower_avoidance and aparams.enabled
+    side_band = safety.side_band if safety.stable_side else -1.0  # < 0: the side stays
     r_turn = params.r_turn[b]
     near_pass = stop_rule.enabled  # targets within d_pass are left to the stop rule
     faults = params.faults
@@ -340,7 +341,7 @@ def _member_steps(
                 avoid.obstacle_id, aparams.during, aparams.after, aparams.margin,
                 aparams.formation_margin, aparams.detect_range, dist[0], dist[1],
                 r_turn[0], avoid.activation_point,
-                safety.side_band if safety.stable_side else -1.0,
+                side_band,
             )  # fmt: skip
             if req >= 0:
                 if params.optimal_assignment and not assigned:
@@ -480,7 +481,7 @@ def _member_steps(
                     b, i, px[b, i], py[b, i], node.x + look * np.cos(node.theta),
                     node.y + look * np.sin(node.theta), obs, obs_ids, n_obs, avoid,
                     aparams.margin, 0.0, aparams.detect_range, dist[0], dist[1],
-                    safety.side_band if safety.stable_side else -1.0,
+                    side_band,
                 )  # fmt: skip
                 if f_on:
                     fc = avoid.f_cycle[b, i]

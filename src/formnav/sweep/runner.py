@@ -347,10 +347,21 @@ def warm_up(chunks: Sequence[Sequence[ScenarioConfig]], engine: str) -> None:
         batch_metrics(list(configs), engine=engine, group=len(configs))
 
 
-def _warm_workers(client: Any, chunks: Sequence[Sequence[ScenarioConfig]], engine: str) -> None:
-    """:func:`warm_up` on each worker in turn (parallel first compiles of one cache can crash)."""
+def each_worker_in_turn(client: Any, fn: Callable[..., Any], *args: Any) -> dict[str, Any]:
+    """``fn(*args)`` on each worker of a Dask cluster, one after the other; results by worker.
+
+    Not in parallel: first compilations of the engine into one cache, at the same time
+    in several processes, can crash.
+    """
+    out: dict[str, Any] = {}
     for worker in sorted(client.scheduler_info()["workers"]):
-        client.run(warm_up, [list(c) for c in chunks], engine, workers=[worker])
+        out.update(client.run(fn, *args, workers=[worker]))
+    return out
+
+
+def _warm_workers(client: Any, chunks: Sequence[Sequence[ScenarioConfig]], engine: str) -> None:
+    """:func:`warm_up` on each worker in turn (:func:`each_worker_in_turn`)."""
+    each_worker_in_turn(client, warm_up, [list(c) for c in chunks], engine)
 
 
 def run_sweep(
