@@ -313,7 +313,7 @@ def staged_output(out_dir: Path, kind: OutputKind) -> Iterator[Path]:
     ``out_dir`` comes from :func:`prepare_output_dir`.  The outputs are written to
     :func:`staging_dir` (marked ``UNFINISHED``; with ``kind.nested``, to the folder
     ``<stage>/<name of out_dir>``, which the writer creates) and replace ``out_dir``
-    only when the block ends without an error (:func:`_swap_in`).  An error, an
+    only when the block ends without an error (moved in, the earlier one aside).  An error, an
     interrupt or a full disk removes the staging folder and leaves ``out_dir`` as it was.
 
     Raises
