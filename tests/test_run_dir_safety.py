@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.processes import default_sigint
 
 from formnav import load_scenario, simulate
 from formnav.cli import main
@@ -67,7 +68,8 @@ def test_signal_during_the_simulation_leaves_the_folder_as_it_was(
     out, before = finished
     cmd = [sys.executable, "-m", "formnav.cli", "run", "paper", "-o", str(out), "--no-figures",
            "--set", "time.duration=10000"]  # fmt: skip
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=False)
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=False,
+                            preexec_fn=default_sigint)  # fmt: skip
     assert proc.stderr is not None
     seen = b""
     while b"step" not in seen:  # the progress bar: the simulation runs

@@ -21,6 +21,8 @@ from formnav.results.metrics import run_metrics
 pa = pytest.importorskip("pyarrow", reason="the sweep extra (pyarrow) is not installed")
 pd = pytest.importorskip("pandas", reason="the sweep extra (pandas) is not installed")
 
+from tests.processes import default_sigint  # noqa: E402
+
 from formnav.sweep import SweepError, load_sweep, load_table, resolve_runs, sweep  # noqa: E402
 from formnav.sweep.runner import chunks, run_sweep  # noqa: E402
 from formnav.sweep.spec import run_seed  # noqa: E402
@@ -310,7 +312,7 @@ def test_stopped_sweep_resumes_with_every_run_once(tmp_path: Path, how: str):
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [*_cli(), "sweep", str(path), "-o", str(out), "-q"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint,
     )  # fmt: skip
     _wait_for_parts(out, proc, 2)
     proc.send_signal(signal.SIGKILL if how == "kill" else signal.SIGINT)

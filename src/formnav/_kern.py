@@ -36,14 +36,25 @@ def kernel(fn: F) -> F:
     return fn
 
 
+#: Scalar types that the interpreted engine's fast paths take as they are (``np.float64``
+#: keeps numpy's floating-point semantics: a division by zero gives ``inf``, not an error).
+_FLOAT_SCALARS = (float, np.float64)
+_BOOLS = (bool, np.bool_)
+
+
 def asf(x: npt.ArrayLike) -> FloatArray:
     """``np.asarray(x, dtype=float64)``; compiled on a scalar: ``float(x)``.
+
+    A float scalar comes back as ``np.float64`` (the same value and arithmetic as the
+    0-d array, without its cost; the interpreted engine calls this on every scalar).
 
     Examples
     --------
     >>> asf(3).dtype
     dtype('float64')
     """
+    if type(x) in _FLOAT_SCALARS:
+        return np.float64(x)  # type: ignore[return-value]
     return np.asarray(x, dtype=np.float64)
 
 
@@ -55,6 +66,8 @@ def where(cond: Any, a: Any, b: Any) -> Any:
     >>> where(np.array([True, False]), 1.0, 2.0).tolist()
     [1.0, 2.0]
     """
+    if type(a) in _FLOAT_SCALARS and type(b) in _FLOAT_SCALARS and type(cond) in _BOOLS:
+        return np.float64(a if cond else b)  # scalars: the same value, without the array
     return np.where(cond, a, b)
 
 
@@ -69,6 +82,11 @@ def wrap_angle(angle: npt.ArrayLike) -> FloatArray:
     >>> wrap_angle(np.array([0.5, 3 * np.pi / 2, -np.pi])).round(6).tolist()
     [0.5, -1.570796, 3.141593]
     """
+    if type(angle) in _FLOAT_SCALARS:  # a scalar: the same formula, without the arrays
+        s = np.float64(angle)
+        if -np.pi < s <= np.pi:
+            return s  # type: ignore[return-value]
+        return np.pi - np.mod(np.pi - s, 2.0 * np.pi)  # type: ignore[no-any-return]
     a = np.asarray(angle, dtype=np.float64)
     inside = (a > -np.pi) & (a <= np.pi)
     return np.asarray(np.where(inside, a, np.pi - np.mod(np.pi - a, 2.0 * np.pi)))

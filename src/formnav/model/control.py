@@ -30,6 +30,8 @@ from formnav._kern import asf, kernel, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
 from formnav.model.geometry import wrap_to_pi
 from formnav.model.params import (
+    COMMAND_DIRECT,
+    COMMAND_NONE,
     CURVATURE_CC_ONLY,
     CURVATURE_IDEAL,
     ControlParams,
@@ -269,6 +271,56 @@ def target_reaching_law(
         asf(gamma_raw),
         asf(c_app),
         asf(x_term),
+    )
+
+
+@kernel
+def external_command(
+    law: LawOutput,
+    u_v: ArrayOrFloat,
+    u_gamma: ArrayOrFloat,
+    mode: int,
+    limits: VehicleLimits,
+) -> LawOutput:
+    """The law's output with an external command ``(u_v, u_gamma)`` in its place or added to it.
+
+    Not in the paper: the way an agent (:mod:`formnav.envs`) or another controller drives
+    a vehicle through the same pipeline.  ``mode`` is a ``COMMAND_*`` code of
+    :mod:`formnav.model.params`:
+
+    * ``COMMAND_DIRECT`` — the command replaces the law's raw speed and steering; the
+      speed saturates to ``[0, v_max]`` (an agent may stop: ``v_min`` is the law's own
+      floor) and the steering to ``±γ_max``;
+    * ``COMMAND_RESIDUAL`` — the command is added to the law's raw outputs, which then
+      saturate as the law's do (``[v_min, v_max]``, ``±γ_max``).
+
+    Where the command is NaN, or ``mode`` is ``COMMAND_NONE``, the law's output is
+    returned unchanged.  The stages after the law (penalty, acceleration and steering-rate
+    limits, integration) apply to the result as to the law's own output.
+
+    Examples
+    --------
+    >>> from formnav.model.params import COMMAND_DIRECT, VehicleLimits
+    >>> lim = VehicleLimits(2.6, 0.1, 1.5, np.radians(30), 1.0, np.inf)
+    >>> law = LawOutput(*(np.float64(x) for x in (1.0, 0.0, 1.0, 0.0, 0.0, 0.0)))
+    >>> out = external_command(law, 3.0, -1.0, COMMAND_DIRECT, lim)
+    >>> float(out.v), round(float(out.gamma), 4)
+    (1.5, -0.5236)
+    """
+    none = np.isnan(u_v) | np.isnan(u_gamma) | (mode == COMMAND_NONE)
+    direct = mode == COMMAND_DIRECT
+    v_raw = where(direct, u_v, law.v_raw + u_v)
+    gamma_raw = where(direct, u_gamma, law.gamma_raw + u_gamma)
+    floor = where(direct, 0.0, limits.v_min)
+    v = np.minimum(np.maximum(v_raw, floor), limits.v_max)
+    gamma = np.minimum(np.maximum(gamma_raw, -limits.gamma_max), limits.gamma_max)
+    return LawOutput(
+        asf(where(none, law.v, v)),
+        asf(where(none, law.gamma, gamma)),
+        asf(where(none, law.v_raw, v_raw)),
+        asf(where(none, law.gamma_raw, gamma_raw)),
+        asf(where(none, law.c_app, np.tan(gamma) / limits.wheelbase)),
+        asf(law.x_term),
     )
 
 

@@ -103,6 +103,14 @@ DEADLOCK_NONE = 0
 DEADLOCK_YIELD = 1
 DEADLOCK_CODES = {"none": DEADLOCK_NONE, "yield": DEADLOCK_YIELD}
 
+#: Codes of ``LoopParams.command_mode``: how an external command (an agent's action, a
+#: safety filter's or another controller's output) enters a vehicle's law
+#: (:func:`formnav.model.control.external_command`).
+COMMAND_NONE = 0
+COMMAND_DIRECT = 1
+COMMAND_RESIDUAL = 2
+COMMAND_CODES = {"none": COMMAND_NONE, "direct": COMMAND_DIRECT, "residual": COMMAND_RESIDUAL}
+
 
 class SafetyParams(NamedTuple):
     """The safety options beyond the paper (scenario section ``safety``).

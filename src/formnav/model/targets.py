@@ -55,10 +55,10 @@ class TargetState(NamedTuple):
 
 def target_state(
     track: TargetTrack,
-    t: float,
+    t: float | FloatArray,
     paths: tuple[tuple[Path | None, ...], ...] | None = None,
 ) -> TargetState:
-    r"""Pose, speed and curvature of each target at time ``t``.
+    r"""Pose, speed and curvature of each target at time ``t`` (a scalar, or per target).
 
     Line: :math:`p(t) = p_0 + v t (\cos\theta_0, \sin\theta_0)`, :math:`c_T = 0`.
     Sine: axis coordinate :math:`s = v t`, lateral :math:`w = A\sin(2\pi s/\lambda)`,
@@ -81,7 +81,8 @@ def target_state(
         for b, i in zip(*np.nonzero(track.kind == PATH), strict=True):
             path = paths[b][i]
             assert path is not None
-            s_now = float(track.speed[b, i]) * t
+            t_bi = float(np.broadcast_to(np.asarray(t, dtype=np.float64), track.kind.shape)[b, i])
+            s_now = float(track.speed[b, i]) * t_bi
             x[b, i], y[b, i], theta[b, i], c[b, i] = path_pose(path, s_now)
             moving = s_now < path.total_length
             v[b, i] = track.speed[b, i] if moving else 0.0

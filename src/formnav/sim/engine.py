@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 from formnav.config import ScenarioConfig
-from formnav.model.params import ControlParams, StopRule, VehicleLimits
+from formnav.model.params import COMMAND_NONE, ControlParams, StopRule, VehicleLimits
 from formnav.model.penalty import braking_reach
 from formnav.model.targets import PATH, TargetTrack, target_state
 from formnav.results.log import RECORD_FIELDS, RunLog, ScanLog
@@ -48,11 +48,15 @@ INTERPRETED_CHUNK_STEPS = 200
 NOISE_BYTES = 64 * 2**20
 
 
-def pack(setup: Setup, state: FleetState, monitor: bool = True) -> dict[str, Any]:
+def pack(
+    setup: Setup, state: FleetState, monitor: bool = True, command_mode: int = COMMAND_NONE
+) -> dict[str, Any]:
     """The set-up and the state as the compiled loop's records (copies of the state).
 
     ``monitor=False`` switches the run monitor and metrics off (to time the bare
-    simulation; the stats stay at their initial values).
+    simulation; the stats stay at their initial values).  ``command_mode``: how the
+    external commands in ``packed["params"].command`` (all NaN: none) enter the laws
+    (a ``COMMAND_*`` code of :mod:`formnav.model.params`; :mod:`formnav.envs`).
     """
     b_size, n = state.shape
     shape = (b_size, n)
@@ -103,6 +107,9 @@ def pack(setup: Setup, state: FleetState, monitor: bool = True) -> dict[str, Any
             float(setup.dt),
         ),
         n_obstacles=np.asarray([w.enclosing.shape[0] for w in setup.worlds], dtype=np.int64),
+        command_mode=int(command_mode),
+        command=np.full((b_size, n, 2), np.nan),
+        k_origin=np.zeros(b_size, dtype=np.int64),
     )
     track = TargetTrack(
         np.asarray(tr.kind, dtype=np.int64).reshape(b_size).copy(),
@@ -153,9 +160,11 @@ def table_references(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> 
     if not packed["params"].path_target:
         return
     b_size = packed["st"][0].shape[0]
+    origin = packed["params"].k_origin.reshape(b_size, 1)
     refs = np.empty((b_size, k1 - k0, 5))
     for j, k in enumerate(range(k0, k1)):
-        ref = target_state(setup.tracks, k * setup.dt, setup.paths)
+        t: Any = k * setup.dt if not origin.any() else (k - origin) * setup.dt  # each member's
+        ref = target_state(setup.tracks, t, setup.paths)
         for c, field in enumerate(ref):
             refs[:, j, c] = np.asarray(field).reshape(b_size)
     packed["refs"] = refs
@@ -174,10 +183,12 @@ def draw_noise(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
     if not setup.perception_lidar or (spec.noise_sigma <= 0.0 and spec.dropout <= 0.0):
         packed["noise"] = np.zeros((b_size, 0, 2, n if setup.perception_lidar else 0, r))
         return
-    scans = [k for k in range(k0, k1) if k % spec.scan_every == 0]
-    noise = np.empty((b_size, len(scans), 2, n, r))
+    origin = packed["params"].k_origin
+    # each member's scans, at its own steps (k − k_origin[b]); as many draws as it takes
+    counts = [sum((k - o) % spec.scan_every == 0 for k in range(k0, k1)) for o in origin]
+    noise = np.zeros((b_size, max(counts), 2, n, r))
     for b, rng in enumerate(setup.rngs[:b_size]):
-        for j in range(len(scans)):
+        for j in range(counts[b]):
             noise[b, j] = scan_noise(rng, n, r)
     packed["noise"] = noise
 

@@ -52,6 +52,7 @@ from formnav.behaviour.switching import (
     scheduled_member,
 )
 from formnav.model.control import (
+    external_command,
     forward_steering,
     lyapunov,
     stop_latch,
@@ -67,6 +68,8 @@ from formnav.model.formation import (
 from formnav.model.geometry import wrap_to_pi
 from formnav.model.limitcycle import cycle_target, drivable_growth
 from formnav.model.params import (
+    COMMAND_DIRECT,
+    COMMAND_NONE,
     DEADLOCK_YIELD,
     ControlParams,
     FaultParams,
@@ -116,6 +119,11 @@ class LoopParams(NamedTuple):
     ``r_turn`` ``(B, N)``: each vehicle's turning radius where limit cycles are made
     drivable (``safety.drivable_cycles``), 0 elsewhere; ``braking_reach``: the distance
     within which neighbours count for the braking cap.
+    ``command_mode`` / ``command`` ``(B, N, 2)``: external commands ``(v, γ)``
+    (:func:`~formnav.model.control.external_command`; NaN where a vehicle's own law
+    drives, and everywhere in a plain run); ``k_origin`` ``(B,)``: the global step at
+    which each member's run started (0 in a plain run; a learning environment restarts
+    members at different steps), so member ``b`` is at its own step ``k − k_origin[b]``.
     """
 
     dt: float
@@ -140,6 +148,9 @@ class LoopParams(NamedTuple):
     r_turn: FloatArray
     braking_reach: float
     n_obstacles: IntArray
+    command_mode: int
+    command: FloatArray
+    k_origin: IntArray
 
 
 # Float record fields, in this order, in ``rf`` (NRF, T, B, N).
@@ -182,6 +193,8 @@ def _member_steps(
     ``k % every == 0`` (``every = 0``: nothing is recorded); the fleet's scans go to
     ``rec``'s scan arrays at ``k // params.scan_log_every`` when they have room
     (noise-free scans taken for the log without lidar perception).
+    ``k`` counts the batch's steps; the member is at its own step ``k − k_origin[b]``
+    (:class:`LoopParams`), from which its time is taken.
     ``refs[b, k − k0]`` is the leader's reference ``(x, y, θ, v, c)`` when it is tabled
     (path targets, ``params.path_target``); otherwise it comes from :func:`motion_state`.
     ``batch`` holds the packed arrays in the order of :data:`BATCH_FIELDS`.
@@ -277,7 +290,15 @@ def _member_steps(
     ring, last = avoid.link_ring[b], avoid.link_last[b]
     cmd = avoid.cmd
     lag_v, lag_g = faults.lag_v < 1.0, faults.lag_gamma < 1.0
-    for k in range(k0, k1):
+    commanding = params.command_mode != COMMAND_NONE
+    direct_mode = params.command_mode == COMMAND_DIRECT
+    command = params.command[b]
+    origin = params.k_origin[b]
+    for k_global in range(k0, k1):
+        # the member's own step (its run may have started later than the batch's),
+        # and the chunk's and the record's indices (global)
+        k = k_global - origin
+        kc = k_global - k0
         t = k * dt
         # 0 monitor: pairs, contacts and clearances at the poses of t
         if monitoring:
@@ -291,7 +312,7 @@ def _member_steps(
             for i in range(n):
                 nz = avoid.loc_noise[b, i]
                 for c in range(3):  # first-order Gauss-Markov, stationary from the start
-                    w = loc_draw[b, k - k0, i, c]
+                    w = loc_draw[b, kc, i, c]
                     nz[c] = w if np.isnan(nz[c]) else faults.loc_a * nz[c] + loc_b * w
                 px[b, i] = x[b, i] + faults.bias_x + faults.sigma_xy * nz[0]
                 py[b, i] = y[b, i] + faults.bias_y + faults.sigma_xy * nz[1]
@@ -308,10 +329,10 @@ def _member_steps(
             j_scan += 1
             if perceiving:
                 n_obs = sto.meta[b, 0]
-        if scan_log > 0 and k % scan_log == 0:
+        if scan_log > 0 and k_global % scan_log == 0:
             if not perceiving:
                 fleet_scan_member(b, x, y, th, scan, lid)
-            q = k // scan_log
+            q = k_global // scan_log
             for i in range(n):
                 rpose[q, b, i, 0], rpose[q, b, i, 1], rpose[q, b, i, 2] = x[b, i], y[b, i], th[b, i]
                 for r in range(rscan.shape[3]):
@@ -319,7 +340,7 @@ def _member_steps(
         # 2 behaviour: corridor trigger and scheduled switches, then the leader's selection
         ref = motion_state(track, t)
         if params.path_target:
-            r = refs[b, k - k0]
+            r = refs[b, kc]
             ref = TargetState(r[0], r[1], r[2], r[3], r[4])
         narrow = -1
         if aparams.corridor:
@@ -370,10 +391,14 @@ def _member_steps(
         err = tracking_errors(px[b, 0], py[b, 0], pth[b, 0], tx, ty, tth, ctrl.xi)
         goal_d[0] = np.hypot(ref.x - x[b, 0], ref.y - y[b, 0])  # to its own goal
         law = target_reaching_law(err, tv, tc, ctrl, lim)
-        lead_gamma = law.gamma
         # (each guard below only skips a call that would change nothing: the interpreted
         # engine pays for every call into a compiled stage)
-        if safety.reverse_turn and (avoid.turning[b, 0] or law.v_raw < lim.v_min):
+        own = True  # the vehicle's own law drives it (no direct external command)
+        if commanding and not np.isnan(command[0, 0]):
+            law = external_command(law, command[0, 0], command[0, 1], params.command_mode, lim)
+            own = not direct_mode
+        lead_gamma = law.gamma
+        if own and safety.reverse_turn and (avoid.turning[b, 0] or law.v_raw < lim.v_min):
             lead_gamma, avoid.turning[b, 0] = forward_steering(
                 lead_gamma,
                 law.v_raw,
@@ -407,13 +432,14 @@ def _member_steps(
                 safety.deadlock == DEADLOCK_YIELD, gap,
             )  # fmt: skip
         stop = stop_latch(
-            stop_rule.enabled, ref.v == 0.0 and not on, stopped[b, 0], err,
+            stop_rule.enabled and own, ref.v == 0.0 and not on, stopped[b, 0], err,
             stop_rule.d_stop[b, 0], stop_rule.d_pass[b, 0],
         )  # fmt: skip
         u_prev = v[b, 0]
         if lag_v and not np.isnan(cmd[b, 0, 0]):
             u_prev = cmd[b, 0, 0]
-        v_l = postprocess_speed(law.v, u_prev, psi[0], stop, lim, dt, params.limit_first)
+        psi_l = psi[0] if own else 1.0
+        v_l = postprocess_speed(law.v, u_prev, psi_l, stop, lim, dt, params.limit_first)
         if safety.braking:
             v_l = braking_cap(v_l, u_prev, gap[0], lim.a_max, dt)
         cmd[b, 0, 0] = v_l
@@ -425,12 +451,12 @@ def _member_steps(
         if monitoring:  # float()/bool(): the interpreted engine's kernels return 0-d arrays
             t_non_finite = tally_vehicle(
                 0, k, t, dt, x[b, 0], y[b, 0], float(err.d), float(err.etheta), float(err.ey),
-                float(lead_gamma), float(law.gamma_raw), float(v_l), float(law.v_raw), psi[0],
+                float(lead_gamma), float(law.gamma_raw), float(v_l), float(law.v_raw), psi_l,
                 bool(stop), True, lim.gamma_max, lim.v_min, lim.v_max, vt, mparams,
                 t_non_finite, sample,
             )  # fmt: skip
-        rec_now = every > 0 and k % every == 0
-        s = k // every - s0 if every > 0 else 0
+        rec_now = every > 0 and k_global % every == 0
+        s = k_global // every - s0 if every > 0 else 0
         if rec_now:
             _record(rf, s, b, 0, (x[b, 0], y[b, 0], th[b, 0], v_l, lead_gamma, law.v_raw,
                     law.gamma_raw, tx, ty, tth, tv, tc, err.ex, err.ey, err.etheta, err.d,
@@ -452,7 +478,7 @@ def _member_steps(
             ring[slot, 0], ring[slot, 1], ring[slot, 2], ring[slot, 3] = t, xl, yl, thl
             ring[slot, 4], ring[slot, 5], ring[slot, 6] = v_l, c_l, c_l_rate
             if k >= faults.delay_steps and (
-                lost_draw.shape[1] == 0 or lost_draw[b, k - k0] >= faults.loss
+                lost_draw.shape[1] == 0 or lost_draw[b, kc] >= faults.loss
             ):
                 src = (k - faults.delay_steps) % ring.shape[0]
                 for q in range(7):
@@ -502,8 +528,14 @@ def _member_steps(
                 gx_i, gy_i = true_node.x, true_node.y
             goal_d[i] = np.hypot(gx_i - x[b, i], gy_i - y[b, i])  # to its node
             law = target_reaching_law(err, ftv, ftc, ctrl, lim)
+            own = True
+            if commanding and not np.isnan(command[i, 0]):
+                law = external_command(
+                    law, command[i, 0], command[i, 1], params.command_mode, lim
+                )
+                own = not direct_mode
             gamma_i = law.gamma
-            if safety.reverse_turn and (avoid.turning[b, i] or law.v_raw < lim.v_min):
+            if own and safety.reverse_turn and (avoid.turning[b, i] or law.v_raw < lim.v_min):
                 gamma_i, avoid.turning[b, i] = forward_steering(
                     gamma_i,
                     law.v_raw,
@@ -523,14 +555,15 @@ def _member_steps(
             cmd[b, i, 1] = gamma_i
             gamma_i = gam[b, i] + faults.lag_gamma * (gamma_i - gam[b, i])
             stop_i = stop_latch(
-                stop_rule.enabled, node_v == 0.0 and not f_on, stopped[b, i], err,
+                stop_rule.enabled and own, node_v == 0.0 and not f_on, stopped[b, i], err,
                 stop_rule.d_stop[b, i],
                 stop_rule.d_pass[b, i],
             )  # fmt: skip
             u_prev = v[b, i]
             if lag_v and not np.isnan(cmd[b, i, 0]):
                 u_prev = cmd[b, i, 0]
-            v_i = postprocess_speed(law.v, u_prev, psi[i], stop_i, lim, dt, params.limit_first)
+            psi_i = psi[i] if own else 1.0
+            v_i = postprocess_speed(law.v, u_prev, psi_i, stop_i, lim, dt, params.limit_first)
             if safety.braking:
                 v_i = braking_cap(v_i, u_prev, gap[i], lim.a_max, dt)
             if stale:  # and stop, braking at a_max
@@ -541,7 +574,7 @@ def _member_steps(
                 t_non_finite = tally_vehicle(
                     i, k, t, dt, x[b, i], y[b, i], float(err.d), float(err.etheta),
                     float(err.ey), float(gamma_i), float(law.gamma_raw), float(v_i),
-                    float(law.v_raw), psi[i], bool(stop_i), bool(node.feasible), lim.gamma_max,
+                    float(law.v_raw), psi_i, bool(stop_i), bool(node.feasible), lim.gamma_max,
                     lim.v_min, lim.v_max, vt, mparams, t_non_finite, sample,
                 )  # fmt: skip
             if rec_now:

@@ -410,7 +410,7 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
             [shape_index(b, r.after, configs[b].formation.initial) if sw else -1 for b, (r, sw)
              in enumerate(zip(rec, switching, strict=True))], dtype=np.int64),
     )  # fmt: skip
-    seeds = [np.random.SeedSequence(c.seed) for c in configs]
+    streams = [member_streams(c.seed) for c in configs]
     return Setup(
         dt=first.time.dt,
         limits=limits,
@@ -462,14 +462,21 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         ),
         avoid=avoid,
         v_max_vehicle=np.asarray([[c.vehicle.v_max] for c in configs]),
-        rngs=tuple(np.random.default_rng(sq) for sq in seeds),
-        fault_rngs=tuple(
-            (
-                np.random.default_rng(np.random.SeedSequence(c.seed, spawn_key=(1,))),
-                np.random.default_rng(np.random.SeedSequence(c.seed, spawn_key=(2,))),
-            )
-            for c in configs
-        ),
+        rngs=tuple(lidar for lidar, _ in streams),
+        fault_rngs=tuple(faults for _, faults in streams),
+    )
+
+
+def member_streams(
+    seed: int | None,
+) -> tuple[np.random.Generator, tuple[np.random.Generator, np.random.Generator]]:
+    """A run's random streams from its seed: LIDAR noise, then (localisation, link losses).
+
+    ``SeedSequence(seed)`` and its spawn keys ``(1,)`` and ``(2,)`` (:class:`Setup`).
+    """
+    return np.random.default_rng(np.random.SeedSequence(seed)), (
+        np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,))),
+        np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,))),
     )
 
 

@@ -10,6 +10,7 @@ and their order are described in :mod:`formnav.sim.loop`.
 
 from __future__ import annotations
 
+from formnav._jit import ready
 from formnav.sim.engine import advance, pack, record_buffers, record_data, unpack
 from formnav.sim.records import FleetState, StepRecord
 from formnav.sim.state import Setup
@@ -45,6 +46,7 @@ def step(
     """
     if engine not in STEP_ENGINES:
         raise ValueError(f"engine: unknown engine {engine!r}; use one of {', '.join(STEP_ENGINES)}")
+    ready()  # the on-disk compile cache
     packed = pack(setup, state)
     rec = record_buffers(1, *state.shape)
     k = state.k
