@@ -54,7 +54,7 @@ def asf(x: npt.ArrayLike) -> FloatArray:
     dtype('float64')
     """
     if type(x) in _FLOAT_SCALARS:
-        return np.float64(x)  # type: ignore[return-value]
+        return np.float64(x)  # type: ignore[return-value, arg-type]
     return np.asarray(x, dtype=np.float64)
 
 
@@ -83,7 +83,7 @@ def wrap_angle(angle: npt.ArrayLike) -> FloatArray:
     [0.5, -1.570796, 3.141593]
     """
     if type(angle) in _FLOAT_SCALARS:  # a scalar: the same formula, without the arrays
-        s = np.float64(angle)
+        s = np.float64(angle)  # type: ignore[arg-type]
         if -np.pi < s <= np.pi:
             return s  # type: ignore[return-value]
         return np.pi - np.mod(np.pi - s, 2.0 * np.pi)  # type: ignore[no-any-return]

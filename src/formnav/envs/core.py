@@ -139,6 +139,11 @@ class BatchCore:
         self.beams = self.setup.lidar.beams.shape[0]
         self.max_range = float(cfg.lidar.max_range)
 
+    @staticmethod
+    def config(scenario: ScenarioConfig | str | Path) -> ScenarioConfig:
+        """The scenario as a configuration (a packaged name or a file is loaded)."""
+        return _config(scenario)
+
     # ------------------------------------------------------------------ spaces
     @property
     def action_dim(self) -> int:
@@ -271,7 +276,8 @@ class BatchCore:
     # ------------------------------------------------------------------ reading
     def _last(self, name: str) -> FloatArray:
         """Field ``name`` ``(B, N)`` of the period's last step."""
-        return self.rec[0][FLOAT_FIELDS.index(name), -1]
+        field: FloatArray = self.rec[0][FLOAT_FIELDS.index(name), -1]
+        return field
 
     def observe(self) -> FloatArray:
         """Every agent's observation ``(B, A, D)`` (float32; vehicle frame, SI units)."""
@@ -356,20 +362,21 @@ class BatchCore:
         return out.reshape(b_size, a_n, -1)
 
     def state(self) -> FloatArray:
-        """The global state ``(B, S)`` (centralised training): every vehicle's pose,
-        speed, steering and distance to its node or goal, world frame, then the shape."""
+        """The global state ``(B, S)`` for centralised training.
+
+        Every vehicle's position, heading (cos, sin), speed, steering and distance to its
+        node or goal, in the world frame, then the shape in force (one-hot).
+        """
         x, y, th, v, gam = (np.asarray(a) for a in self.packed["st"][:5])
         goal = self.packed["stats"].goal_d
         fleet = np.stack((x, y, np.cos(th), np.sin(th), v, gam, goal), axis=-1)
         shape = np.eye(self.n_shapes)[self.packed["fs"].shape]
-        return np.concatenate((fleet.reshape(self.num_envs, -1), shape), axis=-1).astype(
-            np.float32
-        )
+        return np.concatenate((fleet.reshape(self.num_envs, -1), shape), axis=-1).astype(np.float32)
 
     @property
     def state_dim(self) -> int:
         """Length of :meth:`state`."""
-        return 7 * self.n + self.n_shapes
+        return int(7 * self.n + self.n_shapes)
 
     def _result(self, effort: FloatArray, restarted: IntArray) -> StepResult:
         s, w, idx = self.settings, self.settings.reward, self.agent_index

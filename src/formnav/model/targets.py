@@ -75,7 +75,7 @@ def target_state(
     >>> float(target_state(tr, 1.5).x[0, 0])
     3.0
     """
-    x, y, theta, v, c = motion_state(track, t)
+    x, y, theta, v, c = motion_state(track, t)  # type: ignore[arg-type]  # broadcasts
     if paths is not None and np.any(track.kind == PATH):
         x, y, theta, v, c = (np.array(a, dtype=np.float64) for a in (x, y, theta, v, c))
         for b, i in zip(*np.nonzero(track.kind == PATH), strict=True):

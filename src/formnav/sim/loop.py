@@ -530,9 +530,7 @@ def _member_steps(
             law = target_reaching_law(err, ftv, ftc, ctrl, lim)
             own = True
             if commanding and not np.isnan(command[i, 0]):
-                law = external_command(
-                    law, command[i, 0], command[i, 1], params.command_mode, lim
-                )
+                law = external_command(law, command[i, 0], command[i, 1], params.command_mode, lim)
                 own = not direct_mode
             gamma_i = law.gamma
             if own and safety.reverse_turn and (avoid.turning[b, i] or law.v_raw < lim.v_min):
