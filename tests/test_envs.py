@@ -71,7 +71,10 @@ def test_zero_residuals_reproduce_the_run_bit_for_bit() -> None:
         theirs = getattr(log.final, name)[0]
         np.testing.assert_array_equal(ours[0], theirs, err_msg=name)
         np.testing.assert_array_equal(ours[1], theirs, err_msg=name)
-    np.testing.assert_array_equal(core.packed["stats"].min_pair[0], log.final.stats.min_pair[0])
+    core.flush()  # the clearances' pending steps, evaluated as a run evaluates them
+    for name in ("min_pair", "min_clearance", "min_fp", "max_gamma_step", "path"):
+        ours, theirs = getattr(core.packed["stats"], name), getattr(log.final.stats, name)
+        np.testing.assert_array_equal(ours[1], theirs[0], err_msg=name)
     assert res.outcome == ("timeout", "timeout")
 
 

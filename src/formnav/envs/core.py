@@ -126,13 +126,17 @@ class BatchCore:
         if not self.interpret:
             _first_contact(self.setup, state, progress=True)  # says so when it compiles
         self.packed = fe.pack(self.setup, state, command_mode=mode)
+        # a period is a few steps: the monitor's pending clearances wait (:meth:`flush`)
+        self.packed["params"] = self.packed["params"]._replace(flush_each_call=False)
         self._resettable = _state_arrays(self.packed)
         self._initial = [a.copy() for a, _ in self._resettable]
         ctrl = self.packed["ctrl"]
         self._base_gains = {name: getattr(ctrl, name).copy() for name in GAIN_NAMES}
         self._base_r_int = self.packed["params"].r_int.copy()
-        self.rec = fe.record_buffers(self.steps_per_action, num_envs, self.n)
-        self.k = 0
+        # only the last step of each control period is recorded (``every`` = the period):
+        # the batch's steps start at 1, so a period [k, k + S) ends on a multiple of S
+        self.rec = fe.record_buffers(1, num_envs, self.n)
+        self.k = 1
         self.member_steps: IntArray = np.zeros(num_envs, dtype=np.int64)
         self.np_random = np.random.default_rng()
         self.n_shapes = self.setup.shape_nodes.shape[1]
@@ -185,7 +189,7 @@ class BatchCore:
         if members.size == 0:
             return
         if members.size == self.num_envs:
-            self.k = 0  # a whole-batch reset: every run starts at step 0, as a plain run
+            self.k = 1  # a whole-batch reset (the members' own steps start at 0 all the same)
         for (array, axis), initial in zip(self._resettable, self._initial, strict=True):
             if axis == 0:
                 array[members] = initial[members]
@@ -241,8 +245,11 @@ class BatchCore:
             if np.isnan(a).any():
                 raise EnvError("actions: NaN in the actions; every action must be a number")
             self._apply(a, acting)
-        k0, k1 = self.k, self.k + self.steps_per_action
-        fe.advance(self.packed, self.setup, k0, k1, 1, self.rec, s0=k0, interpret=self.interpret)
+        k0, k1, every = self.k, self.k + self.steps_per_action, self.steps_per_action
+        fe.advance(
+            self.packed, self.setup, k0, k1, every, self.rec, s0=(k1 - 1) // every,
+            interpret=self.interpret,
+        )  # fmt: skip
         self.k = k1
         self.member_steps += self.steps_per_action
         effort = np.zeros((self.num_envs, len(self.agent_ids)))
@@ -273,9 +280,17 @@ class BatchCore:
         cmd[rows[:, None], idx[None, :], 0] = u_v
         cmd[rows[:, None], idx[None, :], 1] = u_g
 
+    def flush(self) -> None:
+        """Evaluate the monitor's pending clearances.
+
+        Before reading the smallest clearances of ``packed["stats"]``; nothing the
+        environments report depends on them.
+        """
+        fe.flush(self.packed)
+
     # ------------------------------------------------------------------ reading
     def _last(self, name: str) -> FloatArray:
-        """Field ``name`` ``(B, N)`` of the period's last step."""
+        """Field ``name`` ``(B, N)`` of the period's last step (the one recorded)."""
         field: FloatArray = self.rec[0][FLOAT_FIELDS.index(name), -1]
         return field
 

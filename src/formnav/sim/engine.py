@@ -110,6 +110,7 @@ def pack(
         command_mode=int(command_mode),
         command=np.full((b_size, n, 2), np.nan),
         k_origin=np.zeros(b_size, dtype=np.int64),
+        flush_each_call=True,
     )
     track = TargetTrack(
         np.asarray(tr.kind, dtype=np.int64).reshape(b_size).copy(),
@@ -205,12 +206,14 @@ def draw_faults(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
     steps = k1 - k0
     loc = np.zeros((b_size, steps if f.localization else 0, n, 3))
     lost = np.zeros((b_size, steps if f.link and f.loss > 0.0 else 0))
+    packed["fdraw"] = (loc, lost)
+    if not (loc.shape[1] or lost.shape[1]):
+        return
     for b, (rng_loc, rng_link) in enumerate(setup.fault_rngs[:b_size]):
         if loc.shape[1]:
             loc[b] = rng_loc.standard_normal((steps, n, 3))
         if lost.shape[1]:
             lost[b] = rng_link.random(steps)
-    packed["fdraw"] = (loc, lost)
 
 
 def record_layout(
@@ -337,6 +340,21 @@ def advance(
     run_steps(packed, k0, k1, every, rec, s0=s0, interpret=interpret)
     if packed["lid"].status.any():
         raise TrackStoreFull(capacity(packed["sto"]))
+
+
+def flush(packed: dict[str, Any]) -> None:
+    """Evaluate the run monitor's pending clearances of every member (no step is taken).
+
+    For a batch packed with ``flush_each_call=False`` (short calls, clearances read
+    later), before its smallest clearances are read.
+    """
+    params = packed["params"]
+    packed["params"] = params._replace(flush_each_call=True)
+    try:
+        k = 0
+        run_steps(packed, k, k, 0, record_buffers(0, *packed["st"][0].shape))
+    finally:
+        packed["params"] = params
 
 
 def record_data(rec: tuple[np.ndarray, ...]) -> dict[str, np.ndarray]:

@@ -124,6 +124,9 @@ class LoopParams(NamedTuple):
     drives, and everywhere in a plain run); ``k_origin`` ``(B,)``: the global step at
     which each member's run started (0 in a plain run; a learning environment restarts
     members at different steps), so member ``b`` is at its own step ``k − k_origin[b]``.
+    ``flush_each_call``: evaluate the run monitor's pending clearances at the end of
+    every call (off where calls are a few steps each and the clearances are read
+    later: :func:`formnav.sim.engine.flush`).
     """
 
     dt: float
@@ -151,6 +154,7 @@ class LoopParams(NamedTuple):
     command_mode: int
     command: FloatArray
     k_origin: IntArray
+    flush_each_call: bool
 
 
 # Float record fields, in this order, in ``rf`` (NRF, T, B, N).
@@ -598,7 +602,7 @@ def _member_steps(
                 t, dt, xb, yb, thb, v[b], gam[b], goal_d, travelled, progress_x, progress_y,
                 progress_t, stalled_s, settled, t_non_finite, t_deadlock, deadlock_s, mparams,
             )  # fmt: skip
-    if monitoring:  # the smallest clearances' pending steps, evaluated
+    if monitoring and params.flush_each_call:  # the smallest clearances' pending steps
         flush_pending(
             enclosing, rot, n_world, prim, ellipses_w, edges_w, min_clearance, min_fp, near_t,
             near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare, mparams,
