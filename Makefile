@@ -46,6 +46,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_engine.py
 	$(PY) benchmarks/bench_metrics.py
 	$(PY) benchmarks/bench_sweep.py
+	$(PY) benchmarks/bench_envs.py
 	bash benchmarks/peers/setup.sh
 	$(PY) benchmarks/peers/run.py
 

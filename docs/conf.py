@@ -77,7 +77,8 @@ nitpick_ignore_regex = [
     (
         r"py:.*",
         r"(numpy|np|npt|numba|scipy|pandas|pd|pyarrow|pa|matplotlib|mpl|shapely|pydantic"
-        r"|pydantic_core|yaml|dask|distributed|tqdm|PIL|imageio_ffmpeg|pytest|hypothesis)"
+        r"|pydantic_core|yaml|dask|distributed|tqdm|PIL|imageio_ffmpeg|pytest|hypothesis"
+        r"|gymnasium|gym|pettingzoo)"
         r"(\..*)?",
     ),
     # the standard library (no intersphinx mapping either)

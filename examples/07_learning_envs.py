@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from formnav import load_scenario
+from formnav.config import ScenarioConfig
 from formnav.envs import FormationVectorEnv
 
 
@@ -43,7 +45,7 @@ def rollout(env: FormationVectorEnv, policy: str, steps: int, seed: int) -> dict
     return {"episodes": len(returns), "mean_return": mean, **outcomes}
 
 
-def steps_per_second(scenario: str, b: int, steps: int) -> float:
+def steps_per_second(scenario: ScenarioConfig, b: int, steps: int) -> float:
     """Environment steps per second of the vector environment at batch size ``b``."""
     env = FormationVectorEnv(scenario, num_envs=b)
     env.reset(seed=0)
@@ -56,9 +58,9 @@ def steps_per_second(scenario: str, b: int, steps: int) -> float:
 
 def main(out_dir: Path, duration: float = 130.0, batches: tuple[int, ...] = (1, 64, 1024)) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
-    scenario = "avoid-formation"
+    scenario = load_scenario("avoid-formation", [f"time.duration={duration}"])
     env = FormationVectorEnv(scenario, num_envs=8, agent="F1")
-    steps = int(round(duration / env.core.period)) + 1  # one episode each (and the resets)
+    steps = round(duration / env.core.period)  # an episode each (the random one: or more)
     lines = []
     for policy in ("random", "scripted"):
         result = rollout(env, policy, steps, seed=0)

@@ -35,6 +35,7 @@ LAYERS = [
     "results",
     "viz",
     "sweep",
+    "envs",
 ]
 _CITATION = re.compile(r"Eqs?\.\s*((?:\(\d+\)(?:\s*[-–]\s*\(\d+\))?(?:\s*,\s*|\s+and\s+)?)+)")
 _GROUP = re.compile(r"\((\d+)\)(?:\s*[-–]\s*\((\d+)\))?")

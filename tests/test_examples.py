@@ -38,7 +38,7 @@ def _number(pattern: str, text: str) -> float:
 
 def test_every_example_is_tested() -> None:
     tested = {"01_single_vehicle", "02_formation", "03_obstacle", "04_paper"}
-    tested |= {"05_custom_formation", "06_gain_sweep"}
+    tested |= {"05_custom_formation", "06_gain_sweep", "07_learning_envs"}
     assert {p.stem for p in EXAMPLES.glob("[0-9][0-9]_*.py")} == tested
 
 
@@ -98,3 +98,13 @@ def test_06_gain_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert {p.name for p in out.iterdir()} == {"sweep.csv", "sweep.png"}
     with (out / "sweep.csv").open() as f:
         assert sum(1 for _ in f) == 41
+
+
+def test_07_learning_envs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("gymnasium", reason="the envs extra (gymnasium) is not installed")
+    out, text = _run("07_learning_envs", tmp_path, capsys, duration=20.0, batches=(1, 4))
+    assert _number(r"random policy: episodes (\d+)", text) >= 8  # 8 envs: each ends once or more
+    assert _number(r"scripted policy: episodes (\d+)", text) == 8  # 20 s: every one times out
+    assert "timeout 8" in text
+    assert _number(r"B = 4: ([\d,]+) env steps/s", text.replace(",", "")) > 0
+    assert (out / "summary.txt").read_text().count("\n") == 4

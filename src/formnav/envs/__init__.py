@@ -1,16 +1,16 @@
 """Learning environments on the batch engine: Gymnasium and PettingZoo views of a scenario.
 
-* :class:`FormationParallelEnv` — PettingZoo ``ParallelEnv``: the followers (or every
-  vehicle) are agents; the others run the paper's controller;
-* :class:`FormationEnv` — Gymnasium ``Env``: one vehicle is the agent;
-* :class:`FormationVectorEnv` — Gymnasium ``VectorEnv``: B copies of that environment in
-  one compiled call (next-step autoreset).
+* :class:`~formnav.envs.parallel.FormationParallelEnv` — PettingZoo ``ParallelEnv``: the
+  followers (or every vehicle) are agents; the others run the paper's controller;
+* :class:`~formnav.envs.gym.FormationEnv` — Gymnasium ``Env``: one vehicle is the agent;
+* :class:`~formnav.envs.gym.FormationVectorEnv` — Gymnasium ``VectorEnv``: B copies of that
+  environment in one compiled call (next-step autoreset).
 
 All three are views of :class:`formnav.envs.core.BatchCore`, which runs the scenario
 through the same time loop as every run; their settings (action mode, observation,
-rewards) are :class:`EnvSettings`.  Gymnasium and PettingZoo come with the ``envs``
-extra (``pip install formnav[envs]``); docs/envs.md describes every observation entry
-and reward term.
+rewards) are :class:`~formnav.envs.settings.EnvSettings`.  Gymnasium and PettingZoo come
+with the ``envs`` extra (``pip install formnav[envs]``); docs/envs.md describes every
+observation entry and reward term.
 """
 
 from __future__ import annotations
@@ -19,14 +19,9 @@ from typing import Any
 
 from formnav.envs.settings import EnvSettings, EnvSettingsError, RewardWeights
 
-__all__ = [
-    "EnvSettings",
-    "EnvSettingsError",
-    "FormationEnv",
-    "FormationParallelEnv",
-    "FormationVectorEnv",
-    "RewardWeights",
-]
+# the environment classes come from __getattr__ (they need gymnasium / pettingzoo) and are
+# documented in formnav.envs.gym and formnav.envs.parallel
+__all__ = ["EnvSettings", "EnvSettingsError", "RewardWeights"]
 
 _LAZY = {
     "FormationEnv": "formnav.envs.gym",

@@ -64,7 +64,7 @@ def _config(scenario: ScenarioConfig | str | Path) -> ScenarioConfig:
 
 
 class BatchCore:
-    """B copies of a scenario stepped together, one control period per :meth:`step`.
+    """B copies of a scenario stepped together, one control period per :meth:`BatchCore.step`.
 
     Parameters
     ----------
