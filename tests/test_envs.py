@@ -120,6 +120,38 @@ def test_gains_actions_scale_the_gains_and_r_int_within_the_factor() -> None:
     assert env.core.packed["ctrl"].kd[0, 2] == pytest.approx(2.0 * base[0])
     assert env.core.packed["params"].r_int[0, 2] == pytest.approx(0.5 * base[1])
     assert env.core.packed["ctrl"].kd[0, 1] == pytest.approx(env.core._base_gains["kd"][0, 1])
+    env.step(np.array([0, 0, 0, 0, 0, 1.0]))  # 2 × R_int would pass R_ext: held below it
+    r_ext = env.core.cfg.penalty.r_ext
+    assert env.core.packed["params"].r_int[0, 2] == pytest.approx(0.95 * r_ext)
+    assert 2.0 * base[1] > r_ext
+
+
+def test_an_unseeded_reset_draws_new_starts_and_a_seeded_one_repeats() -> None:
+    env = FormationEnv(_short(), start_jitter=0.5, start_jitter_theta=0.2)
+    first = env.reset(seed=5)[0]
+    second = env.reset()[0]
+    again = env.reset(seed=5)[0]
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first, second)
+
+
+def test_members_draw_their_own_noise_by_default() -> None:
+    lidar = ("perception.mode=lidar", "lidar.noise_sigma=0.05")
+    core = BatchCore(_short(extra=lidar), 2, env_settings(obstacles="lidar"))
+    core.step(None, restart=np.ones(2, dtype=bool))
+    for _ in range(3):
+        core.step(None)
+    ranges = core.packed["lid"].ranges
+    assert not np.array_equal(ranges[0], ranges[1])
+
+
+def test_stepping_after_the_end_is_a_clear_error() -> None:
+    env = FormationParallelEnv(_short(extra=("time.duration=0.3",)))
+    env.reset(seed=0)
+    while env.agents:
+        env.step({a: np.zeros(2) for a in env.agents})
+    with pytest.raises(EnvError, match="reset"):
+        env.step({})
 
 
 def test_a_collision_terminates_with_the_penalty() -> None:
@@ -209,8 +241,19 @@ def test_unknown_agent_lists_the_vehicles() -> None:
         FormationEnv(_short(), agent="F9")
 
 
+def test_a_control_period_off_the_step_grid_is_refused() -> None:
+    with pytest.raises(EnvError, match="control_period"):
+        FormationEnv(_short(), control_period=0.105)
+
+
 def test_wrong_action_shape_is_an_error() -> None:
     env = FormationEnv(_short())
     env.reset(seed=0)
     with pytest.raises(EnvError, match="shape"):
         env.core.step(np.zeros((1, 1, 3)))
+    with pytest.raises(EnvError, match="shape"):
+        env.step(np.zeros(3))
+    vec = FormationVectorEnv(_short(), num_envs=2)
+    vec.reset(seed=0)
+    with pytest.raises(EnvError, match="shape"):
+        vec.step(np.zeros(4))

@@ -30,7 +30,9 @@ from formnav._typing import BoolArray, FloatArray, IntArray
 from formnav.config import ScenarioConfig
 from formnav.envs.settings import EnvSettings
 from formnav.model.params import COMMAND_DIRECT, COMMAND_NONE, COMMAND_RESIDUAL
+from formnav.model.penalty import braking_reach
 from formnav.scenario import load_scenario
+from formnav.sensing.stage import TrackStoreFull
 from formnav.sim import engine as fe
 from formnav.sim.loop import FLOAT_FIELDS
 from formnav.sim.run import _first_contact
@@ -41,6 +43,9 @@ GAIN_NAMES = ("kd", "kl", "ko", "kx", "ktheta")
 #: Features of each neighbour and each perceived ellipse in an observation.
 NEIGHBOUR_FEATURES = ("x", "y", "cos_dtheta", "sin_dtheta", "v", "present")
 ELLIPSE_FEATURES = ("x", "y", "a", "b", "cos_2omega", "sin_2omega", "present")
+#: ``action: gains`` scales ``R_int`` up to this fraction of ``R_ext`` (the penalty's
+#: ramp from ``R_int`` to ``R_ext`` needs ``R_int < R_ext``).
+R_INT_CAP = 0.95
 #: The agent's own features, in order (target errors and target motion from the last step).
 OWN_FEATURES = ("ex", "ey", "etheta", "d", "target_v", "target_c", "v", "gamma", "avoiding")
 
@@ -112,10 +117,18 @@ class BatchCore:
         self.agent_index = np.asarray([self.ids.index(a) for a in self.agent_ids])
         self.dt = cfg.time.dt
         self.steps_per_action = max(1, round(settings.control_period / self.dt))
+        if abs(self.steps_per_action * self.dt - settings.control_period) > 1e-9 * self.dt:
+            raise EnvError(
+                f"control_period: {settings.control_period} s is not a whole number of the "
+                f"scenario's steps (time.dt = {self.dt} s); use e.g. "
+                f"{self.steps_per_action * self.dt:g} s"
+            )
         self.period = self.steps_per_action * self.dt
         self.max_steps = cfg.time.steps
         configs = (cfg,) * num_envs
         self.setup = build_setup(configs)
+        # member b's noise and fault streams from the scenario's seed + b (member 0 is the
+        # scenario's own run), until a reset seeds them
         n_obstacles = max(len(cfg.obstacles), 1)
         state = initial_state(configs, max_tracks=8 * n_obstacles + 16)
         self.n = state.shape[1]
@@ -133,12 +146,24 @@ class BatchCore:
         ctrl = self.packed["ctrl"]
         self._base_gains = {name: getattr(ctrl, name).copy() for name in GAIN_NAMES}
         self._base_r_int = self.packed["params"].r_int.copy()
+        #: ``action: gains`` scales R_int up to this (below R_ext, where Eq. (22) holds)
+        self.r_int_cap = R_INT_CAP * float(cfg.penalty.r_ext)
+        if settings.action == "gains":  # the braking cap must look as far as R_int may grow
+            params = self.packed["params"]
+            reach = braking_reach(
+                max(float(self._base_r_int.max()) * settings.gain_factor, self.r_int_cap),
+                float(np.max(self.packed["lim"].v_max)), float(np.min(self.packed["lim"].a_max)),
+                self.dt,
+            )  # fmt: skip
+            self.packed["params"] = params._replace(braking_reach=max(params.braking_reach, reach))
         # only the last step of each control period is recorded (``every`` = the period):
         # the batch's steps start at 1, so a period [k, k + S) ends on a multiple of S
         self.rec = fe.record_buffers(1, num_envs, self.n)
         self.k = 1
         self.member_steps: IntArray = np.zeros(num_envs, dtype=np.int64)
-        self.np_random = np.random.default_rng()
+        self.np_random = _jitter_stream(cfg.seed)
+        self.seed_members(np.arange(1, num_envs), [cfg.seed + b for b in range(1, num_envs)])
+        self._contacts = np.zeros((num_envs, self.n), dtype=np.int64)
         self.n_shapes = self.setup.shape_nodes.shape[1]
         self.beams = self.setup.lidar.beams.shape[0]
         self.max_range = float(cfg.lidar.max_range)
@@ -174,10 +199,14 @@ class BatchCore:
         return len(self.observation_names())
 
     # ------------------------------------------------------------------ episodes
+    def seed(self, seed: int) -> None:
+        """Reseed the start-jitter generator (its own stream of ``seed``, spawn key 3)."""
+        self.np_random = _jitter_stream(seed)
+
     def seed_members(self, members: IntArray, seeds: list[int | None]) -> None:
-        """Reseed the jitter generator (first seed) and the members' noise streams."""
-        if seeds and seeds[0] is not None:
-            self.np_random = np.random.default_rng(seeds[0])
+        """Reseed members' noise and fault streams as a scenario with ``seed: s`` seeds them."""
+        if len(seeds) != len(members):
+            raise EnvError(f"seed: {len(seeds)} seeds for {len(members)} environments")
         rngs, fault_rngs = list(self.setup.rngs), list(self.setup.fault_rngs)
         for b, seed in zip(members, seeds, strict=True):
             if seed is not None:
@@ -202,6 +231,7 @@ class BatchCore:
             getattr(self.packed["ctrl"], name)[members] = self._base_gains[name][members]
         params.r_int[members] = self._base_r_int[members]
         self.member_steps[members] = 0
+        self._contacts[members] = 0
         self._jitter(members)
 
     def _jitter(self, members: IntArray) -> None:
@@ -246,10 +276,17 @@ class BatchCore:
                 raise EnvError("actions: NaN in the actions; every action must be a number")
             self._apply(a, acting)
         k0, k1, every = self.k, self.k + self.steps_per_action, self.steps_per_action
-        fe.advance(
-            self.packed, self.setup, k0, k1, every, self.rec, s0=(k1 - 1) // every,
-            interpret=self.interpret,
-        )  # fmt: skip
+        try:
+            fe.advance(
+                self.packed, self.setup, k0, k1, every, self.rec, s0=(k1 - 1) // every,
+                interpret=self.interpret,
+            )  # fmt: skip
+        except TrackStoreFull as exc:
+            raise EnvError(
+                f"a fleet perceived more obstacle tracks than its store holds ({exc.args[0]}); "
+                "the environment cannot enlarge it mid-episode: lower lidar.max_range or "
+                "simplify the scenario's obstacles"
+            ) from None
         self.k = k1
         self.member_steps += self.steps_per_action
         effort = np.zeros((self.num_envs, len(self.agent_ids)))
@@ -267,7 +304,8 @@ class BatchCore:
             sub = np.ix_(rows, idx)
             for j, name in enumerate(GAIN_NAMES):
                 getattr(ctrl, name)[sub] = self._base_gains[name][sub] * factor[..., j]
-            params.r_int[sub] = self._base_r_int[sub] * factor[..., len(GAIN_NAMES)]
+            r_int = self._base_r_int[sub] * factor[..., len(GAIN_NAMES)]
+            params.r_int[sub] = np.minimum(r_int, self.r_int_cap)  # Eq. (22) needs R_int < R_ext
             return
         sub = np.ix_(rows, idx)
         if s.action == "direct":
@@ -286,7 +324,7 @@ class BatchCore:
         Before reading the smallest clearances of ``packed["stats"]``; nothing the
         environments report depends on them.
         """
-        fe.flush(self.packed)
+        fe.flush(self.packed, interpret=self.interpret)
 
     # ------------------------------------------------------------------ reading
     def _last(self, name: str) -> FloatArray:
@@ -397,9 +435,15 @@ class BatchCore:
         s, w, idx = self.settings, self.settings.reward, self.agent_index
         st = self.packed["stats"]
         x, y = self.packed["st"][0], self.packed["st"][1]
+        # a contact at the period's last step, or one that began during the period
+        episodes = st.obstacle_contacts + (
+            st.pair_contacts + st.pair_contacts.transpose(0, 2, 1)
+        ).sum(-1)
         touching = st.touching | (st.pair_touching | st.pair_touching.transpose(0, 2, 1)).any(-1)
+        touching = touching | (episodes > self._contacts)
+        self._contacts = episodes
         dist = np.hypot(x[:, None, :] - x[:, :, None], y[:, None, :] - y[:, :, None])
-        r_int = self.packed["params"].r_int
+        r_int = self._base_r_int  # the scenario's radii (gains actions cannot shrink the breach)
         radius = np.minimum(r_int[:, None, :], r_int[:, :, None])
         np.einsum("bii->bi", dist)[...] = np.inf
         breach = (dist < radius).any(-1)
@@ -437,6 +481,11 @@ class BatchCore:
         for b in restarted:
             outcome[b] = None
         return StepResult(self.observe(), reward, terminated, truncated, tuple(outcome))
+
+
+def _jitter_stream(seed: int) -> np.random.Generator:
+    """The start-jitter generator of ``seed``: a stream of its own (not a run's noise stream)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(3,)))
 
 
 def _state_arrays(packed: dict[str, Any]) -> list[tuple[np.ndarray, int]]:

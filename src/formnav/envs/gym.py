@@ -21,7 +21,7 @@ from gymnasium.vector.utils import batch_space
 
 from formnav._typing import FloatArray
 from formnav.config import ScenarioConfig
-from formnav.envs.core import BatchCore, StepResult
+from formnav.envs.core import BatchCore, EnvError, StepResult
 from formnav.envs.settings import EnvSettings, env_settings
 
 #: The default scenario of the environments.
@@ -79,15 +79,18 @@ class FormationEnv(gym.Env[FloatArray, FloatArray]):
     ) -> tuple[FloatArray, dict[str, Any]]:
         """Back to the scenario's start (jittered, if set) and one period of the paper's law."""
         super().reset(seed=seed)
-        self.core.np_random = self.np_random
-        if seed is not None:
-            self.core.seed_members(np.zeros(1, dtype=np.int64), [seed])
+        if seed is not None:  # the jitter's own stream and the run's noise streams
+            self.core.seed(int(seed))
+            self.core.seed_members(np.zeros(1, dtype=np.int64), [int(seed)])
         res = self.core.step(None, restart=np.ones(1, dtype=bool))
         return res.observation[0, 0], self._info(res)
 
     def step(self, action: FloatArray) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
         """One control period with ``action`` held (``settings.control_period``)."""
-        res = self.core.step(np.asarray(action, dtype=np.float64).reshape(1, 1, -1))
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise EnvError(f"action: shape {a.shape}, expected {self.action_space.shape}")
+        res = self.core.step(a.reshape(1, 1, -1))
         return (
             res.observation[0, 0],
             float(res.reward[0, 0]),
@@ -146,15 +149,15 @@ class FormationVectorEnv(gym.vector.VectorEnv[FloatArray, FloatArray, FloatArray
         seeds: list[int | None]
         if seed is None:
             seeds = [None] * self.num_envs
-        elif isinstance(seed, int):
-            seeds = [seed + b for b in range(self.num_envs)]
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + b for b in range(self.num_envs)]
         else:
-            seeds = list(seed)
+            seeds = [None if s is None else int(s) for s in seed]
+        members = np.arange(self.num_envs)
+        self.core.seed_members(members, seeds)  # checks there is one seed per member
         if seeds[0] is not None:
             self._np_random, self._np_random_seed = gym.utils.seeding.np_random(seeds[0])
-        self.core.np_random = self.np_random
-        members = np.arange(self.num_envs)
-        self.core.seed_members(members, seeds)
+            self.core.seed(seeds[0])
         res = self.core.step(None, restart=np.ones(self.num_envs, dtype=bool))
         self._ended[:] = False
         return res.observation[:, 0], self._infos(res)
@@ -163,8 +166,10 @@ class FormationVectorEnv(gym.vector.VectorEnv[FloatArray, FloatArray, FloatArray
         self, actions: FloatArray
     ) -> tuple[FloatArray, FloatArray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One control period of every member (members whose episode ended restart)."""
-        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 1, -1)
-        res = self.core.step(a, restart=self._ended)
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise EnvError(f"actions: shape {a.shape}, expected {self.action_space.shape}")
+        res = self.core.step(a[:, None, :], restart=self._ended)
         self._ended = res.terminated | res.truncated
         return (
             res.observation[:, 0],
@@ -176,7 +181,10 @@ class FormationVectorEnv(gym.vector.VectorEnv[FloatArray, FloatArray, FloatArray
 
     def _infos(self, res: StepResult) -> dict[str, Any]:
         ended = np.asarray([o is not None for o in res.outcome])
-        infos: dict[str, Any] = {"t": self.core.member_steps * self.core.dt}
+        infos: dict[str, Any] = {
+            "t": self.core.member_steps * self.core.dt,
+            "_t": np.ones(self.num_envs, dtype=bool),
+        }
         if ended.any():
             infos["outcome"] = np.asarray(res.outcome, dtype=object)
             infos["_outcome"] = ended

@@ -18,7 +18,7 @@ from pettingzoo import ParallelEnv
 
 from formnav._typing import FloatArray
 from formnav.config import ScenarioConfig
-from formnav.envs.core import BatchCore, StepResult
+from formnav.envs.core import BatchCore, EnvError, StepResult
 from formnav.envs.gym import DEFAULT_SCENARIO, _spaces
 from formnav.envs.settings import EnvSettings, env_settings
 
@@ -68,8 +68,9 @@ class FormationParallelEnv(ParallelEnv[str, FloatArray, FloatArray]):  # type: i
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, FloatArray], dict[str, dict[str, Any]]]:
         """Back to the scenario's start (jittered, if set) and one period of the paper's law."""
-        if seed is not None:
-            self.core.seed_members(np.zeros(1, dtype=np.int64), [seed])
+        if seed is not None:  # the jitter's own stream and the run's noise streams
+            self.core.seed(int(seed))
+            self.core.seed_members(np.zeros(1, dtype=np.int64), [int(seed)])
         res = self.core.step(None, restart=np.ones(1, dtype=bool))
         self.agents = self.possible_agents[:]
         return self._per_agent(res.observation), {a: self._info(res) for a in self.agents}
@@ -79,6 +80,8 @@ class FormationParallelEnv(ParallelEnv[str, FloatArray, FloatArray]):  # type: i
         dict[str, dict[str, Any]],
     ]:  # fmt: skip
         """One control period with every agent's action held (every live agent must act)."""
+        if not self.agents:
+            raise EnvError("step: the episode has ended (no agents left); call reset() first")
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"actions: no action for agent(s) {missing}")

@@ -342,7 +342,7 @@ def advance(
         raise TrackStoreFull(capacity(packed["sto"]))
 
 
-def flush(packed: dict[str, Any]) -> None:
+def flush(packed: dict[str, Any], *, interpret: bool = False) -> None:
     """Evaluate the run monitor's pending clearances of every member (no step is taken).
 
     For a batch packed with ``flush_each_call=False`` (short calls, clearances read
@@ -352,7 +352,8 @@ def flush(packed: dict[str, Any]) -> None:
     packed["params"] = params._replace(flush_each_call=True)
     try:
         k = 0
-        run_steps(packed, k, k, 0, record_buffers(0, *packed["st"][0].shape))
+        rec = record_buffers(0, *packed["st"][0].shape)
+        run_steps(packed, k, k, 0, rec, interpret=interpret)
     finally:
         packed["params"] = params
 

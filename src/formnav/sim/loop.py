@@ -398,7 +398,7 @@ def _member_steps(
         # (each guard below only skips a call that would change nothing: the interpreted
         # engine pays for every call into a compiled stage)
         own = True  # the vehicle's own law drives it (no direct external command)
-        if commanding and not np.isnan(command[0, 0]):
+        if commanding and not (np.isnan(command[0, 0]) or np.isnan(command[0, 1])):
             law = external_command(law, command[0, 0], command[0, 1], params.command_mode, lim)
             own = not direct_mode
         lead_gamma = law.gamma
@@ -464,7 +464,7 @@ def _member_steps(
         if rec_now:
             _record(rf, s, b, 0, (x[b, 0], y[b, 0], th[b, 0], v_l, lead_gamma, law.v_raw,
                     law.gamma_raw, tx, ty, tth, tv, tc, err.ex, err.ey, err.etheta, err.d,
-                    lyapunov(err, ctrl), psi[0], nearest[0], 0.0, fs.l[b, 0]))  # fmt: skip
+                    lyapunov(err, ctrl), psi_l, nearest[0], 0.0, fs.l[b, 0]))  # fmt: skip
             ri[0, s, b, 0] = 1 if on else 0
             rb[0, s, b, 0] = stop
             rb[1, s, b, 0] = True
@@ -533,7 +533,7 @@ def _member_steps(
             goal_d[i] = np.hypot(gx_i - x[b, i], gy_i - y[b, i])  # to its node
             law = target_reaching_law(err, ftv, ftc, ctrl, lim)
             own = True
-            if commanding and not np.isnan(command[i, 0]):
+            if commanding and not (np.isnan(command[i, 0]) or np.isnan(command[i, 1])):
                 law = external_command(law, command[i, 0], command[i, 1], params.command_mode, lim)
                 own = not direct_mode
             gamma_i = law.gamma
@@ -582,7 +582,7 @@ def _member_steps(
             if rec_now:
                 _record(rf, s, b, i, (x[b, i], y[b, i], th[b, i], v_i, gamma_i, law.v_raw,
                         law.gamma_raw, ftx, fty, ftth, ftv, ftc, err.ex,
-                        err.ey, err.etheta, err.d, lyapunov(err, ctrl), psi[i], nearest[i], h,
+                        err.ey, err.etheta, err.d, lyapunov(err, ctrl), psi_i, nearest[i], h,
                         li))  # fmt: skip
                 ri[0, s, b, i] = 1 if f_on else 0
                 rb[0, s, b, i] = stop_i
