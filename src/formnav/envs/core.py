@@ -29,7 +29,7 @@ from formnav._jit import ready
 from formnav._typing import BoolArray, FloatArray, IntArray
 from formnav.config import ScenarioConfig
 from formnav.envs.settings import EnvSettings
-from formnav.model.params import COMMAND_DIRECT, COMMAND_NONE, COMMAND_RESIDUAL
+from formnav.model.params import COMMAND_CODES, COMMAND_NONE
 from formnav.model.penalty import braking_reach
 from formnav.scenario import load_scenario
 from formnav.sensing.stage import TrackStoreFull
@@ -132,9 +132,7 @@ class BatchCore:
         n_obstacles = max(len(cfg.obstacles), 1)
         state = initial_state(configs, max_tracks=8 * n_obstacles + 16)
         self.n = state.shape[1]
-        mode = {"direct": COMMAND_DIRECT, "residual": COMMAND_RESIDUAL}.get(
-            settings.action, COMMAND_NONE
-        )
+        mode = COMMAND_CODES.get(settings.action, COMMAND_NONE)  # gains: no command
         ready()  # the on-disk compile cache
         if not self.interpret:
             _first_contact(self.setup, state, progress=True)  # says so when it compiles
@@ -202,6 +200,11 @@ class BatchCore:
     def seed(self, seed: int) -> None:
         """Reseed the start-jitter generator (its own stream of ``seed``, spawn key 3)."""
         self.np_random = _jitter_stream(seed)
+
+    def seed_run(self, seed: int) -> None:
+        """Reseed a batch of one: the start jitter and the run's noise streams from ``seed``."""
+        self.seed(seed)
+        self.seed_members(np.zeros(1, dtype=np.int64), [seed])
 
     def seed_members(self, members: IntArray, seeds: list[int | None]) -> None:
         """Reseed members' noise and fault streams as a scenario with ``seed: s`` seeds them."""
@@ -327,6 +330,13 @@ class BatchCore:
         fe.flush(self.packed, interpret=self.interpret)
 
     # ------------------------------------------------------------------ reading
+    def info(self, res: StepResult, b: int = 0) -> dict[str, Any]:
+        """Member ``b``'s info dictionary: its time ``t`` and, where it ended, its ``outcome``."""
+        info: dict[str, Any] = {"t": float(self.member_steps[b] * self.dt)}
+        if res.outcome[b] is not None:
+            info["outcome"] = res.outcome[b]
+        return info
+
     def _last(self, name: str) -> FloatArray:
         """Field ``name`` ``(B, N)`` of the period's last step (the one recorded)."""
         field: FloatArray = self.rec[0][FLOAT_FIELDS.index(name), -1]

@@ -37,8 +37,20 @@ def _spaces(core: BatchCore) -> tuple[spaces.Box, spaces.Box]:
     return obs, act
 
 
-def _agent(core_ids: tuple[str, ...], agent: str | None) -> tuple[str, ...]:
-    return (agent,) if agent is not None else (core_ids[1] if len(core_ids) > 1 else core_ids[0],)
+def _core(
+    scenario: ScenarioConfig | str | Path,
+    num_envs: int,
+    agent: str | None,
+    settings: EnvSettings | dict[str, Any] | None,
+    engine: str,
+    kw: dict[str, Any],
+) -> tuple[EnvSettings, BatchCore]:
+    """The settings and the batch of a single-agent view (default agent: the first follower)."""
+    valid = env_settings(settings, **kw)
+    cfg = BatchCore.config(scenario)
+    ids = cfg.vehicle_ids
+    chosen = agent if agent is not None else (ids[1] if len(ids) > 1 else ids[0])
+    return valid, BatchCore(cfg, num_envs, valid, agent_ids=(chosen,), engine=engine)
 
 
 class FormationEnv(gym.Env[FloatArray, FloatArray]):
@@ -67,10 +79,7 @@ class FormationEnv(gym.Env[FloatArray, FloatArray]):
         engine: str = "numba",
         **kw: Any,
     ) -> None:
-        self.settings = env_settings(settings, **kw)
-        cfg = BatchCore.config(scenario)
-        ids = _agent(tuple(cfg.vehicle_ids), agent)
-        self.core = BatchCore(cfg, 1, self.settings, agent_ids=ids, engine=engine)
+        self.settings, self.core = _core(scenario, 1, agent, settings, engine, kw)
         self.observation_space, self.action_space = _spaces(self.core)  # type: ignore[assignment]
         self.observation_names = self.core.observation_names()
 
@@ -80,10 +89,9 @@ class FormationEnv(gym.Env[FloatArray, FloatArray]):
         """Back to the scenario's start (jittered, if set) and one period of the paper's law."""
         super().reset(seed=seed)
         if seed is not None:  # the jitter's own stream and the run's noise streams
-            self.core.seed(int(seed))
-            self.core.seed_members(np.zeros(1, dtype=np.int64), [int(seed)])
+            self.core.seed_run(int(seed))
         res = self.core.step(None, restart=np.ones(1, dtype=bool))
-        return res.observation[0, 0], self._info(res)
+        return res.observation[0, 0], self.core.info(res)
 
     def step(self, action: FloatArray) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
         """One control period with ``action`` held (``settings.control_period``)."""
@@ -96,14 +104,8 @@ class FormationEnv(gym.Env[FloatArray, FloatArray]):
             float(res.reward[0, 0]),
             bool(res.terminated[0]),
             bool(res.truncated[0]),
-            self._info(res),
+            self.core.info(res),
         )
-
-    def _info(self, res: StepResult) -> dict[str, Any]:
-        info: dict[str, Any] = {"t": float(self.core.member_steps[0] * self.core.dt)}
-        if res.outcome[0] is not None:
-            info["outcome"] = res.outcome[0]
-        return info
 
 
 class FormationVectorEnv(gym.vector.VectorEnv[FloatArray, FloatArray, FloatArray]):
@@ -128,10 +130,7 @@ class FormationVectorEnv(gym.vector.VectorEnv[FloatArray, FloatArray, FloatArray
         engine: str = "numba",
         **kw: Any,
     ) -> None:
-        self.settings = env_settings(settings, **kw)
-        cfg = BatchCore.config(scenario)
-        ids = _agent(tuple(cfg.vehicle_ids), agent)
-        self.core = BatchCore(cfg, num_envs, self.settings, agent_ids=ids, engine=engine)
+        self.settings, self.core = _core(scenario, num_envs, agent, settings, engine, kw)
         self.num_envs = num_envs
         self.single_observation_space, self.single_action_space = _spaces(self.core)
         self.observation_space = batch_space(self.single_observation_space, num_envs)

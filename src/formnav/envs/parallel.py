@@ -18,7 +18,7 @@ from pettingzoo import ParallelEnv
 
 from formnav._typing import FloatArray
 from formnav.config import ScenarioConfig
-from formnav.envs.core import BatchCore, EnvError, StepResult
+from formnav.envs.core import BatchCore, EnvError
 from formnav.envs.gym import DEFAULT_SCENARIO, _spaces
 from formnav.envs.settings import EnvSettings, env_settings
 
@@ -69,11 +69,10 @@ class FormationParallelEnv(ParallelEnv[str, FloatArray, FloatArray]):  # type: i
     ) -> tuple[dict[str, FloatArray], dict[str, dict[str, Any]]]:
         """Back to the scenario's start (jittered, if set) and one period of the paper's law."""
         if seed is not None:  # the jitter's own stream and the run's noise streams
-            self.core.seed(int(seed))
-            self.core.seed_members(np.zeros(1, dtype=np.int64), [int(seed)])
+            self.core.seed_run(int(seed))
         res = self.core.step(None, restart=np.ones(1, dtype=bool))
         self.agents = self.possible_agents[:]
-        return self._per_agent(res.observation), {a: self._info(res) for a in self.agents}
+        return self._per_agent(res.observation), {a: self.core.info(res) for a in self.agents}
 
     def step(self, actions: dict[str, FloatArray]) -> tuple[
         dict[str, FloatArray], dict[str, float], dict[str, bool], dict[str, bool],
@@ -92,7 +91,7 @@ class FormationParallelEnv(ParallelEnv[str, FloatArray, FloatArray]):  # type: i
         rewards = {name: float(res.reward[0, j]) for j, name in enumerate(agents)}
         terminated = {name: bool(res.terminated[0]) for name in agents}
         truncated = {name: bool(res.truncated[0]) for name in agents}
-        infos = {name: self._info(res) for name in agents}
+        infos = {name: self.core.info(res) for name in agents}
         if res.terminated[0] or res.truncated[0]:
             self.agents = []
         return obs, rewards, terminated, truncated, infos
@@ -104,9 +103,3 @@ class FormationParallelEnv(ParallelEnv[str, FloatArray, FloatArray]):  # type: i
 
     def _per_agent(self, observation: FloatArray) -> dict[str, FloatArray]:
         return {name: observation[0, j] for j, name in enumerate(self.possible_agents)}
-
-    def _info(self, res: StepResult) -> dict[str, Any]:
-        info: dict[str, Any] = {"t": float(self.core.member_steps[0] * self.core.dt)}
-        if res.outcome[0] is not None:
-            info["outcome"] = res.outcome[0]
-        return info

@@ -11,6 +11,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from formnav.scenario import format_errors
+
 #: Outcomes that can end an episode (:mod:`formnav.results.outcomes`); ``timeout`` is the
 #: scenario's duration, which truncates instead.
 TERMINAL_OUTCOMES = ("collision", "non_finite", "deadlock", "success")
@@ -108,9 +110,6 @@ def env_settings(settings: EnvSettings | dict[str, Any] | None = None, **kw: Any
     base.update(kw)
     try:
         return EnvSettings(**base)
-    except ValidationError as exc:
-        lines = []
-        for err in exc.errors():
-            where = ".".join(str(p) for p in err["loc"]) or "settings"
-            lines.append(f"  {where}: {err['msg']}")
-        raise EnvSettingsError("invalid environment settings:\n" + "\n".join(lines)) from None
+    except ValidationError as exc:  # the scenario loader's messages: key path, value, fix
+        lines = "\n".join(f"  - {p}" for p in format_errors(exc))
+        raise EnvSettingsError(f"invalid environment settings:\n{lines}") from None

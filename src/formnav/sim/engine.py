@@ -350,10 +350,9 @@ def flush(packed: dict[str, Any], *, interpret: bool = False) -> None:
     """
     params = packed["params"]
     packed["params"] = params._replace(flush_each_call=True)
-    try:
-        k = 0
+    try:  # a call of no steps: only its end-of-call flush runs
         rec = record_buffers(0, *packed["st"][0].shape)
-        run_steps(packed, k, k, 0, rec, interpret=interpret)
+        run_steps(packed, 0, 0, 0, rec, interpret=interpret)
     finally:
         packed["params"] = params
 
