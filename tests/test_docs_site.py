@@ -36,6 +36,7 @@ LAYERS = [
     "viz",
     "sweep",
     "envs",
+    "baselines",
 ]
 _CITATION = re.compile(r"Eqs?\.\s*((?:\(\d+\)(?:\s*[-–]\s*\(\d+\))?(?:\s*,\s*|\s+and\s+)?)+)")
 _GROUP = re.compile(r"\((\d+)\)(?:\s*[-–]\s*\((\d+)\))?")

@@ -90,6 +90,18 @@ def _parser() -> argparse.ArgumentParser:
         "auto (default): numba",
     )
     run.add_argument(
+        "--controller",
+        choices=("paper", "orca", "hl", "hrvo"),
+        default="paper",
+        help="the law every vehicle runs: the paper's (default) or navground's ORCA, HL, HRVO "
+        "(formnav[baselines]; docs/baselines.md)",
+    )
+    run.add_argument(
+        "--cbf",
+        action="store_true",
+        help="filter the commands through the CBF-QP safety filter (formnav[baselines])",
+    )
+    run.add_argument(
         "--fail-on",
         type=_fail_on,
         default=(),
@@ -218,6 +230,39 @@ def _parser() -> argparse.ArgumentParser:
         help="report: the metric columns to draw (default a few margins and errors)",
     )
     sw.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+
+    base = sub.add_parser(
+        "baselines",
+        help="compare the paper's method with navground's ORCA and HL, each with the CBF filter",
+        description="Run every compared controller on the same draws of a suite level into "
+        "DIR (one Parquet table per controller; a stopped comparison resumes) and write the "
+        "side-by-side table as Markdown. Needs formnav[baselines,sweep]. See docs/baselines.md.",
+    )
+    base.add_argument("-o", "--out", type=Path, required=True, metavar="DIR", help="results folder")
+    base.add_argument(
+        "--sweep", default="suite-1", metavar="SWEEP", help="the suite level (default suite-1)"
+    )
+    base.add_argument(
+        "--samples",
+        type=_positive_int,
+        default=1000,
+        metavar="N",
+        help="draws (runs) per controller",
+    )
+    base.add_argument(
+        "--only",
+        type=lambda t: tuple(w.strip() for w in t.split(",") if w.strip()),
+        metavar="NAME[,NAME…]",
+        help="controllers to run (default all: paper, paper+cbf, robust, robust+cbf, orca, "
+        "orca+cbf, hl, hl+cbf)",
+    )
+    base.add_argument(
+        "--workers", type=_positive_int, default=2, metavar="N", help="worker processes (2)"
+    )
+    base.add_argument(
+        "--markdown", type=Path, metavar="FILE", help="the table's Markdown file (DIR/baselines.md)"
+    )
+    base.add_argument("-q", "--quiet", action="store_true", help="no progress bar or table")
 
     ros = sub.add_parser(
         "export-ros",
@@ -382,8 +427,13 @@ def _simulate_and_write(
     out_dir: Path,
     spill: Path,
 ) -> dict[str, Any]:
+    baseline = args.controller != "paper" or args.cbf
+    info = {"controller": args.controller, "cbf_filter": bool(args.cbf)} if baseline else None
     try:
-        log = simulate(cfg, progress=not args.quiet, engine=args.engine, spill=spill)
+        if baseline:
+            log = _run_baseline(args, cfg)
+        else:
+            log = simulate(cfg, progress=not args.quiet, engine=args.engine, spill=spill)
     except (KeyboardInterrupt, _Terminated) as exc:
         raise _interrupted(
             exc, "during the simulation", f"nothing was written and '{out_dir}' is as it was"
@@ -418,6 +468,7 @@ def _simulate_and_write(
             argv=["formnav", *argv],
             trajectory=args.trajectory,
             extra=extras if args.animate or args.replay else None,
+            info=info,
         )
     except (KeyboardInterrupt, _Terminated) as exc:
         raise _interrupted(
@@ -425,6 +476,35 @@ def _simulate_and_write(
             "while writing the outputs",
             f"the partial outputs were removed and '{out_dir}' is as it was",
         ) from None
+
+
+def _run_baseline(args: argparse.Namespace, cfg: ScenarioConfig) -> RunLog:
+    """The run under ``--controller`` / ``--cbf`` (:func:`formnav.baselines.run.run_baseline`)."""
+    from tqdm import tqdm
+
+    if args.engine == "numpy":
+        raise EngineError(
+            "--engine numpy: the baseline controllers run on the compiled loop; "
+            "leave --engine out (or use numba)"
+        )
+    try:
+        from formnav.baselines.run import run_baseline
+        from formnav.baselines.settings import baseline_settings
+
+        settings = baseline_settings(controller=args.controller, cbf=args.cbf)
+        with tqdm(
+            total=cfg.time.steps, disable=args.quiet, desc=f"{cfg.name} ({settings.label})",
+            unit="step", unit_scale=True, leave=False,
+        ) as bar:  # fmt: skip
+
+            def tick(k: int, steps: int) -> None:
+                bar.n = k
+                bar.refresh()
+
+            log, _ = run_baseline([cfg], settings, keep="log", tick=tick)
+    except ModuleNotFoundError as exc:
+        raise EngineError(f"{exc.args[0]}; pip install 'formnav[baselines]'") from None
+    return log
 
 
 def _need_pyarrow() -> None:
@@ -634,6 +714,8 @@ def _command(args: argparse.Namespace, argv: Sequence[str]) -> int:
         return _cmd_sweep(args, argv)
     if args.command == "export-ros":
         return _cmd_export_ros(args)
+    if args.command == "baselines":
+        return _cmd_baselines(args, argv)
     return _cmd_scenarios()
 
 
@@ -672,6 +754,49 @@ def _cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
             f"{result.done_now} runs now, {result.done_before} stored before; "
             f"{result.wall_s:.1f} s; table in {result.out_dir}/runs.parquet"
         )
+    return 0
+
+
+def _cmd_baselines(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from tqdm import tqdm
+
+    from formnav.baselines.study import COMPARED, StudyError, run_comparison, write_markdown
+    from formnav.sweep.spec import SweepError
+
+    bars: dict[str, Any] = {}
+
+    def progress(label: str, done: int, total: int) -> None:
+        if args.quiet:
+            return
+        if label not in bars:
+            bars[label] = tqdm(total=total, desc=label, unit="run", leave=True)
+        bars[label].n = done
+        bars[label].refresh()
+
+    try:
+        try:
+            run_comparison(
+                args.out, sweep=args.sweep, samples=args.samples,
+                labels=args.only or tuple(COMPARED), workers=args.workers, progress=progress,
+            )  # fmt: skip
+        except (KeyboardInterrupt, _Terminated) as exc:
+            raise _interrupted(
+                exc, "during the comparison", "every finished controller is stored; rerun the "
+                "same command to run only the others",
+            ) from None  # fmt: skip
+        finally:
+            for bar in bars.values():
+                bar.close()
+        dest = write_markdown(args.out, args.markdown, command=["formnav", *argv])
+    except (StudyError, SweepError) as exc:
+        print(f"formnav: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:
+        print(f"formnav: {exc}; pip install 'formnav[baselines,sweep]'", file=sys.stderr)
+        return 2
+    if not args.quiet:
+        print(dest.read_text(encoding="utf-8"))
+        print(f"table in {dest}; runs in {args.out}/*.parquet")
     return 0
 
 

@@ -34,7 +34,6 @@ from formnav.model.penalty import braking_reach
 from formnav.scenario import load_scenario
 from formnav.sensing.stage import TrackStoreFull
 from formnav.sim import engine as fe
-from formnav.sim.loop import FLOAT_FIELDS
 from formnav.sim.run import _first_contact
 from formnav.sim.state import build_setup, initial_state, member_streams
 
@@ -139,7 +138,7 @@ class BatchCore:
         self.packed = fe.pack(self.setup, state, command_mode=mode)
         # a period is a few steps: the monitor's pending clearances wait (:meth:`flush`)
         self.packed["params"] = self.packed["params"]._replace(flush_each_call=False)
-        self._resettable = _state_arrays(self.packed)
+        self._resettable = fe.state_arrays(self.packed)
         self._initial = [a.copy() for a, _ in self._resettable]
         ctrl = self.packed["ctrl"]
         self._base_gains = {name: getattr(ctrl, name).copy() for name in GAIN_NAMES}
@@ -339,8 +338,7 @@ class BatchCore:
 
     def _last(self, name: str) -> FloatArray:
         """Field ``name`` ``(B, N)`` of the period's last step (the one recorded)."""
-        field: FloatArray = self.rec[0][FLOAT_FIELDS.index(name), -1]
-        return field
+        return fe.last_sample(self.rec, name)
 
     def observe(self) -> FloatArray:
         """Every agent's observation ``(B, A, D)`` (float32; vehicle frame, SI units)."""
@@ -496,19 +494,3 @@ class BatchCore:
 def _jitter_stream(seed: int) -> np.random.Generator:
     """The start-jitter generator of ``seed``: a stream of its own (not a run's noise stream)."""
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(3,)))
-
-
-def _state_arrays(packed: dict[str, Any]) -> list[tuple[np.ndarray, int]]:
-    """Every array of ``packed`` that a run changes, with its member axis.
-
-    The state (poses, formation, avoidance, track stores, run monitor) and the loop's
-    work arrays that carry over from step to step; the set-up's constants are left.
-    """
-    out: list[tuple[np.ndarray, int]] = []
-    for name in ("st", "fs", "avoid", "sto", "stats", "mwork"):
-        out += [(a, 0) for a in packed[name]]
-    work = packed["work"]
-    out += [(a, 1 if j == 4 else 0) for j, a in enumerate(work)]  # dist_all is (2, B, K)
-    lid = packed["lid"]
-    out += [(lid.ranges, 0), (lid.status, 0), (lid.lead_range, 0)]
-    return out

@@ -20,6 +20,8 @@ from typing import Any
 import numba
 import numpy as np
 
+from formnav._jit import ready
+from formnav._typing import FloatArray
 from formnav.config import ScenarioConfig
 from formnav.model.params import COMMAND_NONE, ControlParams, StopRule, VehicleLimits
 from formnav.model.penalty import braking_reach
@@ -57,7 +59,11 @@ def pack(
     simulation; the stats stay at their initial values).  ``command_mode``: how the
     external commands in ``packed["params"].command`` (all NaN: none) enter the laws
     (a ``COMMAND_*`` code of :mod:`formnav.model.params`; :mod:`formnav.envs`).
+    Switches the on-disk compile cache on (:func:`formnav._jit.ready`): the engine is in
+    use from here, also for callers that drive :func:`advance` themselves (benchmarks,
+    baselines).
     """
+    ready()
     b_size, n = state.shape
     shape = (b_size, n)
     lim, ctrl, stop = setup.limits, setup.control, setup.stop
@@ -216,6 +222,25 @@ def draw_faults(packed: dict[str, Any], setup: Setup, k0: int, k1: int) -> None:
             lost[b] = rng_link.random(steps)
 
 
+def state_arrays(packed: dict[str, Any]) -> list[tuple[np.ndarray, int]]:
+    """Every array of ``packed`` that a run changes, with its member axis.
+
+    What a member's restart (:mod:`formnav.envs`) or a look-ahead step that is undone
+    (:mod:`formnav.baselines`) copies and writes back.
+
+    The state (poses, formation, avoidance, track stores, run monitor) and the loop's
+    work arrays that carry over from step to step; the set-up's constants are left.
+    """
+    out: list[tuple[np.ndarray, int]] = []
+    for name in ("st", "fs", "avoid", "sto", "stats", "mwork"):
+        out += [(a, 0) for a in packed[name]]
+    work = packed["work"]
+    out += [(a, 1 if j == 4 else 0) for j, a in enumerate(work)]  # dist_all is (2, B, K)
+    lid = packed["lid"]
+    out += [(lid.ranges, 0), (lid.status, 0), (lid.lead_range, 0)]
+    return out
+
+
 def record_layout(
     samples: int, b_size: int, n: int, scans: int = 0, beams: int = 0
 ) -> tuple[tuple[tuple[int, ...], Any], ...]:
@@ -355,6 +380,12 @@ def flush(packed: dict[str, Any], *, interpret: bool = False) -> None:
         run_steps(packed, 0, 0, 0, rec, interpret=interpret)
     finally:
         packed["params"] = params
+
+
+def last_sample(rec: tuple[np.ndarray, ...], name: str) -> FloatArray:
+    """Float field ``name`` ``(B, N)`` of the last step sample of record buffers ``rec``."""
+    field: FloatArray = rec[0][fe.FLOAT_FIELDS.index(name), -1]
+    return field
 
 
 def record_data(rec: tuple[np.ndarray, ...]) -> dict[str, np.ndarray]:

@@ -10,7 +10,6 @@ and their order are described in :mod:`formnav.sim.loop`.
 
 from __future__ import annotations
 
-from formnav._jit import ready
 from formnav.sim.engine import advance, pack, record_buffers, record_data, unpack
 from formnav.sim.records import FleetState, StepRecord
 from formnav.sim.state import Setup
@@ -46,8 +45,7 @@ def step(
     """
     if engine not in STEP_ENGINES:
         raise ValueError(f"engine: unknown engine {engine!r}; use one of {', '.join(STEP_ENGINES)}")
-    ready()  # the on-disk compile cache
-    packed = pack(setup, state)
+    packed = pack(setup, state)  # (switches the on-disk compile cache on)
     rec = record_buffers(1, *state.shape)
     k = state.k
     advance(packed, setup, k, k + 1, 1, rec, s0=k, interpret=engine == "numpy")

@@ -160,7 +160,8 @@ class SweepResult:
     complete: bool
 
 
-def _write_json(path: Path, data: Mapping[str, Any]) -> None:
+def write_json(path: Path, data: Mapping[str, Any]) -> None:
+    """``data`` as indented JSON at ``path``, written whole or not at all."""
     atomic_write(path, lambda p: p.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8"))
 
 
@@ -233,7 +234,7 @@ def prepare_folder(
     manifest.update(
         status="running", command=list(argv), versions=_versions(), host=socket.gethostname()
     )
-    _write_json(manifest_path, manifest)
+    write_json(manifest_path, manifest)
     return manifest
 
 
@@ -290,7 +291,7 @@ def _rows(
             "seed": run.seed,
             "sample": run.sample,
         }
-        values = {key: _cell(run.values.get(key)) for key in columns}
+        values = {key: cell(run.values.get(key)) for key in columns}
         tail = {
             "wall_time_s": share,
             "chunk_runs": len(chunk),
@@ -301,7 +302,7 @@ def _rows(
     return rows
 
 
-def _cell(value: Any) -> Any:
+def cell(value: Any) -> Any:
     """A swept value as a table cell: scalars as they are, anything else as JSON text."""
     if value is None or isinstance(value, bool | int | float | str):
         return value
@@ -475,7 +476,7 @@ def run_sweep(
         table=TABLE,
         rows=rows or manifest.get("rows"),
     )
-    _write_json(out / MANIFEST, manifest)
+    write_json(out / MANIFEST, manifest)
     return SweepResult(
         out, len(runs), len(runs) - len(todo), len(todo), outcomes,
         time.perf_counter() - start, sim_s, True,
