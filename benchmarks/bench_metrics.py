@@ -54,8 +54,8 @@ def _batch_seconds(configs: list[Any], monitor: bool) -> tuple[float, Any]:
     return time.perf_counter() - t0, (packed, setup, state)
 
 
-def _with_metrics_seconds(configs: list[Any]) -> float:
-    """The loop with its monitor and metrics, plus ``run_metrics`` of every member."""
+def _with_metrics_seconds(configs: list[Any]) -> tuple[float, float]:
+    """The loop with its monitor and metrics, and ``run_metrics`` of every member (seconds each)."""
     from formnav.results.log import RunLog
     from formnav.results.metrics import run_metrics
     from formnav.sim import engine as fr
@@ -66,7 +66,7 @@ def _with_metrics_seconds(configs: list[Any]) -> float:
     log = RunLog(t=np.zeros(0), data={}, final=final, configs=tuple(configs))
     metrics = [run_metrics(log, b) for b in range(len(configs))]
     assert len(metrics) == len(configs)
-    return loop_s + time.perf_counter() - t0
+    return loop_s, time.perf_counter() - t0
 
 
 def _logged_seconds_per_run(configs: list[Any]) -> float:
@@ -91,11 +91,14 @@ def main() -> None:
     configs = randomized_formations(runs, 0, duration)
     _batch_seconds(configs[:2], True)  # compile / load the cache
     _batch_seconds(configs[:2], False)
-    bare, full = [], []
+    bare, loop, dicts = [], [], []
     for _ in range(repeats):  # interleaved, so drifts of the machine hit both alike
         bare.append(_batch_seconds(configs, monitor=False)[0])
-        full.append(_with_metrics_seconds(configs))
-    t_bare, t_full = statistics.median(bare), statistics.median(full)
+        loop_s, dicts_s = _with_metrics_seconds(configs)
+        loop.append(loop_s)
+        dicts.append(dicts_s)
+    t_bare, t_loop, t_dicts = (statistics.median(x) for x in (bare, loop, dicts))
+    t_full = t_loop + t_dicts
     per_run = _logged_seconds_per_run(configs)
     n = len(configs[0].fleet.followers.resolved()) + 1
     vsteps = runs * configs[0].time.steps * n
@@ -105,6 +108,9 @@ def main() -> None:
           f"{vsteps / t_bare / 1e6:6.2f}M vehicle-steps/s")  # fmt: skip
     print(f"  with outcomes and all metrics in the loop: {t_full:7.2f} s  "
           f"{vsteps / t_full / 1e6:6.2f}M vehicle-steps/s")  # fmt: skip
+    print(f"    of which the loop with its monitor {t_loop:.2f} s "
+          f"({100 * (t_loop - t_bare) / t_bare:+.1f} %), run_metrics of every member "
+          f"{t_dicts:.2f} s ({100 * t_dicts / t_bare:+.1f} %)")  # fmt: skip
     print(f"  metrics' share: {100 * (t_full - t_bare) / t_bare:+.1f} % of the simulation "
           "(target ≤ 10 %)")  # fmt: skip
     print(f"  from logs (full log + compute_metrics per run, {LOGGED_RUNS} runs scaled to "

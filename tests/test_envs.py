@@ -72,8 +72,12 @@ def test_zero_residuals_reproduce_the_run_bit_for_bit() -> None:
         np.testing.assert_array_equal(ours[0], theirs, err_msg=name)
         np.testing.assert_array_equal(ours[1], theirs, err_msg=name)
     core.flush()  # the clearances' pending steps, evaluated as a run evaluates them
-    for name in ("min_pair", "min_clearance", "min_fp", "max_gamma_step", "path"):
-        ours, theirs = getattr(core.packed["stats"], name), getattr(log.final.stats, name)
+    ours_st, theirs_st = core.packed["stats"], log.final.stats
+    for name in ("min_pair", "min_clearance", "min_fp"):
+        ours, theirs = getattr(ours_st, name), getattr(theirs_st, name)
+        np.testing.assert_array_equal(ours[1], theirs[0], err_msg=name)
+    for name in ("max_gamma_step", "path"):  # per-vehicle records
+        ours, theirs = ours_st.vehicle[name], theirs_st.vehicle[name]
         np.testing.assert_array_equal(ours[1], theirs[0], err_msg=name)
     assert res.outcome == ("timeout", "timeout")
 

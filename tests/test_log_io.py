@@ -15,6 +15,7 @@ from formnav.behaviour.switching import FormationState
 from formnav.reference.perception import Ellipse
 from formnav.results.io import LOG_NAME, write_run_dir
 from formnav.results.log import LOG_FORMAT, RECORD_FIELDS, LogError, RunLog
+from formnav.sim.monitor import RunStats
 
 
 @pytest.fixture(scope="module")
@@ -68,6 +69,15 @@ def assert_logs_equal(a: RunLog, b: RunLog) -> None:
     assert isinstance(fb.avoid, AvoidState)
     for name in AvoidState._fields:
         _same_array(getattr(fa.avoid, name), getattr(fb.avoid, name))
+    assert isinstance(fb.stats, RunStats)
+    for name in RunStats._fields:  # what the run monitor accumulated, metrics included
+        sa, sb = getattr(fa.stats, name), getattr(fb.stats, name)
+        if sa.dtype.names:  # the per-vehicle records: field by field (NaN == NaN)
+            assert sb.dtype == sa.dtype
+            for field in sa.dtype.names:
+                _same_array(sa[field], sb[field])
+        else:
+            _same_array(sa, sb)
     assert len(fa.tracks) == len(fb.tracks)
     for ta, tb in zip(fa.tracks, fb.tracks, strict=True):
         assert isinstance(tb, tuple)

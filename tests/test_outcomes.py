@@ -59,6 +59,10 @@ def test_outcome_of_each_constructed_case(case: tuple[str, RunLog]) -> None:
     if expected == "success":
         assert all(out["settled"].values())
         assert out["first_collision_s"] is None
+    if all(out["settled"].values()):  # also after a collision (crossing: both end on their nodes)
+        _assert_time_to_goal(log, out)
+    else:
+        assert out["time_to_goal_s"] is None
     if expected == "deadlock":
         assert not out["settled"]["F1"]
         assert not out["settled"]["F2"]
@@ -70,6 +74,23 @@ def test_outcome_of_each_constructed_case(case: tuple[str, RunLog]) -> None:
     if expected == "collision":
         assert out["first_collision_s"] is not None
         assert out["vehicle_obstacle_contacts"] + out["vehicle_vehicle_contacts"] >= 1
+
+
+def _assert_time_to_goal(log: RunLog, out: dict[str, object]) -> None:
+    """Each vehicle's settled time against the last logged step with ``d`` outside the tolerance.
+
+    Oracle perception and no faults: the logged ``d`` is the distance the monitor judges
+    (to the leader's static goal, to a follower's node).
+    """
+    cfg = log.configs[0]
+    since = out["settled_since_s"]
+    assert isinstance(since, dict)
+    for i, vid in enumerate(log.vehicle_ids()):
+        tol = cfg.outcome.goal_tolerance if i == 0 else cfg.outcome.node_tolerance
+        outside = np.flatnonzero(log["d"][:, 0, i] >= tol)
+        expected = log.t[outside[-1]] + log.dt if outside.size else 0.0
+        assert since[vid] == pytest.approx(expected, abs=1e-9), vid
+    assert out["time_to_goal_s"] == max(since.values())
 
 
 def test_monitor_agrees_with_the_shapely_metrics(case: tuple[str, RunLog]) -> None:

@@ -32,7 +32,7 @@ import platform
 import shutil
 import sys
 import tempfile
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -515,13 +515,15 @@ def write_run_dir(
     argv: Sequence[str] | None = None,
     trajectory: str = "csv",
     extra: Callable[[Path], Any] | None = None,
+    info: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Write every output of batch member ``b`` into ``out_dir``; return its metrics.
 
     ``log.npz`` holds the whole log (every batch member); the trajectory, metrics,
     figures and ``run.json`` describe member ``b``.  ``trajectory``: ``csv``,
     ``parquet`` or ``both``.  ``extra(folder)`` writes more outputs (the CLI's
-    animation) into the folder before it is finished.  Everything is written to
+    animation) into the folder before it is finished.  ``info``: more provenance for
+    ``run.json`` (the controller of a baseline run).  Everything is written to
     :func:`staging_dir` first and then replaces ``out_dir`` (an earlier run's outputs,
     animation included, never linger beside the new ones).
 
@@ -552,5 +554,6 @@ def write_run_dir(
             save_figures(log, stage / "figures", b=b)
         if extra is not None:
             extra(stage)
-        _atomic_write(stage / "run.json", json.dumps(run_info(log, b, argv), indent=2) + "\n")
+        provenance = run_info(log, b, argv) | dict(info or {})
+        _atomic_write(stage / "run.json", json.dumps(provenance, indent=2) + "\n")
     return metrics

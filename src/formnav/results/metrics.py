@@ -362,35 +362,36 @@ def run_metrics(log: RunLog, b: int = 0) -> dict[str, Any]:
     has_obstacles = bool(cfg.obstacles)
     vehicles = {}
     for i, vid in enumerate(ids):
-        after = bool(st.after[b, i])
-        n_after = int(st.after_n[b, i])
+        vr = st.vehicle[b, i]  # the vehicle's record of per-vehicle metrics
+        after = bool(vr["after"])
+        n_after = int(vr["after_n"])
         vehicles[vid] = {
-            "final_d_m": float(st.last_d[b, i]),
-            "final_etheta_deg": float(np.degrees(abs(st.last_etheta[b, i]))),
-            "final_ey_m": float(abs(st.last_ey[b, i])),
+            "final_d_m": float(vr["last_d"]),
+            "final_etheta_deg": float(np.degrees(abs(vr["last_etheta"]))),
+            "final_ey_m": float(abs(vr["last_ey"])),
             "d_at_s": {f"{w:g}": _value(st.d_at[b, i, j]) for j, w in enumerate(D_SAMPLE_TIMES_S)},
-            "max_d_m": float(st.max_d[b, i]),
-            "time_to_converge_s": float(st.conv_from[b, i]) if st.inside[b, i] else None,
-            "stop_time_s": _value(st.stop_t[b, i]),
-            "max_abs_gamma_deg": float(np.degrees(st.max_gamma[b, i])),
-            "gamma_saturated_fraction": float(st.gamma_sat[b, i] / steps),
-            "max_gamma_step_deg": float(np.degrees(st.max_gamma_step[b, i])),
-            "v_saturated_fraction": float(st.v_sat[b, i] / steps),
-            "max_v_mps": float(st.max_v[b, i]),
-            "distance_travelled_m": float(st.path[b, i]),
-            "penalty_stop_time_s": float(st.psi_zero[b, i] * dt),
-            "min_psi": float(st.min_psi[b, i]),
+            "max_d_m": float(vr["max_d"]),
+            "time_to_converge_s": float(vr["conv_from"]) if vr["inside"] else None,
+            "stop_time_s": _value(vr["stop_t"]),
+            "max_abs_gamma_deg": float(np.degrees(vr["max_gamma"])),
+            "gamma_saturated_fraction": float(vr["gamma_sat"] / steps),
+            "max_gamma_step_deg": float(np.degrees(vr["max_gamma_step"])),
+            "v_saturated_fraction": float(vr["v_sat"] / steps),
+            "max_v_mps": float(vr["max_v"]),
+            "distance_travelled_m": float(vr["path"]),
+            "penalty_stop_time_s": float(vr["psi_zero"] * dt),
+            "min_psi": float(vr["min_psi"]),
             "rms_d_after_converge_m": (
-                float(np.sqrt(st.after_d2[b, i] / n_after)) if n_after else None
+                float(np.sqrt(vr["after_d2"] / n_after)) if n_after else None
             ),
-            "max_d_after_converge_m": float(st.after_dmax[b, i]) if after else None,
+            "max_d_after_converge_m": float(vr["after_dmax"]) if after else None,
             "rms_etheta_after_converge_deg": (
-                float(np.degrees(np.sqrt(st.after_e2[b, i] / n_after))) if n_after else None
+                float(np.degrees(np.sqrt(vr["after_e2"] / n_after))) if n_after else None
             ),
             "max_etheta_after_converge_deg": (
-                float(np.degrees(st.after_emax[b, i])) if after else None
+                float(np.degrees(vr["after_emax"])) if after else None
             ),
-            "node_infeasible_steps": int(st.infeasible[b, i]),
+            "node_infeasible_steps": int(vr["infeasible"]),
         }
     obstacle_hits = int(st.obstacle_contacts[b].sum())
     vehicle_hits = int(st.pair_contacts[b][upper].sum())
@@ -439,11 +440,10 @@ def _settling_from_stats(log: RunLog, b: int) -> dict[str, list[float | None]]:
     out: dict[str, list[float | None]] = {}
     for i in range(1, len(ids)):
         row = [_value(st.settle[b, w, i]) for w in range(kept)]
+        vr = st.vehicle[b, i]
         if open_window:
             row.append(
-                float(st.settle_from[b, i] - st.window_t[b])
-                if st.last_d[b, i] < CONVERGED_D_M
-                else None
+                float(vr["settle_from"] - st.window_t[b]) if vr["last_d"] < CONVERGED_D_M else None
             )
         out[ids[i]] = row
     return out

@@ -12,6 +12,10 @@ first that applies of
    and every follower within ``outcome.node_tolerance`` of its node;
 5. ``timeout`` — the run ended before any of these.
 
+``time_to_goal_s`` is the time from which the whole fleet stayed settled to the end
+(``None`` unless every vehicle is settled at the end); ``settled_since_s`` the same per
+vehicle.
+
 The margins come with it: the smallest pair distance against the pair's smaller
 ``R_int``, the smallest reference-point clearance to an obstacle's enclosing ellipse
 against ``M_v``, and the time spent below each.  :func:`warnings` lists what a summary
@@ -60,6 +64,7 @@ def classify(log: RunLog, b: int = 0) -> dict[str, Any]:
     worst = int(np.argmin(pair_min - r_pair)) if pair_min.size else -1
     clearance = st.min_clearance[b]
     stalled = {vid: float(st.stalled_s[b, i]) for i, vid in enumerate(ids) if st.stalled_s[b, i]}
+    since = {vid: float(st.settled_t[b, i]) if settled[i] else None for i, vid in enumerate(ids)}
     return {
         "outcome": outcome,
         "non_finite_at_s": _seen(st.t_non_finite[b]),
@@ -67,6 +72,8 @@ def classify(log: RunLog, b: int = 0) -> dict[str, Any]:
         "deadlocked_since_s": _seen(st.t_deadlock[b] - cfg.outcome.deadlock_window),
         "deadlock_time_s": float(st.deadlock_s[b]),
         "settled": {vid: bool(settled[i]) for i, vid in enumerate(ids)},
+        "settled_since_s": since,
+        "time_to_goal_s": float(st.settled_t[b].max()) if bool(settled.all()) else None,
         "final_goal_distance_m": {vid: _seen(st.goal_d[b, i]) for i, vid in enumerate(ids)},
         "stalled_time_s": stalled,
         "vehicle_vehicle_contacts": int(st.pair_contacts[b].sum()),

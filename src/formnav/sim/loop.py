@@ -97,7 +97,6 @@ from formnav.sim.monitor import (
     sample_index,
     tally_member,
     tally_vehicle,
-    vehicle_tally,
 )
 
 #: The engine's tuples of state, parameter and work arrays.
@@ -259,7 +258,7 @@ def _member_steps(
         stats.progress_y[b],
         stats.progress_t[b],
     )
-    stalled_s, settled = stats.stalled_s[b], stats.settled[b]
+    stalled_s, settled, settled_t = stats.stalled_s[b], stats.settled[b], stats.settled_t[b]
     t_collision, below_r_int_s = stats.t_collision[b], stats.below_r_int_s[b]
     below_margin_s, min_pair_margin = stats.below_margin_s[b], stats.min_pair_margin[b]
     t_non_finite, t_deadlock, deadlock_s = (
@@ -267,14 +266,13 @@ def _member_steps(
         stats.t_deadlock[b],
         stats.deadlock_s[b],
     )
-    min_fp, vt = stats.min_fp[b], vehicle_tally(stats, b)
+    min_fp, vt, d_at = stats.min_fp[b], stats.vehicle[b], stats.d_at[b]
     min_pair, pair_next = stats.min_pair[b : b + 1], stats.pair_next[b]
     bounds = (min_fp, near_t, near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare, min_pair, pair_next)
     settle, event_t, event_on = stats.settle[b], stats.event_t[b], stats.event_on[b]
     shape_prev, mode_prev = stats.shape_prev[b], stats.mode_prev[b]
     window_t, n_windows = stats.window_t[b], stats.n_windows[b]
     n_events, avoid_s = stats.n_events[b], stats.avoid_s[b]
-    settle_from = vt.settle_from
     enclosing, rot, prim = mworld.enclosing[b], mworld.rot[b], mworld.prim[b]
     ellipses_w, edges_w, n_world = mworld.ellipses[b], mworld.edges[b], mworld.n_obstacles[b]
     monitoring = params.monitor
@@ -378,7 +376,7 @@ def _member_steps(
         if monitoring:
             sample = sample_index(k, mparams.d_at_k)
             shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s = tally_member(
-                k, t, dt, fs.shape[b], 1 if on else 0, goal_d, settle, settle_from, event_t,
+                k, t, dt, fs.shape[b], 1 if on else 0, goal_d, settle, vt, event_t,
                 event_on, shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s,
                 mparams,
             )  # fmt: skip
@@ -456,7 +454,7 @@ def _member_steps(
             t_non_finite = tally_vehicle(
                 0, k, t, dt, x[b, 0], y[b, 0], float(err.d), float(err.etheta), float(err.ey),
                 float(lead_gamma), float(law.gamma_raw), float(v_l), float(law.v_raw), psi_l,
-                bool(stop), True, lim.gamma_max, lim.v_min, lim.v_max, vt, mparams,
+                bool(stop), True, lim.gamma_max, lim.v_min, lim.v_max, vt, d_at, mparams,
                 t_non_finite, sample,
             )  # fmt: skip
         rec_now = every > 0 and k_global % every == 0
@@ -577,7 +575,7 @@ def _member_steps(
                     i, k, t, dt, x[b, i], y[b, i], float(err.d), float(err.etheta),
                     float(err.ey), float(gamma_i), float(law.gamma_raw), float(v_i),
                     float(law.v_raw), psi_i, bool(stop_i), bool(node.feasible), lim.gamma_max,
-                    lim.v_min, lim.v_max, vt, mparams, t_non_finite, sample,
+                    lim.v_min, lim.v_max, vt, d_at, mparams, t_non_finite, sample,
                 )  # fmt: skip
             if rec_now:
                 _record(rf, s, b, i, (x[b, i], y[b, i], th[b, i], v_i, gamma_i, law.v_raw,
@@ -600,7 +598,8 @@ def _member_steps(
         if monitoring:
             t_non_finite, t_deadlock, deadlock_s = monitor_progress(
                 t, dt, xb, yb, thb, v[b], gam[b], goal_d, travelled, progress_x, progress_y,
-                progress_t, stalled_s, settled, t_non_finite, t_deadlock, deadlock_s, mparams,
+                progress_t, stalled_s, settled, settled_t, t_non_finite, t_deadlock, deadlock_s,
+                mparams,
             )  # fmt: skip
     if monitoring and params.flush_each_call:  # the smallest clearances' pending steps
         flush_pending(

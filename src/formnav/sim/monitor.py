@@ -68,6 +68,49 @@ EVENT_CAPACITY = 64
 PAIR_VEHICLES_MAX = 12
 
 
+#: The per-vehicle metric fields of :attr:`RunStats.vehicle`: name, type and the
+#: value before the first step.
+VEHICLE_FIELDS: tuple[tuple[str, type, float], ...] = (
+    ("last_d", np.float64, np.nan),  # the errors at the last step
+    ("last_etheta", np.float64, np.nan),
+    ("last_ey", np.float64, np.nan),
+    ("max_d", np.float64, -np.inf),  # running extremes of d, |γ|, |Δγ| between steps, v, ψ
+    ("max_gamma", np.float64, 0.0),
+    ("max_gamma_step", np.float64, 0.0),
+    ("max_v", np.float64, -np.inf),
+    ("min_psi", np.float64, np.inf),
+    ("prev_gamma", np.float64, np.nan),  # the last step's γ and position (NaN: no step yet)
+    ("last_x", np.float64, np.nan),
+    ("last_y", np.float64, np.nan),
+    ("path", np.float64, 0.0),  # chord length between the positions of successive steps
+    ("conv_from", np.float64, 0.0),  # the time after the last step outside the band
+    ("stop_t", np.float64, np.inf),  # first time stopped (latched stop and v = 0)
+    ("after_d2", np.float64, 0.0),  # from the first entry into the band on: sums of d²
+    ("after_e2", np.float64, 0.0),  # and eθ², maxima of d and |eθ|
+    ("after_dmax", np.float64, 0.0),
+    ("after_emax", np.float64, 0.0),
+    ("settle_from", np.float64, 0.0),  # after the last step with d ≥ CONVERGED_D_M (window)
+    ("gamma_sat", np.int64, 0),  # steps with |γ_raw| ≥ γ_max
+    ("v_sat", np.int64, 0),  # steps with v_raw at a speed limit
+    ("psi_zero", np.int64, 0),  # steps with ψ = 0
+    ("infeasible", np.int64, 0),  # steps with an infeasible node
+    ("after_n", np.int64, 0),  # steps from the first entry into the band on
+    ("inside", np.bool_, False),  # within the convergence band at the last step
+    ("after", np.bool_, False),  # entered the band once
+)
+#: The record of one vehicle's metrics (aligned, so compiled code reads each field at a
+#: fixed offset from one address).
+VEHICLE_TALLY = np.dtype([(name, kind) for name, kind, _ in VEHICLE_FIELDS], align=True)
+
+
+def vehicle_records(shape: tuple[int, ...]) -> np.ndarray:
+    """Records of :data:`VEHICLE_TALLY` of ``shape``, each at its value before the first step."""
+    out = np.zeros(shape, dtype=VEHICLE_TALLY)
+    for name, _, initial in VEHICLE_FIELDS:
+        out[name] = initial
+    return out
+
+
 class RunStats(NamedTuple):
     """What the monitor has accumulated for each batch member (updated in place).
 
@@ -121,6 +164,9 @@ class RunStats(NamedTuple):
         Last distance to the goal (leader) or node (follower).
     settled : (B, N) bool array
         ``goal_d`` within the tolerance at the last step.
+    settled_t : (B, N) float array
+        The end of the last step at which the vehicle was not settled (0: settled
+        from the start): the time from which it stayed on its goal or node.
 
     The remaining fields are the run's metrics (:mod:`formnav.results.metrics`),
     accumulated at every step from the values the run log records:
@@ -137,27 +183,10 @@ class RunStats(NamedTuple):
         Each follower's settling time in each closed window (NaN: not settled).
     n_events, event_t, event_on : (B,), (B, E), (B, E)
         The leader's avoidance switches: times and direction (on / off).
-    last_d, last_etheta, last_ey : (B, N) float arrays
-        The errors at the last step.
-    max_d, max_gamma, max_gamma_step, max_v, min_psi : (B, N) float arrays
-        Running extremes of ``d``, ``|γ|``, ``|Δγ|`` between steps, ``v``, ``ψ``.
-    gamma_sat, v_sat, psi_zero, infeasible : (B, N) int arrays
-        Steps with ``|γ_raw| ≥ γ_max``; ``v_raw`` at a speed limit; ``ψ = 0``; an
-        infeasible node.
-    prev_gamma, last_x, last_y : (B, N) float arrays
-        The last step's ``γ`` and position (NaN before the first step).
-    path : (B, N) float array
-        Chord length between the positions of successive steps.
-    inside, conv_from : (B, N)
-        Within the convergence band at the last step; the time after the last step
-        outside it.
-    stop_t : (B, N) float array
-        First time stopped (latched stop and ``v = 0``).
-    after, after_n, after_d2, after_dmax, after_e2, after_emax : (B, N)
-        From the first entry into the convergence band on: whether entered, steps,
-        sums of ``d²`` and ``eθ²``, maxima of ``d`` and ``|eθ|``.
-    settle_from : (B, N) float array
-        Time after the last step with ``d ≥`` :data:`CONVERGED_D_M` in the open window.
+    vehicle : (B, N) structured array of :data:`VEHICLE_TALLY`
+        One record per vehicle of the per-vehicle metrics (fields by name,
+        :data:`VEHICLE_FIELDS`): stored together, a step's updates of one vehicle
+        land in one record rather than in 26 arrays.
     d_at : (B, N, 4) float array
         ``d`` at the steps nearest :data:`D_SAMPLE_TIMES_S` (NaN: not reached).
     min_fp : (B, N) float array
@@ -193,6 +222,7 @@ class RunStats(NamedTuple):
     stalled_s: FloatArray
     goal_d: FloatArray
     settled: BoolArray
+    settled_t: FloatArray
     shape_prev: IntArray
     mode_prev: IntArray
     avoid_s: FloatArray
@@ -202,32 +232,7 @@ class RunStats(NamedTuple):
     n_events: IntArray
     event_t: FloatArray
     event_on: BoolArray
-    last_d: FloatArray
-    last_etheta: FloatArray
-    last_ey: FloatArray
-    max_d: FloatArray
-    max_gamma: FloatArray
-    max_gamma_step: FloatArray
-    max_v: FloatArray
-    min_psi: FloatArray
-    gamma_sat: IntArray
-    v_sat: IntArray
-    psi_zero: IntArray
-    infeasible: IntArray
-    prev_gamma: FloatArray
-    last_x: FloatArray
-    last_y: FloatArray
-    path: FloatArray
-    inside: BoolArray
-    conv_from: FloatArray
-    stop_t: FloatArray
-    after: BoolArray
-    after_n: IntArray
-    after_d2: FloatArray
-    after_dmax: FloatArray
-    after_e2: FloatArray
-    after_emax: FloatArray
-    settle_from: FloatArray
+    vehicle: np.ndarray
     d_at: FloatArray
     min_fp: FloatArray
 
@@ -237,13 +242,6 @@ class RunStats(NamedTuple):
         b_size, n = x.shape
         inf_b = np.full(b_size, np.inf)
         shape = (b_size, n)
-
-        def full(value: float) -> FloatArray:
-            return np.full(shape, value)
-
-        def count() -> IntArray:
-            return np.zeros(shape, dtype=np.int64)
-
         return RunStats(
             t_non_finite=inf_b.copy(),
             t_collision=inf_b.copy(),
@@ -274,6 +272,7 @@ class RunStats(NamedTuple):
             stalled_s=np.zeros((b_size, n)),
             goal_d=np.full((b_size, n), np.inf),
             settled=np.zeros((b_size, n), dtype=bool),
+            settled_t=np.zeros((b_size, n)),
             shape_prev=np.full(b_size, -1, dtype=np.int64),
             mode_prev=np.zeros(b_size, dtype=np.int64),
             avoid_s=np.zeros(b_size),
@@ -283,109 +282,14 @@ class RunStats(NamedTuple):
             n_events=np.zeros(b_size, dtype=np.int64),
             event_t=np.full((b_size, EVENT_CAPACITY), np.nan),
             event_on=np.zeros((b_size, EVENT_CAPACITY), dtype=bool),
-            last_d=full(np.nan),
-            last_etheta=full(np.nan),
-            last_ey=full(np.nan),
-            max_d=full(-np.inf),
-            max_gamma=full(0.0),
-            max_gamma_step=full(0.0),
-            max_v=full(-np.inf),
-            min_psi=full(np.inf),
-            gamma_sat=count(),
-            v_sat=count(),
-            psi_zero=count(),
-            infeasible=count(),
-            prev_gamma=full(np.nan),
-            last_x=full(np.nan),
-            last_y=full(np.nan),
-            path=full(0.0),
-            inside=np.zeros(shape, dtype=bool),
-            conv_from=full(0.0),
-            stop_t=full(np.inf),
-            after=np.zeros(shape, dtype=bool),
-            after_n=count(),
-            after_d2=full(0.0),
-            after_dmax=full(0.0),
-            after_e2=full(0.0),
-            after_emax=full(0.0),
-            settle_from=full(0.0),
+            vehicle=vehicle_records(shape),
             d_at=np.full((b_size, n, len(D_SAMPLE_TIMES_S)), np.nan),
-            min_fp=full(np.inf),
+            min_fp=np.full(shape, np.inf),
         )
 
     def copy(self) -> RunStats:
         """A copy of every array."""
         return self._replace(**{k: v.copy() for k, v in self._asdict().items()})
-
-
-class VehicleTally(NamedTuple):
-    """One member's rows of the per-vehicle metric fields of :class:`RunStats`.
-
-    ``(N,)`` arrays (``d_at`` ``(N, 4)``), bound once before the time loop
-    (:func:`vehicle_tally`): views, so the loop's stores land in the record.
-    """
-
-    last_d: FloatArray
-    last_etheta: FloatArray
-    last_ey: FloatArray
-    max_d: FloatArray
-    max_gamma: FloatArray
-    max_gamma_step: FloatArray
-    max_v: FloatArray
-    min_psi: FloatArray
-    gamma_sat: IntArray
-    v_sat: IntArray
-    psi_zero: IntArray
-    infeasible: IntArray
-    prev_gamma: FloatArray
-    last_x: FloatArray
-    last_y: FloatArray
-    path: FloatArray
-    inside: BoolArray
-    conv_from: FloatArray
-    stop_t: FloatArray
-    after: BoolArray
-    after_n: IntArray
-    after_d2: FloatArray
-    after_dmax: FloatArray
-    after_e2: FloatArray
-    after_emax: FloatArray
-    settle_from: FloatArray
-    d_at: FloatArray
-
-
-@jit(inline=True)
-def vehicle_tally(st: RunStats, b: int) -> VehicleTally:
-    """Member ``b``'s :class:`VehicleTally` (views of the :class:`RunStats` arrays)."""
-    return VehicleTally(
-        st.last_d[b],
-        st.last_etheta[b],
-        st.last_ey[b],
-        st.max_d[b],
-        st.max_gamma[b],
-        st.max_gamma_step[b],
-        st.max_v[b],
-        st.min_psi[b],
-        st.gamma_sat[b],
-        st.v_sat[b],
-        st.psi_zero[b],
-        st.infeasible[b],
-        st.prev_gamma[b],
-        st.last_x[b],
-        st.last_y[b],
-        st.path[b],
-        st.inside[b],
-        st.conv_from[b],
-        st.stop_t[b],
-        st.after[b],
-        st.after_n[b],
-        st.after_d2[b],
-        st.after_dmax[b],
-        st.after_e2[b],
-        st.after_emax[b],
-        st.settle_from[b],
-        st.d_at[b],
-    )
 
 
 def _pending(shape: tuple[int, ...]) -> FloatArray:
@@ -684,6 +588,7 @@ def monitor_progress(
     progress_t: FloatArray,
     stalled_s: FloatArray,
     settled: BoolArray,
+    settled_t: FloatArray,
     t_non_finite: float,
     t_deadlock: float,
     deadlock_s: float,
@@ -709,6 +614,8 @@ def monitor_progress(
         tol = mp.goal_tolerance if i == 0 else mp.node_tolerance
         now_settled = goal_d[i] < tol
         settled[i] = now_settled
+        if not now_settled:
+            settled_t[i] = t + dt
         stalled = not now_settled and t + dt - progress_t[i] >= mp.deadlock_window
         if stalled:
             stalled_s[i] += dt
@@ -734,7 +641,7 @@ def tally_member(
     mode: int,
     goal_d: FloatArray,
     settle: FloatArray,
-    settle_from: FloatArray,
+    vt: np.ndarray,
     event_t: FloatArray,
     event_on: BoolArray,
     shape_prev: int,
@@ -751,16 +658,17 @@ def tally_member(
     behaviour stage (what the log records); ``goal_d`` still holds the last step's
     distances.  A change of shape closes the open window — each follower's settling
     time is its last entry into ``d < mp.conv_d`` for good, NaN if it is
-    outside at the window's end — and opens one at ``t``.  Returns the member's
+    outside at the window's end — and opens one at ``t``; ``vt`` holds the member's
+    :data:`VEHICLE_TALLY` records (their ``settle_from``).  Returns the member's
     ``(shape_prev, mode_prev, window_t, n_windows, n_events, avoid_s)``.
     """
     if k > 0 and shape != shape_prev:
         if window_t == window_t:
-            close_window(goal_d, settle, settle_from, window_t, n_windows, mp.conv_d)
+            close_window(goal_d, settle, vt, window_t, n_windows, mp.conv_d)
             n_windows += 1
         window_t = t
-        for i in range(settle_from.shape[0]):
-            settle_from[i] = t
+        for i in range(vt.shape[0]):
+            vt[i]["settle_from"] = t
     if mode != mode_prev:
         if n_events < event_t.shape[0]:
             event_t[n_events], event_on[n_events] = t, mode == 1
@@ -774,7 +682,7 @@ def tally_member(
 def close_window(
     goal_d: FloatArray,
     settle: FloatArray,
-    settle_from: FloatArray,
+    vt: np.ndarray,
     window_t: float,
     w: int,
     tol: float,
@@ -783,7 +691,7 @@ def close_window(
     if w >= settle.shape[0]:
         return
     for i in range(1, goal_d.shape[0]):
-        settle[w, i] = settle_from[i] - window_t if goal_d[i] < tol else np.nan
+        settle[w, i] = vt[i]["settle_from"] - window_t if goal_d[i] < tol else np.nan
 
 
 @jit(inline=True)
@@ -807,58 +715,62 @@ def tally_vehicle(
     g_max: float,
     v_min: float,
     v_max: float,
-    vt: VehicleTally,
+    vt: np.ndarray,
+    d_at: FloatArray,
     mp: MonitorParams,
     t_non_finite: float,
     sample: int,
 ) -> float:
     """Vehicle ``i``'s metrics at step ``k`` from the values the run log records for it.
 
+    ``vt`` ``(N,)``: the member's :data:`VEHICLE_TALLY` records (a row of
+    :attr:`RunStats.vehicle`), ``d_at`` ``(N, 4)`` its row of :attr:`RunStats.d_at`;
     ``sample``: the ``d_at`` sample this step is (:func:`sample_index`; −1: none).
     Returns the member's ``t_non_finite`` (set at the first non-finite value).
     """
     if not finite6(d, etheta, ey, gamma_raw, v_raw, psi):
         t_non_finite = min(t_non_finite, t)
-    vt.last_d[i], vt.last_etheta[i], vt.last_ey[i] = d, etheta, ey
-    vt.max_d[i] = max(vt.max_d[i], d)
-    vt.max_gamma[i] = max(vt.max_gamma[i], abs(gamma))
-    pg = vt.prev_gamma[i]
+    r = vt[i]  # the vehicle's record: every field at a fixed offset from one address
+    r["last_d"], r["last_etheta"], r["last_ey"] = d, etheta, ey
+    r["max_d"] = max(r["max_d"], d)
+    r["max_gamma"] = max(r["max_gamma"], abs(gamma))
+    pg = r["prev_gamma"]
     if pg == pg:
-        vt.max_gamma_step[i] = max(vt.max_gamma_step[i], abs(gamma - pg))
-    vt.prev_gamma[i] = gamma
-    vt.max_v[i] = max(vt.max_v[i], v)
-    vt.min_psi[i] = min(vt.min_psi[i], psi)
+        r["max_gamma_step"] = max(r["max_gamma_step"], abs(gamma - pg))
+    r["prev_gamma"] = gamma
+    r["max_v"] = max(r["max_v"], v)
+    r["min_psi"] = min(r["min_psi"], psi)
     if abs(gamma_raw) >= g_max:
-        vt.gamma_sat[i] += 1
+        r["gamma_sat"] += 1
     if v_raw <= v_min or v_raw >= v_max:
-        vt.v_sat[i] += 1
+        r["v_sat"] += 1
     if psi == 0.0:
-        vt.psi_zero[i] += 1
+        r["psi_zero"] += 1
     if not feasible:
-        vt.infeasible[i] += 1
-    lx = vt.last_x[i]
+        r["infeasible"] += 1
+    lx = r["last_x"]
     if lx == lx:  # (a square root, not hypot: the chord of one step cannot overflow)
-        dx, dy = x - lx, y - vt.last_y[i]
-        vt.path[i] += np.sqrt(dx * dx + dy * dy)
-    vt.last_x[i], vt.last_y[i] = x, y
+        dx, dy = x - lx, y - r["last_y"]
+        r["path"] += np.sqrt(dx * dx + dy * dy)
+    r["last_x"], r["last_y"] = x, y
     inside = d < mp.conv_d and abs(etheta) < mp.conv_etheta
-    vt.inside[i] = inside
+    r["inside"] = inside
     if not inside:
-        vt.conv_from[i] = (k + 1) * dt
-    if stopped and v == 0.0 and vt.stop_t[i] == np.inf:
-        vt.stop_t[i] = t
-    if inside and not vt.after[i]:
-        vt.after[i] = True
-    if vt.after[i]:
-        vt.after_n[i] += 1
-        vt.after_d2[i] += d * d
-        vt.after_e2[i] += etheta * etheta
-        vt.after_dmax[i] = max(vt.after_dmax[i], d)
-        vt.after_emax[i] = max(vt.after_emax[i], abs(etheta))
+        r["conv_from"] = (k + 1) * dt
+    if stopped and v == 0.0 and r["stop_t"] == np.inf:
+        r["stop_t"] = t
+    if inside and not r["after"]:
+        r["after"] = True
+    if r["after"]:
+        r["after_n"] += 1
+        r["after_d2"] += d * d
+        r["after_e2"] += etheta * etheta
+        r["after_dmax"] = max(r["after_dmax"], d)
+        r["after_emax"] = max(r["after_emax"], abs(etheta))
     if d >= mp.conv_d:
-        vt.settle_from[i] = (k + 1) * dt
+        r["settle_from"] = (k + 1) * dt
     if sample >= 0:
-        vt.d_at[i, sample] = d
+        d_at[i, sample] = d
     return t_non_finite
 
 
