@@ -18,6 +18,7 @@ from formnav._jit import jit
 from formnav._typing import BoolArray, FloatArray, IntArray
 from formnav.behaviour.ellipse import row5, select_obstacle, way_blocked
 from formnav.behaviour.rules import avoidance_direction, obstacle_frame
+from formnav.model.geometry import norm
 from formnav.model.limitcycle import cycle_target, drivable_growth
 
 
@@ -206,7 +207,7 @@ def settle_side(
     perception), nothing changes.  Returns ``(m, alpha)``, changed or not.
     """
     cx, cy = cycle[0], cycle[1]
-    if np.hypot(x - cx, y - cy) <= SIDE_COMMIT * max(cycle[2], cycle[3]):
+    if norm(x - cx, y - cy) <= SIDE_COMMIT * max(cycle[2], cycle[3]):
         return m, alpha
     a_new = np.arctan2(gy - cy, gx - cx)
     _, yp = obstacle_frame(x0, y0, cx, cy, a_new)

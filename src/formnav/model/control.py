@@ -28,7 +28,7 @@ import numpy as np
 
 from formnav._kern import asf, kernel, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
-from formnav.model.geometry import wrap_to_pi
+from formnav.model.geometry import norm, wrap_to_pi
 from formnav.model.params import (
     COMMAND_DIRECT,
     COMMAND_NONE,
@@ -115,7 +115,7 @@ def tracking_errors(
     ex = c * dx + s * dy
     ey = -s * dx + c * dy
     etheta = wrap_to_pi(asf(theta_t) - theta)
-    d = np.hypot(dx, dy)
+    d = norm(dx, dy)
     ell = st * dx - ct * dy  # d sin(eRT)
     delta = ct * dx + st * dy  # d cos(eRT)
     far = d > xi

@@ -27,7 +27,7 @@ import numpy as np
 
 from formnav._kern import asf, kernel, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
-from formnav.model.geometry import wrap_to_pi
+from formnav.model.geometry import norm, wrap_to_pi
 
 #: Leader speed below which node curvature drops the ``β̇/vL`` term [m/s] (SPEC §5).
 V_LEADER_STOPPED = 1e-3
@@ -87,7 +87,7 @@ def node_speed(
     >>> float(node_speed(1.0, -4.0, -2.0, 0.0))
     1.0
     """
-    return asf(v_l * np.hypot(1.0 - l * c_l, h * c_l))
+    return asf(v_l * norm(1.0 - l * c_l, h * c_l))
 
 
 @kernel
@@ -106,7 +106,7 @@ def node_speed_sfr(
     >>> float(node_speed_sfr(1.0, -4.0, -2.0, 0.0, 0.5))
     1.5
     """
-    return asf(np.hypot(v_l * (1.0 - l * c_l) + h_dot, v_l * h * c_l))
+    return asf(norm(v_l * (1.0 - l * c_l) + h_dot, v_l * h * c_l))
 
 
 @kernel

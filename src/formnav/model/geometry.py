@@ -38,6 +38,33 @@ def wrap_to_pi(angle: ArrayOrFloat) -> FloatArray:
     return asf(wrap_angle(angle))
 
 
+@kernel
+def norm(dx: ArrayOrFloat, dy: ArrayOrFloat) -> FloatArray:
+    """Euclidean norm ``√(dx² + dy²)`` of planar vectors.
+
+    The square root of the sum of squares, not ``np.hypot``: scenario coordinates are
+    bounded (``|x|, |y| ≤ 1e7`` m), so the squares cannot overflow, and in compiled code
+    this costs a seventh of ``hypot``'s library call (3 ns against 21 ns on the project's
+    machine), which the time loop pays several times per vehicle and step.
+
+    Parameters
+    ----------
+    dx, dy : (...) float arrays
+        Components [m] (or any unit), broadcast together.
+
+    Returns
+    -------
+    (...) float array
+        The norms.
+
+    Examples
+    --------
+    >>> float(norm(3.0, -4.0))
+    5.0
+    """
+    return asf(np.sqrt(dx * dx + dy * dy))
+
+
 #: Newton iterations of :func:`ellipse_signed_distance` (quadratic convergence).
 NEWTON_ITERATIONS = 12
 HALF_PI = 0.5 * np.pi

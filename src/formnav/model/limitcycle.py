@@ -27,6 +27,7 @@ import numpy as np
 
 from formnav._kern import asf, kernel, where
 from formnav._typing import ArrayOrFloat, FloatArray
+from formnav.model.geometry import norm
 
 
 class EllipseCoefficients(NamedTuple):
@@ -133,7 +134,7 @@ def field_curvature(
     j22 = -m * k_tan * 0.5 * c_c + mu * (1.0 - e) - mu * ys * ey
     jfx = j11 * fx + j12 * fy
     jfy = j21 * fx + j22 * fy
-    norm3 = np.hypot(fx, fy) ** 3
+    norm3 = norm(fx, fy) ** 3
     safe = norm3 > 1e-300
     return asf(where(safe, (fx * jfy - fy * jfx) / where(safe, norm3, 1.0), 0.0))
 

@@ -19,6 +19,7 @@ import numpy as np
 from formnav._jit import jit
 from formnav._kern import asf, kernel
 from formnav._typing import ArrayOrFloat, FloatArray
+from formnav.model.geometry import norm
 
 #: Fleets up to this size use the dense O(N²) distance matrix.
 DENSE_MAX_N = 48
@@ -70,7 +71,7 @@ def pair_factors(
     """
     if dx * dx + dy * dy > r_ext * r_ext * (1.0 + SLACK):
         return 1.0, 1.0, np.inf
-    d = np.hypot(dx, dy)
+    d = float(norm(dx, dy))
     f_i = float(penalty_factor(d, r_i, r_ext))
     f_j = float(penalty_factor(d, r_j, r_ext))
     if front:
@@ -342,7 +343,7 @@ def fleet_gaps_into(
             dx, dy = x[j] - x[i], y[j] - y[i]
             if dx * dx + dy * dy > reach * reach:
                 continue
-            d = np.hypot(dx, dy)
+            d = norm(dx, dy)
             share = 0.5
             if ahead_only:
                 if not is_ahead(dx, dy, theta[i]):
@@ -392,7 +393,7 @@ def fleet_ahead_into(
             dx, dy = x[j] - x[i], y[j] - y[i]
             if dx * dx + dy * dy > r_ext * r_ext * (1.0 + SLACK):
                 continue
-            d = np.hypot(dx, dy)
+            d = norm(dx, dy)
             if d < r_ext:
                 nearest[i] = min(nearest[i], d)
             if is_ahead(dx, dy, theta[i]):

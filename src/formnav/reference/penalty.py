@@ -32,7 +32,7 @@ def _pair_factors(
 ) -> tuple[FloatArray, FloatArray]:
     """ψ_i^j for directed pairs (i, j) of one batch member, and d_ij."""
     dx, dy = x[j] - x[i], y[j] - y[i]
-    d = np.hypot(dx, dy)
+    d = np.sqrt(dx * dx + dy * dy)  # as the loop form computes it (no overflow in range)
     psi = penalty_factor(d, r_int[i], r_ext)
     if scope == SCOPE_FRONT:
         ahead = dx * np.cos(theta[i]) + dy * np.sin(theta[i]) > 0.0

@@ -65,7 +65,7 @@ from formnav.model.formation import (
     sfr_longitudinal,
     virtual_targets,
 )
-from formnav.model.geometry import wrap_to_pi
+from formnav.model.geometry import norm, wrap_to_pi
 from formnav.model.limitcycle import cycle_target, drivable_growth
 from formnav.model.params import (
     COMMAND_DIRECT,
@@ -391,7 +391,7 @@ def _member_steps(
         # 4 leader law
         ctrl, lim = _vehicle(ctrl_all, lim_all, b, 0)
         err = tracking_errors(px[b, 0], py[b, 0], pth[b, 0], tx, ty, tth, ctrl.xi)
-        goal_d[0] = np.hypot(ref.x - x[b, 0], ref.y - y[b, 0])  # to its own goal
+        goal_d[0] = norm(ref.x - x[b, 0], ref.y - y[b, 0])  # to its own goal
         law = target_reaching_law(err, tv, tc, ctrl, lim)
         # (each guard below only skips a call that would change nothing: the interpreted
         # engine pays for every call into a compiled stage)
@@ -528,7 +528,7 @@ def _member_steps(
             if faults.localization or faults.link:
                 true_node = virtual_targets(x[b, 0], y[b, 0], th[b, 0], v_l, c_l, c_l_rate, h, li)
                 gx_i, gy_i = true_node.x, true_node.y
-            goal_d[i] = np.hypot(gx_i - x[b, i], gy_i - y[b, i])  # to its node
+            goal_d[i] = norm(gx_i - x[b, i], gy_i - y[b, i])  # to its node
             law = target_reaching_law(err, ftv, ftc, ctrl, lim)
             own = True
             if commanding and not (np.isnan(command[i, 0]) or np.isnan(command[i, 1])):

@@ -36,7 +36,7 @@ import numpy as np
 from formnav._jit import jit
 from formnav._typing import BoolArray, FloatArray, IntArray
 from formnav.behaviour.ellipse import ellipse_signed_distance, newton_point
-from formnav.model.geometry import NEWTON_ITERATIONS
+from formnav.model.geometry import NEWTON_ITERATIONS, norm
 from formnav.sensing.contact import (
     footprint_into,
     quad_ellipse_nearest,
@@ -517,7 +517,7 @@ def monitor_poses(
             lbp, ubp = -np.inf, np.inf
             if pcd[0] == pcd[0]:
                 lbp = pcd[0] * xi + pcd[1] * yi - pcd[2]
-                ubp = np.hypot(xi - pcd[3], yi - pcd[4])
+                ubp = float(norm(xi - pcd[3], yi - pcd[4]))
             if pcd[0] != pcd[0] or (lbp < mp.margin <= ubp):  # undecided: exact, now
                 dist = point_clearance(xi, yi, enclosing[o], c, s, near_t[i], near_k[i], o, k, pcd)
                 min_clearance[i] = min(min_clearance[i], dist)
