@@ -130,3 +130,54 @@ def test_contained_shapes_touch() -> None:
     edges = np.column_stack((square, np.roll(square, -1, axis=0)))
     assert quad_hits_polygon(quad, edges, 0, 4)  # car inside the polygon
     assert not quad_hits_ellipse(quad, np.array([5.0, 5.0, 1.0, 1.0, 0.0]))
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    px=st.floats(0.0, 12.0), py=st.floats(0.0, 12.0), a=st.floats(0.3, 5.0),
+    ratio=st.floats(0.1, 1.0), start=st.floats(0.0, np.pi / 2), iterations=st.integers(1, 12),
+)  # fmt: skip
+def test_newton_point_stops_only_where_every_later_step_changes_nothing(
+    px: float, py: float, a: float, ratio: float, start: float, iterations: int
+) -> None:
+    """The search ends at a fixed point of the step: bit for bit the answer of all steps."""
+    import numba
+
+    from formnav.behaviour.ellipse import newton_point
+
+    half_pi = 0.5 * np.pi
+
+    @numba.njit(error_model="numpy")
+    def every_step(
+        px: float, py: float, a: float, b: float, t: float, n: int
+    ) -> tuple[float, float]:
+        for _ in range(n):  # the search without its early end
+            ct, st_ = np.cos(t), np.sin(t)
+            f = (a * a - b * b) * st_ * ct - px * a * st_ + py * b * ct
+            df = (a * a - b * b) * (ct * ct - st_ * st_) - px * a * ct - py * b * st_
+            t = min(max(t - f / (df if abs(df) > 1e-300 else 1e-300), 0.0), half_pi)
+        return t, float(np.hypot(px - a * np.cos(t), py - b * np.sin(t)))
+
+    b = a * ratio
+    assert newton_point(px, py, a, b, start, iterations) == every_step(
+        px, py, a, b, start, iterations
+    )
+
+
+component = st.floats(-1e7, 1e7).filter(lambda v: v == 0.0 or abs(v) > 1e-150)
+
+
+@settings(max_examples=300, deadline=None)
+@given(dx=component, dy=component)
+def test_norm_is_hypot_to_rounding_within_the_scenario_range(dx: float, dy: float) -> None:
+    """``model.geometry.norm`` (the loop's distance) against ``np.hypot``: a few ulps apart."""
+    from formnav.model.geometry import norm
+
+    assert float(norm(dx, dy)) == pytest.approx(float(np.hypot(dx, dy)), rel=4e-16, abs=0.0)
+
+
+def test_norm_underflows_where_hypot_does_not() -> None:
+    """The documented limit: below ~1e-154 the squares underflow (no scenario comes near)."""
+    from formnav.model.geometry import norm
+
+    assert float(norm(0.0, 1e-200)) == 0.0 < float(np.hypot(0.0, 1e-200))

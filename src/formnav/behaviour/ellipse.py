@@ -99,13 +99,18 @@ def newton_point(
 
     ``iterations`` Newton steps on the nearest-point condition from the start ``t``;
     returns ``(t, distance)``.  A start near the answer (the previous step's, for a
-    point that moved little) needs few steps.
+    point that moved little) needs few steps.  A step that leaves ``t`` unchanged ends
+    the search: each step depends on ``t`` alone, so every later one would leave it
+    unchanged too, and the answer is bit for bit the one of all ``iterations`` steps.
     """
     for _ in range(iterations):
         ct, st = np.cos(t), np.sin(t)
         f = (a * a - b * b) * st * ct - px * a * st + py * b * ct
         df = (a * a - b * b) * (ct * ct - st * st) - px * a * ct - py * b * st
-        t = min(max(t - f / (df if abs(df) > 1e-300 else 1e-300), 0.0), HALF_PI)
+        t_next = min(max(t - f / (df if abs(df) > 1e-300 else 1e-300), 0.0), HALF_PI)
+        if t_next == t:
+            break
+        t = t_next
     return t, float(np.hypot(px - a * np.cos(t), py - b * np.sin(t)))
 
 

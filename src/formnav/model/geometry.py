@@ -45,7 +45,9 @@ def norm(dx: ArrayOrFloat, dy: ArrayOrFloat) -> FloatArray:
     The square root of the sum of squares, not ``np.hypot``: scenario coordinates are
     bounded (``|x|, |y| ≤ 1e7`` m), so the squares cannot overflow, and in compiled code
     this costs a seventh of ``hypot``'s library call (3 ns against 21 ns on the project's
-    machine), which the time loop pays several times per vehicle and step.
+    machine), which the time loop pays several times per vehicle and step.  The two
+    agree to rounding; below about 1e-154 m the squares underflow and the norm is 0
+    where ``hypot`` is not (no distance the simulation acts on is that small).
 
     Parameters
     ----------
