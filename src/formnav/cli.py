@@ -20,6 +20,8 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from formnav._version import __version__
+from formnav.baselines.settings import CONTROLLERS
+from formnav.baselines.study import COMPARED
 from formnav.config import ScenarioConfig
 from formnav.results.io import (
     ANIMATION_NAME,
@@ -91,7 +93,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--controller",
-        choices=("paper", "orca", "hl", "hrvo"),
+        choices=CONTROLLERS,
         default="paper",
         help="the law every vehicle runs: the paper's (default) or navground's ORCA, HL, HRVO "
         "(formnav[baselines]; docs/baselines.md)",
@@ -253,8 +255,7 @@ def _parser() -> argparse.ArgumentParser:
         "--only",
         type=lambda t: tuple(w.strip() for w in t.split(",") if w.strip()),
         metavar="NAME[,NAME…]",
-        help="controllers to run (default all: paper, paper+cbf, robust, robust+cbf, orca, "
-        "orca+cbf, hl, hl+cbf)",
+        help=f"controllers to run (default all: {', '.join(COMPARED)})",
     )
     base.add_argument(
         "--workers", type=_positive_int, default=2, metavar="N", help="worker processes (2)"
@@ -760,7 +761,7 @@ def _cmd_sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
 def _cmd_baselines(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from tqdm import tqdm
 
-    from formnav.baselines.study import COMPARED, StudyError, run_comparison, write_markdown
+    from formnav.baselines.study import StudyError, run_comparison, write_markdown
     from formnav.sweep.spec import SweepError
 
     bars: dict[str, Any] = {}
