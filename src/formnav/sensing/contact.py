@@ -181,15 +181,6 @@ def _segment_foot(
     return fx, fy, (px - fx) ** 2 + (py - fy) ** 2
 
 
-@jit(inline=True)
-def _in_frame(
-    quad: FloatArray, k: int, cx: float, cy: float, c: float, s: float
-) -> tuple[float, float]:  # fmt: skip
-    """Vertex ``k`` of ``quad`` in the frame of the ellipse at ``(cx, cy)`` turned by ``(c, s)``."""
-    dx, dy = quad[k, 0] - cx, quad[k, 1] - cy
-    return c * dx + s * dy, -s * dx + c * dy
-
-
 @jit
 def quad_ellipse_nearest(
     quad: FloatArray, e: FloatArray
@@ -209,18 +200,20 @@ def quad_ellipse_nearest(
         return 0.0, np.nan, np.nan, np.nan, np.nan
     cx, cy, a, b, om = e[0], e[1], e[2], e[3], e[4]
     c, s = np.cos(om), np.sin(om)
+    u = np.empty((4, 2))
+    for k in range(4):
+        dx, dy = quad[k, 0] - cx, quad[k, 1] - cy
+        u[k, 0], u[k, 1] = c * dx + s * dy, -s * dx + c * dy
     best = np.inf
     fu, fw, ou, ow = np.nan, np.nan, np.nan, np.nan  # the pair, in the ellipse's frame
     for k in range(4):
         j = (k + 1) % 4
-        uk0, uk1 = _in_frame(quad, k, cx, cy, c, s)
-        uj0, uj1 = _in_frame(quad, j, cx, cy, c, s)
-        ex, ey = uj0 - uk0, uj1 - uk1
+        ex, ey = u[j, 0] - u[k, 0], u[j, 1] - u[k, 1]
         length = np.hypot(ex, ey)
         if length == 0.0:
             continue
         nx, ny = -ey / length, ex / length
-        side = -(nx * uk0 + ny * uk1)  # the centre's signed offset from the edge's line
+        side = -(nx * u[k, 0] + ny * u[k, 1])  # the centre's signed offset from the edge's line
         if side < 0.0:
             nx, ny, side = -nx, -ny, -side
         h = np.sqrt(a * a * nx * nx + b * b * ny * ny)  # support function along the normal
@@ -229,28 +222,27 @@ def quad_ellipse_nearest(
             continue  # the ellipse straddles the line: a vertex is closest
         # the ellipse's point nearest the line, and its foot's parameter along the edge
         qx, qy = -a * a * nx / h, -b * b * ny / h
-        f = ((qx - uk0) * ex + (qy - uk1) * ey) / (length * length)
+        f = ((qx - u[k, 0]) * ex + (qy - u[k, 1]) * ey) / (length * length)
         if 0.0 <= f <= 1.0 and gap < best:
             best = gap
-            fu, fw, ou, ow = uk0 + f * ex, uk1 + f * ey, qx, qy
+            fu, fw, ou, ow = u[k, 0] + f * ex, u[k, 1] + f * ey, qx, qy
     for k in range(4):
-        uk0, uk1 = _in_frame(quad, k, cx, cy, c, s)
-        pu, pw = abs(uk0), abs(uk1)
+        pu, pw = abs(u[k, 0]), abs(u[k, 1])
         r = np.hypot(pu, pw)
         if a == b:
             if r - a < best:
                 best = r - a
-                fu, fw = uk0, uk1
-                ou, ow = uk0 * a / r, uk1 * a / r
+                fu, fw = u[k, 0], u[k, 1]
+                ou, ow = u[k, 0] * a / r, u[k, 1] * a / r
             continue
         lb = max(r - max(a, b), min(a, b) * (np.sqrt((pu / a) ** 2 + (pw / b) ** 2) - 1.0))
         if lb < best:
             t, dist = newton_point(pu, pw, a, b, np.arctan2(a * pw, b * pu), NEWTON_ITERATIONS)
             if dist < best:
                 best = dist
-                fu, fw = uk0, uk1
-                ou = np.copysign(a * np.cos(t), uk0)
-                ow = np.copysign(b * np.sin(t), uk1)
+                fu, fw = u[k, 0], u[k, 1]
+                ou = np.copysign(a * np.cos(t), u[k, 0])
+                ow = np.copysign(b * np.sin(t), u[k, 1])
     return (
         best,
         cx + c * fu - s * fw,
