@@ -31,12 +31,14 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check src tests benchmarks
 	$(VENV)/bin/mypy src
 
-# the engine compiles (once per source version, into the on-disk cache) while lint runs;
-# the test workers then load it instead of each compiling it again
+# the engines compile (once per source version, into the on-disk cache) while lint runs,
+# the compiled loop on one core, the numpy engine's stages and lint on the other; the test
+# workers then load them instead of each compiling them again
 test: $(STAMP)
-	@$(VENV)/bin/formnav warmup --engine both -q & warm=$$!; \
-	  $(MAKE) --no-print-directory lint || { kill $$warm; exit 1; }; \
-	  wait $$warm
+	@$(VENV)/bin/formnav warmup --engine numba -q & loop=$$!; \
+	  $(VENV)/bin/formnav warmup --engine numpy -q & stages=$$!; \
+	  $(MAKE) --no-print-directory lint || { kill $$loop $$stages; exit 1; }; \
+	  wait $$loop && wait $$stages
 	MPLBACKEND=Agg $(PY) -m pytest -q -n 2
 
 test-fast: lint

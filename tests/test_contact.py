@@ -132,31 +132,35 @@ def test_contained_shapes_touch() -> None:
     assert not quad_hits_ellipse(quad, np.array([5.0, 5.0, 1.0, 1.0, 0.0]))
 
 
+def _every_step(px: float, py: float, a: float, b: float, t: float, n: int) -> tuple[float, float]:
+    """The ellipse's nearest-point search without its early end: all ``n`` steps."""
+    half_pi = 0.5 * np.pi
+    for _ in range(n):
+        ct, st_ = np.cos(t), np.sin(t)
+        f = (a * a - b * b) * st_ * ct - px * a * st_ + py * b * ct
+        df = (a * a - b * b) * (ct * ct - st_ * st_) - px * a * ct - py * b * st_
+        t = min(max(t - f / (df if abs(df) > 1e-300 else 1e-300), 0.0), half_pi)
+    return t, float(np.hypot(px - a * np.cos(t), py - b * np.sin(t)))
+
+
+@pytest.fixture(scope="module")
+def every_step():
+    """``_every_step`` compiled once, with the error model the engine's functions use."""
+    import numba
+
+    return numba.njit(error_model="numpy")(_every_step)
+
+
 @settings(max_examples=400, deadline=None)
 @given(
     px=st.floats(0.0, 12.0), py=st.floats(0.0, 12.0), a=st.floats(0.3, 5.0),
     ratio=st.floats(0.1, 1.0), start=st.floats(0.0, np.pi / 2), iterations=st.integers(1, 12),
 )  # fmt: skip
 def test_newton_point_stops_only_where_every_later_step_changes_nothing(
-    px: float, py: float, a: float, ratio: float, start: float, iterations: int
+    every_step, px: float, py: float, a: float, ratio: float, start: float, iterations: int
 ) -> None:
     """The search ends at a fixed point of the step: bit for bit the answer of all steps."""
-    import numba
-
     from formnav.behaviour.ellipse import newton_point
-
-    half_pi = 0.5 * np.pi
-
-    @numba.njit(error_model="numpy")
-    def every_step(
-        px: float, py: float, a: float, b: float, t: float, n: int
-    ) -> tuple[float, float]:
-        for _ in range(n):  # the search without its early end
-            ct, st_ = np.cos(t), np.sin(t)
-            f = (a * a - b * b) * st_ * ct - px * a * st_ + py * b * ct
-            df = (a * a - b * b) * (ct * ct - st_ * st_) - px * a * ct - py * b * st_
-            t = min(max(t - f / (df if abs(df) > 1e-300 else 1e-300), 0.0), half_pi)
-        return t, float(np.hypot(px - a * np.cos(t), py - b * np.sin(t)))
 
     b = a * ratio
     assert newton_point(px, py, a, b, start, iterations) == every_step(
