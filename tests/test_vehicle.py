@@ -182,6 +182,36 @@ def test_integrate_arc_any_step_chord_at_most_arc_length(
     assert chord <= v * DT * (1.0 + 1e-9) + 4.0 * math.ulp(max(abs(x), abs(y), 1.0))
 
 
+@pytest.fixture(scope="module")
+def wrap_compiled():  # compiled code's wrap (the engine's scalar form)
+    from formnav._jit import jit
+
+    return jit(lambda a: wrap_to_pi(a))
+
+
+#: Just above π (one and a few ulps), where ``π − mod(π − a, 2π)`` rounds to −π.
+JUST_ABOVE_PI = [math.nextafter(math.pi, 4.0), math.pi + 4e-16, math.pi + 1e-15, 3 * math.pi]
+
+
+@pytest.mark.parametrize("angle", [*JUST_ABOVE_PI, -math.pi, math.pi, -3 * math.pi, 0.7, 1e6])
+def test_wrap_stays_in_the_half_open_interval_on_every_path(angle: float, wrap_compiled) -> None:
+    """Scalar, array and compiled forms give one value in ``(-π, π]``, the same angle."""
+    scalar = float(wrap_to_pi(angle))
+    array = float(wrap_to_pi(np.array([angle]))[0])
+    compiled = float(wrap_compiled(angle))
+    assert scalar == array == compiled
+    assert -math.pi < scalar <= math.pi
+    assert abs(math.remainder(scalar - angle, 2 * math.pi)) <= 1e-15 * max(1.0, abs(angle))
+
+
+@settings(max_examples=300, deadline=None)
+@given(angle=st.floats(-1e6, 1e6))
+def test_wrap_any_angle_lands_in_the_half_open_interval(angle: float) -> None:
+    wrapped = float(wrap_to_pi(angle))
+    assert -math.pi < wrapped <= math.pi
+    assert abs(math.remainder(wrapped - angle, 2 * math.pi)) <= 1e-15 * max(1.0, abs(angle))
+
+
 # -------------------------------------------------------------------------- saturate
 
 

@@ -68,7 +68,7 @@ def _is_scalar(t: Any) -> bool:
 
 @functools.cache
 def _register_spellings() -> None:
-    """Scalar forms of :func:`formnav._kern.asf`, ``where`` and ``wrap_angle`` in compiled code."""
+    """Compiled forms of the :mod:`formnav._kern` spellings (``asf``, ``where``, ``maximum``, …)."""
 
     @nb_overload(_kern.asf, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
     def _asf(x):  # type: ignore[no-untyped-def]  # numba needs the bare signature
@@ -82,6 +82,22 @@ def _register_spellings() -> None:
             return lambda cond, a, b: float(a) if cond else float(b)
         return lambda cond, a, b: np.where(cond, a, b)
 
+    @nb_overload(_kern.maximum, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
+    def _maximum(a, b):  # type: ignore[no-untyped-def]
+        return lambda a, b: np.maximum(a, b)
+
+    @nb_overload(_kern.minimum, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
+    def _minimum(a, b):  # type: ignore[no-untyped-def]
+        return lambda a, b: np.minimum(a, b)
+
+    @nb_overload(_kern.arctan2, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
+    def _arctan2(y, x):  # type: ignore[no-untyped-def]
+        return lambda y, x: np.arctan2(y, x)
+
+    @nb_overload(_kern.sinc, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
+    def _sinc(x):  # type: ignore[no-untyped-def]
+        return lambda x: np.sinc(x)
+
     @nb_overload(_kern.wrap_angle, jit_options=JIT_OPTIONS)  # type: ignore[arg-type]
     def _wrap(angle):  # type: ignore[no-untyped-def]
         if _is_scalar(angle):
@@ -90,12 +106,18 @@ def _register_spellings() -> None:
                 a = float(angle)
                 if a > -np.pi and a <= np.pi:
                     return a
-                return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+                r = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+                return np.pi if r <= -np.pi else r
 
             return wrap_scalar
-        return lambda angle: np.where(
-            (angle > -np.pi) & (angle <= np.pi), angle, np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
-        )
+
+        def wrap_array(angle):  # type: ignore[no-untyped-def]
+            r = np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
+            return np.where(
+                (angle > -np.pi) & (angle <= np.pi), angle, np.where(r <= -np.pi, np.pi, r)
+            )
+
+        return wrap_array
 
 
 _REGISTERED = "__formnav_registered__"

@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from formnav._kern import asf, kernel, where
+from formnav._kern import asf, kernel, maximum, minimum, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
 from formnav.model.geometry import norm, wrap_to_pi
 from formnav.model.params import (
@@ -119,7 +119,7 @@ def tracking_errors(
     ell = st * dx - ct * dy  # d sin(eRT)
     delta = ct * dx + st * dy  # d cos(eRT)
     far = d > xi
-    inv_d = far / np.maximum(d, xi)
+    inv_d = far / maximum(d, xi)
     sin_ert = ell * inv_d
     cos_ert = delta * inv_d + (1.0 - far)
     return TrackingErrors(ex, ey, etheta, d, ell, delta, sin_ert, cos_ert)
@@ -157,7 +157,7 @@ def clamped_cos(etheta: ArrayOrFloat, c_min: ArrayOrFloat) -> FloatArray:
     """
     cos_e = np.cos(etheta)
     sign = 2.0 * (cos_e >= 0.0) - 1.0
-    return asf(sign * np.maximum(np.abs(cos_e), c_min))
+    return asf(sign * maximum(np.abs(cos_e), c_min))
 
 
 @kernel
@@ -252,7 +252,7 @@ def target_reaching_law(
     cc = feedback_curvature(errors, c_t, params)
     c_ideal = c_t / c_hat + cc
     gamma_raw = np.arctan(limits.wheelbase * c_ideal)
-    gamma = np.minimum(np.maximum(gamma_raw, -limits.gamma_max), limits.gamma_max)
+    gamma = minimum(maximum(gamma_raw, -limits.gamma_max), limits.gamma_max)
     c_app = np.tan(gamma) / limits.wheelbase
     if params.curvature_in_v == CURVATURE_IDEAL:
         c_x = c_ideal
@@ -263,7 +263,7 @@ def target_reaching_law(
     ell = errors.ell * (errors.d > params.xi)
     x_term = params.kd * errors.ex + params.kl * ell * s + params.ko * s * c_x
     v_raw = v_t * np.cos(errors.etheta) + params.kx * x_term
-    v = np.minimum(np.maximum(v_raw, limits.v_min), limits.v_max)
+    v = minimum(maximum(v_raw, limits.v_min), limits.v_max)
     return LawOutput(
         asf(v),
         asf(gamma),
@@ -312,8 +312,8 @@ def external_command(
     v_raw = where(direct, u_v, law.v_raw + u_v)
     gamma_raw = where(direct, u_gamma, law.gamma_raw + u_gamma)
     floor = where(direct, 0.0, limits.v_min)
-    v = np.minimum(np.maximum(v_raw, floor), limits.v_max)
-    gamma = np.minimum(np.maximum(gamma_raw, -limits.gamma_max), limits.gamma_max)
+    v = minimum(maximum(v_raw, floor), limits.v_max)
+    gamma = minimum(maximum(gamma_raw, -limits.gamma_max), limits.gamma_max)
     return LawOutput(
         asf(where(none, law.v, v)),
         asf(where(none, law.gamma, gamma)),

@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from formnav._kern import asf, kernel, where
+from formnav._kern import arctan2, asf, kernel, maximum, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
 from formnav.model.geometry import norm, wrap_to_pi
 
@@ -73,7 +73,7 @@ def node_beta(h: ArrayOrFloat, l: ArrayOrFloat, c_l: ArrayOrFloat) -> FloatArray
     >>> abs(float(node_beta(-4.0, 2.0, 0.0)))
     0.0
     """
-    return asf(np.arctan2(h * c_l, 1.0 - l * c_l))
+    return asf(arctan2(h * c_l, 1.0 - l * c_l))
 
 
 @kernel
@@ -178,7 +178,7 @@ def virtual_targets(
         theta=theta,
         v=node_speed(v_l, h, l, c_l),
         c=node_curvature(v_l, h, l, c_l, c_l_rate),
-        feasible=np.greater(1.0 - l * c_l, 0.0),
+        feasible=(1.0 - l * c_l) > 0.0,  # type: ignore[arg-type]
     )
 
 
@@ -213,7 +213,7 @@ def sfr_longitudinal(
     [-3.0, 0.0]
     """
     backwards = asf(e_h) < 0.0
-    decay = np.exp(-k_r * np.maximum(elapsed, 0.0))
+    decay = np.exp(-k_r * maximum(elapsed, 0.0))
     h = where(backwards, h_new - e_h * decay, h_new)
     h_dot = where(backwards, k_r * e_h * decay, 0.0)
     return asf(h), asf(h_dot)
@@ -248,5 +248,5 @@ def sfr_lateral(
     >>> [float(v) for v in sfr_lateral(0.0, 0.0, 0.2, 0.0)]
     [0.0, 0.0]
     """
-    decay = np.exp(-k_r * np.maximum(elapsed, 0.0))
+    decay = np.exp(-k_r * maximum(elapsed, 0.0))
     return asf(l_new - e_l * decay), asf(k_r * e_l * decay)

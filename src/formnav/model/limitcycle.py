@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from formnav._kern import asf, kernel, where
+from formnav._kern import arctan2, asf, kernel, maximum, minimum, where
 from formnav._typing import ArrayOrFloat, FloatArray
 from formnav.model.geometry import norm
 
@@ -104,7 +104,7 @@ def limit_cycle_field(
 @kernel
 def field_heading(xd: ArrayOrFloat, yd: ArrayOrFloat) -> FloatArray:
     """Desired heading ``θd = atan2(ẏs, ẋs)`` -- Eq. (11) in [P1] (atan2, not atan)."""
-    return asf(np.arctan2(yd, xd))
+    return asf(arctan2(yd, xd))
 
 
 @kernel
@@ -215,7 +215,7 @@ def drivable_growth(a: ArrayOrFloat, b: ArrayOrFloat, r_turn: ArrayOrFloat) -> F
     >>> float(drivable_growth(6.0, 6.0, r))  # a circle of 6 m is drivable already
     0.0
     """
-    big = np.maximum(a, b)
-    small = np.minimum(a, b)
+    big = maximum(a, b)
+    small = minimum(a, b)
     root = 0.5 * (r_turn - 2.0 * small + np.sqrt(r_turn * (r_turn + 4.0 * (big - small))))
-    return asf(np.maximum(root, 0.0))
+    return asf(maximum(root, 0.0))

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from formnav._jit import jit
-from formnav._kern import asf, kernel
+from formnav._kern import asf, kernel, maximum, minimum
 from formnav._typing import ArrayOrFloat, FloatArray
 from formnav.model.geometry import norm
 
@@ -46,7 +46,7 @@ def penalty_factor(d: ArrayOrFloat, r_int: ArrayOrFloat, r_ext: ArrayOrFloat) ->
     [0.0, 0.5, 1.0]
     """
     ratio = (asf(d) - r_int) / (r_ext - r_int)
-    return asf(np.minimum(np.maximum(ratio, 0.0), 1.0))
+    return asf(minimum(maximum(ratio, 0.0), 1.0))
 
 
 #: Relative slack of the squared-distance pre-tests: a pair within it of the threshold
@@ -297,11 +297,11 @@ def braking_cap(
     >>> float(braking_cap(1.5, 1.5, np.inf, 1.0, 0.01))
     1.5
     """
-    s = np.maximum(asf(gap), 0.0)
+    s = maximum(asf(gap), 0.0)
     adt = a_max * dt
     cap = np.sqrt(adt * adt + 2.0 * a_max * s) - adt
-    floor = np.maximum(v_prev - adt, 0.0)
-    return asf(np.minimum(v, np.maximum(cap, floor)))
+    floor = maximum(v_prev - adt, 0.0)
+    return asf(minimum(v, maximum(cap, floor)))
 
 
 def braking_reach(r_int_max: float, v_max: float, a_max: float, dt: float) -> float:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from formnav._kern import asf, kernel, where
+from formnav._kern import asf, kernel, maximum, minimum, sinc, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
 from formnav.model.geometry import wrap_to_pi
 from formnav.model.params import VehicleLimits
@@ -104,7 +104,7 @@ def integrate_arc(
     half = 0.5 * w * dt
     # Chord of the arc, v·dt·sin(half)/half, along the mid-step heading: the same exact
     # solution as (v/w)(sin θ⁺ − sin θ), without its cancellation at small |w|.
-    chord = v * dt * np.sinc(half / np.pi)
+    chord = v * dt * sinc(half / np.pi)
     mid = theta + half
     x_new = x + chord * np.cos(mid)
     y_new = y + chord * np.sin(mid)
@@ -135,8 +135,8 @@ def saturate(
     >>> float(v), round(float(np.degrees(g)), 6)
     (1.5, -30.0)
     """
-    v = np.minimum(np.maximum(v_raw, limits.v_min), limits.v_max)
-    gamma = np.minimum(np.maximum(gamma_raw, -limits.gamma_max), limits.gamma_max)
+    v = minimum(maximum(v_raw, limits.v_min), limits.v_max)
+    gamma = minimum(maximum(gamma_raw, -limits.gamma_max), limits.gamma_max)
     return asf(v), asf(gamma)
 
 
@@ -195,10 +195,10 @@ def postprocess_speed(
     """
     dv = limits.a_max * dt
     if limit_first:
-        v = np.minimum(np.maximum(v_law, v_prev - dv), v_prev + dv) * psi
+        v = minimum(maximum(v_law, v_prev - dv), v_prev + dv) * psi
     else:
-        v = np.minimum(np.maximum(v_law * psi, v_prev - dv), v_prev + dv)
-    return asf(where(stop_mask, np.maximum(v_prev - dv, 0.0), v))
+        v = minimum(maximum(v_law * psi, v_prev - dv), v_prev + dv)
+    return asf(where(stop_mask, maximum(v_prev - dv, 0.0), v))
 
 
 @kernel
@@ -216,4 +216,4 @@ def rate_limit_steering(
     0.01
     """
     step = limits.gamma_rate * dt
-    return asf(np.minimum(np.maximum(gamma, gamma_prev - step), gamma_prev + step))
+    return asf(minimum(maximum(gamma, gamma_prev - step), gamma_prev + step))
