@@ -35,6 +35,25 @@ def test_the_cache_digest_covers_every_module_with_compiled_code() -> None:
             assert Path(module.__file__ or "").resolve() in covered_set, info.name
     assert "formnav.sim.loop" in found
     assert len(found) >= 8
+    # ... and ``ready`` switches the disk cache on for each of them: a module left out
+    # compiles its functions again in every process that calls them from Python (the
+    # numpy engine's stages: about 20 s per process when the monitor's were left out)
+    assert set(found) == set(_jit.COMPILED_MODULES)
+
+
+def test_ready_switches_the_disk_cache_on_for_every_compiled_function() -> None:
+    from numba.core.caching import NullCache
+
+    _jit.ready()
+    uncached = [
+        f"{name}.{key}"
+        for name in _jit.COMPILED_MODULES
+        for key, value in vars(importlib.import_module(name)).items()
+        if isinstance(value, CPUDispatcher)
+        and value.py_func.__module__ == name
+        and isinstance(value._cache, NullCache)
+    ]
+    assert not uncached
 
 
 def test_first_run_says_it_compiles_before_the_progress_bar(

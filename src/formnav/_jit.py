@@ -50,12 +50,15 @@ JIT_OPTIONS: dict[str, Any] = {"nogil": True, "error_model": "numpy", "_nrt": Tr
 
 #: Modules holding compiled functions (the disk cache is switched on for each by :func:`ready`).
 COMPILED_MODULES = (
+    "formnav.sensing.contact",
     "formnav.sensing.lidar",
     "formnav.sensing.perception",
+    "formnav.sensing.stage",
     "formnav.behaviour.ellipse",
     "formnav.behaviour.selection",
     "formnav.behaviour.switching",
     "formnav.model.penalty",
+    "formnav.sim.monitor",
     "formnav.sim.loop",
 )
 

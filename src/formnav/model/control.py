@@ -118,7 +118,7 @@ def tracking_errors(
     d = norm(dx, dy)
     ell = st * dx - ct * dy  # d sin(eRT)
     delta = ct * dx + st * dy  # d cos(eRT)
-    far = d > xi
+    far = where(d > xi, 1.0, 0.0)  # as a float: a Python float times a numpy bool is slow
     inv_d = far / maximum(d, xi)
     sin_ert = ell * inv_d
     cos_ert = delta * inv_d + (1.0 - far)
@@ -156,7 +156,7 @@ def clamped_cos(etheta: ArrayOrFloat, c_min: ArrayOrFloat) -> FloatArray:
     (0.05, -1.0)
     """
     cos_e = np.cos(etheta)
-    sign = 2.0 * (cos_e >= 0.0) - 1.0
+    sign = where(cos_e >= 0.0, 1.0, -1.0)
     return asf(sign * maximum(np.abs(cos_e), c_min))
 
 
