@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from formnav.reference.lidar import add_noise, beam_angles, hit_points, scan
@@ -346,6 +346,10 @@ _BEAMS = beam_angles(2 * math.pi, math.radians(2.0))
     extra_ellipse=st.none() | _circle_or_ellipse,
     extra_segment=st.none() | _segment,
 )
+@example(  # a subnormal rotation: a ray misses with q ~ 1e-311, whose qc / q overflowed
+    ellipses=[(0.0, 0.0, 1.0, 1.0, 0.0)] * 3 + [(0.0, 1.0, 1.0, 0.5, 2.225073858507e-311)],
+    segments=[], extra_ellipse=None, extra_segment=None,
+)  # fmt: skip
 def test_adding_an_obstacle_never_lengthens_a_range(
     ellipses, segments, extra_ellipse, extra_segment
 ) -> None:

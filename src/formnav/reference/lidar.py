@@ -167,7 +167,8 @@ def _ray_ellipse(
     q = -(qb + np.copysign(root, qb))  # stable: no cancellation
     t1 = q / qa
     nonzero = q != 0.0
-    t2 = np.where(nonzero, qc / np.where(nonzero, q, 1.0), t1)
+    with np.errstate(over="ignore"):  # a subnormal q: the other root is beyond any range (inf)
+        t2 = np.where(nonzero, qc / np.where(nonzero, q, 1.0), t1)
     t_near = np.minimum(t1, t2)
     t_far = np.maximum(t1, t2)
     t = np.where(t_near >= 0.0, t_near, np.where(t_far >= 0.0, t_far, np.inf))
