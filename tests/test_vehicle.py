@@ -302,3 +302,49 @@ def test_postprocess_speed_mask_applies_per_vehicle() -> None:
     got = postprocess_speed(np.array([[1.0, 1.0, 1.0]]), v_prev, 1.0, stop, LIMITS, DT)
     np.testing.assert_allclose(got, [[0.51, 0.49, 0.0]], rtol=0, atol=SAME_FORMULA)
     assert got.shape == (1, 3)
+
+
+# ------------------------------------------------------- the kernels' scalar spellings
+
+
+def _same(u: float, w: float) -> bool:
+    """The same float: both NaN, or equal with the same sign (±0 told apart)."""
+    if math.isnan(u) or math.isnan(w):
+        return math.isnan(u) and math.isnan(w)
+    return u == w and math.copysign(1.0, u) == math.copysign(1.0, w)
+
+
+@pytest.fixture(scope="module")
+def compiled_spellings():  # the compiled forms of the _kern spellings
+    from formnav._jit import jit
+    from formnav._kern import arctan2, maximum, minimum, sinc
+
+    return {
+        "maximum": jit(lambda a, b: maximum(a, b)),
+        "minimum": jit(lambda a, b: minimum(a, b)),
+        "arctan2": jit(lambda a, b: arctan2(a, b)),
+        "sinc": jit(lambda a, b: sinc(a)),
+    }
+
+
+_any_float = st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from([0.0, -0.0])
+
+
+@settings(max_examples=300, deadline=None)
+@given(a=_any_float, b=_any_float)
+def test_kernel_spellings_on_scalars_equal_compiled_code_and_numpy(
+    compiled_spellings, a: float, b: float
+) -> None:
+    """``_kern.maximum/minimum/arctan2/sinc`` on scalars: compiled code's value, numpy's value."""
+    from formnav import _kern
+
+    with np.errstate(all="ignore"):
+        for name, fn in compiled_spellings.items():
+            args = (a,) if name == "sinc" else (a, b)
+            scalar = getattr(_kern, name)(*(np.float64(v) for v in args))
+            array = getattr(_kern, name)(*(np.array([v]) for v in args))[0]
+            assert type(scalar) is np.float64, name
+            assert _same(float(scalar), float(fn(a, b))), (name, a, b)
+            if name in ("maximum", "minimum") and a == b == 0.0:
+                continue  # the sign of max(+0, −0): numpy's vector loop may pick either
+            assert _same(float(scalar), float(array)), (name, a, b)
