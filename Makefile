@@ -38,7 +38,7 @@ test: $(STAMP)
 	@$(VENV)/bin/formnav warmup --engine numba -q & loop=$$!; \
 	  $(VENV)/bin/formnav warmup --engine numpy -q & stages=$$!; \
 	  $(MAKE) --no-print-directory lint || { kill $$loop $$stages; exit 1; }; \
-	  wait $$loop && wait $$stages
+	  wait $$loop; compiled=$$?; wait $$stages && [ $$compiled = 0 ]
 	MPLBACKEND=Agg $(PY) -m pytest -q -n 2
 
 test-fast: lint
