@@ -131,6 +131,7 @@ def test_enclosing_ellipse_matches_reference(rng: np.random.Generator) -> None:
         np.array([[3.0, 4.0]]),
         np.array([[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]]),
         np.array([[0.0, 0.0], [2.0, 1.0]]),
+        np.array([[0.0, 0.0], [-2.22044605e-25, 1e-9]]),  # axis just above π/2
         np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, 0.5], [0.0, -0.5]]),
         np.stack((np.linspace(0, 1, 7), np.linspace(0, 3, 7)), axis=1),  # collinear
         np.stack((np.cos(np.linspace(0, 2 * np.pi, 40)), np.sin(np.linspace(0, 2 * np.pi, 40))), 1),

@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from formnav.reference.perception import (
@@ -130,6 +130,7 @@ def _clouds(draw: st.DrawFn) -> np.ndarray:
 
 
 @given(_clouds(), st.sampled_from([0.2, 0.05, 1.0]))
+@example(np.array([[0.0, 0.0], [-2.22044605e-25, 1e-9]]), 0.2)  # axis 1 ulp above π/2: −π/2
 def test_enclosing_ellipse_contains_every_point_and_is_well_formed(
     pts: np.ndarray, b_min: float
 ) -> None:

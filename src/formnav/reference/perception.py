@@ -54,8 +54,13 @@ def _as_points(points: npt.ArrayLike) -> FloatArray:
 
 
 def _wrap_half_pi(angle: float) -> float:
-    """Wrap an axis direction into ``(-π/2, π/2]`` (an ellipse is symmetric under π)."""
-    return float(0.5 * math.pi - (0.5 * math.pi - angle) % math.pi)
+    """Wrap an axis direction into ``(-π/2, π/2]`` (an ellipse is symmetric under π).
+
+    Just above π/2, ``%`` of the tiny negative ``π/2 − angle`` rounds to π and the formula
+    gives −π/2, outside the interval: that case returns π/2 (the same axis).
+    """
+    wrapped = float(0.5 * math.pi - (0.5 * math.pi - angle) % math.pi)
+    return wrapped if wrapped > -0.5 * math.pi else 0.5 * math.pi
 
 
 # ------------------------------------------------------------------------ segmentation

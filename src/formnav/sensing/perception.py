@@ -131,7 +131,9 @@ class TrackStore(NamedTuple):
 
 @jit
 def _wrap_half_pi(angle: float) -> float:
-    return 0.5 * math.pi - (0.5 * math.pi - angle) % math.pi
+    """An axis direction in ``(-π/2, π/2]``; just above π/2 the ``%`` rounds to π: π/2 then."""
+    wrapped = 0.5 * math.pi - (0.5 * math.pi - angle) % math.pi
+    return wrapped if wrapped > -0.5 * math.pi else 0.5 * math.pi
 
 
 @jit
