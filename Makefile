@@ -39,10 +39,10 @@ test: $(STAMP)
 	  $(VENV)/bin/formnav warmup --engine numpy -q & stages=$$!; \
 	  $(MAKE) --no-print-directory lint || { kill $$loop $$stages; exit 1; }; \
 	  wait $$loop; compiled=$$?; wait $$stages && [ $$compiled = 0 ]
-	MPLBACKEND=Agg $(PY) -m pytest -q -n 2
+	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 --dist worksteal
 
 test-fast: lint
-	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 -m 'not slow'
+	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 --dist worksteal -m 'not slow'
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_engine.py

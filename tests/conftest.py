@@ -92,3 +92,12 @@ def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pyte
 
 
 _START = pytest.StashKey[float]()
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The long tests (marked ``slow``) first, each group in pytest's own order.
+
+    Two workers share the suite (``-n 2``): started first, the long runs leave the short
+    tests to fill both workers to the end, instead of one worker finishing a long run alone.
+    """
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
