@@ -17,6 +17,9 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
+#: ``shared_run``: a whole run simulated once per session, shared by tests and workers.
+pytest_plugins = ["runcache"]
+
 settings.register_profile("formnav", deadline=None, max_examples=100)
 settings.load_profile("formnav")
 
@@ -38,7 +41,8 @@ def _compile_cache() -> None:
 #: Both engines of :func:`formnav.simulate_batch`: every test that runs a simulation
 #: through the ``engine`` fixture runs once on each (one source, two ways of running it).
 #: The numpy engine's runs are marked ``slow``: ``make test`` runs both, ``make test-fast``
-#: the compiled one (the engine-equivalence tests compare the two in both).
+#: the compiled one (the engine-equivalence tests compare the two in both, over whole
+#: packaged runs in ``make test``, over shorter runs in both).
 ENGINES_UNDER_TEST = ("numba", pytest.param("numpy", marks=pytest.mark.slow))
 
 

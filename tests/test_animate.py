@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from formnav import load_scenario, simulate
+from formnav import load_scenario
 from formnav.cli import main
 from formnav.results.log import RunLog
 from formnav.viz.animate import (
@@ -23,19 +23,20 @@ from formnav.viz.animate import (
     frame_times,
 )
 from formnav.viz.plots import _ellipse_xy, vehicle_colour
+from runcache import SharedRun
 
 HAS_FFMPEG = importlib.util.find_spec("imageio_ffmpeg") is not None
 
 
 @pytest.fixture(scope="module")
-def short_log(engine: str) -> RunLog:
-    return simulate(load_scenario("formation-straight", ["time.duration=4"]), engine=engine)
+def short_log(engine: str, shared_run: SharedRun) -> RunLog:
+    return shared_run(load_scenario("formation-straight", ["time.duration=4"]), engine)
 
 
 @pytest.fixture(scope="module")
-def avoid_log(engine: str) -> RunLog:
+def avoid_log(engine: str, shared_run: SharedRun) -> RunLog:
     # the leader starts its limit cycle at about 17.8 s
-    return simulate(load_scenario("avoid-single", ["time.duration=20"]), engine=engine)
+    return shared_run(load_scenario("avoid-single", ["time.duration=20"]), engine)
 
 
 def _gif_frames(path: Path) -> int:

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 import formnav
+from runcache import SharedBuild
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -52,11 +53,7 @@ def _numbers(text: str) -> set[int]:
     return out
 
 
-@pytest.fixture(scope="module")
-def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    if importlib.util.find_spec("sphinx") is None:
-        pytest.skip("sphinx is not installed (pip install 'formnav[docs]')")
-    out = tmp_path_factory.mktemp("site")
+def _build_site(out: Path) -> None:
     warnings = out / "warnings.txt"
     cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-n", "-j", "auto", "-q"]
     cmd += ["-b", "html", "-w", str(warnings), str(DOCS), str(out / "html")]
@@ -65,7 +62,14 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
     print(f"sphinx-build: {time.perf_counter() - start:.1f} s")
     assert done.returncode == 0, done.stdout + done.stderr
     assert warnings.read_text(encoding="utf-8").strip() == ""
-    return out / "html"
+
+
+@pytest.fixture(scope="module")
+def site(shared_build: SharedBuild) -> Path:
+    """The site, built once per session (the test workers share the build)."""
+    if importlib.util.find_spec("sphinx") is None:
+        pytest.skip("sphinx is not installed (pip install 'formnav[docs]')")
+    return shared_build("site", _build_site) / "html"
 
 
 def _page(site: Path, name: str) -> str:

@@ -15,13 +15,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from formnav import load_scenario, simulate, simulate_batch
+from formnav import load_scenario, packaged_scenarios, simulate, simulate_batch
+from formnav.config import ScenarioConfig
 from formnav.model.geometry import ellipse_signed_distance
 from formnav.model.penalty import COMBINE_MIN, COMBINE_PRODUCT, SCOPE_ALL, SCOPE_FRONT
 from formnav.reference.behaviour import boundary_distance, select_obstacle, way_blocked
 from formnav.reference.penalty import inter_vehicle_penalty as np_penalty
 from formnav.results.log import RECORD_FIELDS, RunLog
 from formnav.sim.run import EngineError, choose_engine
+from runcache import SharedRun
 
 fk = pytest.importorskip("formnav.model.penalty")
 fe = pytest.importorskip("formnav.behaviour.ellipse")
@@ -31,11 +33,9 @@ fe = pytest.importorskip("formnav.behaviour.ellipse")
 #: closed-loop run of 10^4 steps that stays below 1e-9 on every scenario here.
 RUN_ATOL = 1e-8
 
-ORACLE_SCENARIOS = [
-    "target-line", "target-circle", "target-static", "formation-straight", "formation-large",
-    "formation-switch", "avoid-single", "avoid-formation", "paper", "paper-two-obstacles",
-    "cluttered", "wedge-5",
-]  # fmt: skip
+#: Every packaged scenario (oracle perception; ``corridor`` and ``urban`` also scan for the
+#: corridor trigger, ``urban`` follows a path).
+PACKAGED = sorted(packaged_scenarios())
 
 
 def assert_same_runs(a: RunLog, b: RunLog, atol: float = RUN_ATOL) -> None:
@@ -58,25 +58,36 @@ def assert_same_runs(a: RunLog, b: RunLog, atol: float = RUN_ATOL) -> None:
     np.testing.assert_array_equal(a.final.avoid.active, b.final.avoid.active)
 
 
-def _short(name: str, seconds: float | None = None) -> object:
+def _short(name: str, seconds: float | None = None) -> ScenarioConfig:
     cfg = load_scenario(name)
     if seconds is not None and cfg.time.duration > seconds:
         cfg = load_scenario(name, [f"time.duration={seconds}"])
     return cfg
 
 
-@pytest.mark.parametrize("name", ORACLE_SCENARIOS)
-def test_whole_runs_agree(name: str) -> None:
-    cfg = _short(name, None if name in ("paper", "formation-switch") else 60.0)
-    assert_same_runs(simulate(cfg, engine="numpy"), simulate(cfg, engine="numba"))
+#: Compared over their first minute only: from about 77 s a follower's steering chatters
+#: between consecutive steps (−0.22 → +0.52 → +0.06 rad), which amplifies last-bit
+#: differences until the engines end millimetres apart (a known limit of the paper's law).
+CHATTERING = {"wedge-5": 60.0}
 
 
-def test_paper_metrics_identical_between_engines() -> None:
+@pytest.mark.slow
+@pytest.mark.parametrize("name", PACKAGED)
+def test_whole_runs_agree(name: str, shared_run: SharedRun) -> None:
+    """Whole packaged runs, full duration: the runs the smoke test checks, shared with it.
+
+    (``make test-fast`` leaves these out; its engine comparisons are the shorter runs below.)
+    """
+    cfg = _short(name, CHATTERING.get(name))
+    assert_same_runs(shared_run(cfg, "numpy"), shared_run(cfg, "numba"))
+
+
+def test_paper_metrics_identical_between_engines(shared_run: SharedRun) -> None:
     from formnav.results.metrics import compute_metrics
 
     cfg = load_scenario("paper")
-    ma = compute_metrics(simulate(cfg, engine="numpy"))
-    mb = compute_metrics(simulate(cfg, engine="numba"))
+    ma = compute_metrics(shared_run(cfg, "numpy"))
+    mb = compute_metrics(shared_run(cfg, "numba"))
     assert_close_metrics(ma, mb)
 
 

@@ -16,16 +16,17 @@ from formnav.reference.perception import Ellipse
 from formnav.results.io import LOG_NAME, write_run_dir
 from formnav.results.log import LOG_FORMAT, RECORD_FIELDS, LogError, RunLog
 from formnav.sim.monitor import RunStats
+from runcache import SharedRun
 
 
 @pytest.fixture(scope="module")
-def single_log(engine: str) -> RunLog:
-    return simulate(load_scenario("target-line", ["time.duration=4"]), engine=engine)
+def single_log(engine: str, shared_run: SharedRun) -> RunLog:
+    return shared_run(load_scenario("target-line", ["time.duration=4"]), engine)
 
 
 @pytest.fixture(scope="module")
-def formation_log(engine: str) -> RunLog:
-    return simulate(load_scenario("formation-switch", ["time.duration=25"]), engine=engine)
+def formation_log(engine: str, shared_run: SharedRun) -> RunLog:
+    return shared_run(load_scenario("formation-switch", ["time.duration=25"]), engine)
 
 
 @pytest.fixture(scope="module")

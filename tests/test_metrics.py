@@ -14,6 +14,7 @@ from formnav.results.metrics import compute_metrics, time_to_converge
 from formnav.scenario import load_scenario
 from formnav.sim.run import simulate
 from formnav.sim.state import initial_state
+from runcache import SharedRun
 
 VEHICLE_KEYS = {
     "final_d_m",
@@ -323,16 +324,14 @@ def test_compute_metrics_hand_log_single_vehicle_fleet_keys():
 
 
 @pytest.fixture(scope="module")
-def line_metrics(engine: str) -> dict:
-    return compute_metrics(
-        simulate(load_scenario("target-line", ["time.duration=5"]), engine=engine)
-    )
+def line_metrics(engine: str, shared_run: SharedRun) -> dict:
+    return compute_metrics(shared_run(load_scenario("target-line", ["time.duration=5"]), engine))
 
 
 @pytest.fixture(scope="module")
-def switch_log(engine: str) -> RunLog:
+def switch_log(engine: str, shared_run: SharedRun) -> RunLog:
     """formation-switch past its first switch (20 s): three vehicles, one reconfiguration."""
-    return simulate(load_scenario("formation-switch", ["time.duration=25"]), engine=engine)
+    return shared_run(load_scenario("formation-switch", ["time.duration=25"]), engine)
 
 
 @pytest.fixture(scope="module")

@@ -23,6 +23,7 @@ from formnav.results.report import summary_table
 from formnav.sim.monitor import PAIR_VEHICLES_MAX
 from formnav.sim.state import build_setup, initial_state
 from formnav.sim.step import step
+from runcache import SharedRun
 
 FM = "formation.shapes.Fm={kind: explicit, nodes: [[-4.0, 2.0], [-4.0, -2.0]]}"
 SIDE_SWAP = [FM, "formation.switches=[{at_s: 20, to: Fm}]"]
@@ -46,9 +47,9 @@ CASES = {
 
 
 @pytest.fixture(scope="module", params=list(CASES))
-def case(request: pytest.FixtureRequest, engine: str) -> tuple[str, RunLog]:
+def case(request: pytest.FixtureRequest, engine: str, shared_run: SharedRun) -> tuple[str, RunLog]:
     scenario, overrides, expected = CASES[request.param]
-    return expected, simulate(load_scenario(scenario, overrides), engine=engine)
+    return expected, shared_run(load_scenario(scenario, overrides), engine)
 
 
 def test_outcome_of_each_constructed_case(case: tuple[str, RunLog]) -> None:

@@ -17,6 +17,7 @@ from formnav import RunLog, load_scenario, simulate
 from formnav.reference.sensing import fleet_scan
 from formnav.sensing.lidar import LidarSetup, beam_angles
 from formnav.sensing.world import build_world
+from runcache import SharedRun
 
 #: Stored ranges are float32: one unit in the last place at 10 m is about 1e-6 m.
 F32_ATOL = 2e-6
@@ -36,9 +37,9 @@ def _reference(log: RunLog, q: int, b: int = 0) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def oracle_log(engine: str) -> RunLog:
+def oracle_log(engine: str, shared_run: SharedRun) -> RunLog:
     """``paper`` (oracle perception) up to the obstacle: scans taken for the log only."""
-    return simulate(load_scenario("paper", ["time.duration=40"]), engine=engine)
+    return shared_run(load_scenario("paper", ["time.duration=40"]), engine)
 
 
 def test_oracle_run_stores_noise_free_fleet_scans(oracle_log: RunLog) -> None:

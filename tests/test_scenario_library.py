@@ -25,11 +25,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from formnav import compute_metrics, load_scenario, packaged_scenarios, simulate
+from formnav import compute_metrics, load_scenario, packaged_scenarios
 from formnav.config import PathTarget, ScenarioConfig, StaticTarget
 from formnav.model.geometry import ellipse_signed_distance
 from formnav.results.log import RunLog
 from formnav.sensing.world import build_world, point_clearance_to_ellipses
+from runcache import SharedRun
 
 GOLDEN = Path(__file__).parent / "golden" / "paper.metrics.json"
 UPDATE_GOLDEN = os.environ.get("FORMNAV_UPDATE_GOLDEN") == "1"
@@ -103,10 +104,10 @@ def _pair_min(log: RunLog, i: int, j: int) -> float:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(packaged_scenarios()))
-def test_packaged_scenario_runs_clean(name: str, engine: str) -> None:
+def test_packaged_scenario_runs_clean(name: str, engine: str, shared_run: SharedRun) -> None:
     """Full duration, zero collisions, finite outputs, goal reached, followers on nodes."""
     cfg = load_scenario(name)
-    log = simulate(cfg, engine=engine)
+    log = shared_run(cfg, engine)
     metrics = compute_metrics(log)
     assert metrics["collisions"] == 0, (
         f"{metrics['vehicle_obstacle_collisions']} vehicle-obstacle and "
@@ -127,15 +128,15 @@ def test_packaged_scenario_runs_clean(name: str, engine: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def paper_oracle(engine: str) -> tuple[ScenarioConfig, RunLog]:
+def paper_oracle(engine: str, shared_run: SharedRun) -> tuple[ScenarioConfig, RunLog]:
     cfg = load_scenario("paper")
-    return cfg, simulate(cfg, engine=engine)
+    return cfg, shared_run(cfg, engine)
 
 
 @pytest.fixture(scope="module")
-def paper_lidar(engine: str) -> tuple[ScenarioConfig, RunLog]:
+def paper_lidar(engine: str, shared_run: SharedRun) -> tuple[ScenarioConfig, RunLog]:
     cfg = load_scenario("paper", LIDAR)
-    return cfg, simulate(cfg, engine=engine)
+    return cfg, shared_run(cfg, engine)
 
 
 # --------------------------------------------------------------------------- golden

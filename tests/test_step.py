@@ -17,6 +17,7 @@ from formnav.results.log import RunLog
 from formnav.sim.records import StepRecord
 from formnav.sim.state import build_setup, initial_state
 from formnav.sim.step import step
+from runcache import SharedRun
 
 SHORT = ["time.duration=4"]
 #: Formation scenarios with their switches moved early so that short runs see them.
@@ -207,9 +208,9 @@ def test_step_follower_column_independent_of_other_followers(
 
 
 @pytest.fixture(scope="module")
-def switch_run(engine: str) -> tuple[ScenarioConfig, RunLog]:
+def switch_run(engine: str, shared_run: SharedRun) -> tuple[ScenarioConfig, RunLog]:
     cfg = load_scenario("formation-switch", [*SHORT, EARLY_SWITCHES])
-    return cfg, simulate(cfg, engine=engine)
+    return cfg, shared_run(cfg, engine)
 
 
 def test_simulate_same_scenario_twice_gives_identical_logs(

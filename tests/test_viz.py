@@ -19,20 +19,21 @@ from formnav.viz.plots import (
     plot_trajectory,
     save_figures,
 )
+from runcache import SharedRun
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def log(engine: str) -> RunLog:
+def log(engine: str, shared_run: SharedRun) -> RunLog:
     """A short circle run: steering, heading error and distance all vary."""
-    return simulate(load_scenario("target-circle", ["time.duration=3"]), engine=engine)
+    return shared_run(load_scenario("target-circle", ["time.duration=3"]), engine)
 
 
 @pytest.fixture(scope="module")
-def fleet_log(engine: str) -> RunLog:
+def fleet_log(engine: str, shared_run: SharedRun) -> RunLog:
     """formation-switch past its first switch (20 s): F → Fn, SFR under way."""
-    return simulate(load_scenario("formation-switch", ["time.duration=25"]), engine=engine)
+    return shared_run(load_scenario("formation-switch", ["time.duration=25"]), engine)
 
 
 FLEET_IDS = ("L", "F1", "F2")
