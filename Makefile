@@ -31,6 +31,11 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check src tests benchmarks
 	$(VENV)/bin/mypy src
 
+# the tests write bytecode even where the environment turns it off (PYTHONDONTWRITEBYTECODE):
+# otherwise every test worker and every subprocess compiles formnav's sources again
+# (importing the CLI: 1.7 s without .pyc files, 1.05 s with them)
+TEST_ENV := MPLBACKEND=Agg PYTHONDONTWRITEBYTECODE=
+
 # the engines compile (once per source version, into the on-disk cache) while lint runs,
 # the compiled loop on one core, the numpy engine's stages and lint on the other; the test
 # workers then load them instead of each compiling them again
@@ -39,10 +44,18 @@ test: $(STAMP)
 	  $(VENV)/bin/formnav warmup --engine numpy -q & stages=$$!; \
 	  $(MAKE) --no-print-directory lint || { kill $$loop $$stages; exit 1; }; \
 	  wait $$loop; compiled=$$?; wait $$stages && [ $$compiled = 0 ]
-	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 --dist worksteal
+	$(TEST_ENV) $(PY) -m pytest -q -n 2 --dist worksteal
 
-test-fast: lint
-	MPLBACKEND=Agg $(PY) -m pytest -q -n 2 --dist worksteal -m 'not slow'
+# the compiled engine first (a few seconds when the cache holds it; otherwise one
+# compilation instead of one per test worker), then lint alongside the tests (mypy takes
+# one core for about 25 s with an empty cache)
+test-fast: $(STAMP)
+	@$(VENV)/bin/formnav warmup --engine numba -q & loop=$$!; \
+	  $(VENV)/bin/formnav warmup --engine numpy -q & stages=$$!; \
+	  wait $$loop; compiled=$$?; wait $$stages && [ $$compiled = 0 ]
+	@$(MAKE) --no-print-directory lint & lint=$$!; \
+	  $(TEST_ENV) $(PY) -m pytest -q -n 2 --dist worksteal -m 'not slow'; tests=$$?; \
+	  wait $$lint && exit $$tests
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_engine.py

@@ -82,6 +82,7 @@ def test_whole_runs_agree(name: str, shared_run: SharedRun) -> None:
     assert_same_runs(shared_run(cfg, "numpy"), shared_run(cfg, "numba"))
 
 
+@pytest.mark.slow
 def test_paper_metrics_identical_between_engines(shared_run: SharedRun) -> None:
     from formnav.results.metrics import compute_metrics
 
@@ -109,9 +110,10 @@ def assert_close_metrics(a: object, b: object, path: str = "") -> None:
         assert a == b, path
 
 
-def test_heterogeneous_batch_matches_runs_one_by_one() -> None:
+def _heterogeneous_batch() -> list[ScenarioConfig]:
+    """Nine ``avoid-formation`` runs of 40 s, each with its own gains, speed and start."""
     rng = np.random.default_rng(3)
-    configs = [
+    return [
         load_scenario(
             "avoid-formation",
             [
@@ -124,13 +126,22 @@ def test_heterogeneous_batch_matches_runs_one_by_one() -> None:
         )
         for _ in range(9)  # >= PARALLEL_MIN_BATCH: the parallel loop
     ]
+
+
+def test_heterogeneous_parallel_batch_is_each_run_alone() -> None:
+    """The threaded loop over a batch gives every member the bits of its run alone."""
+    configs = _heterogeneous_batch()
     batch = simulate_batch(configs, engine="numba")
-    reference = simulate_batch(configs, engine="numpy")
-    assert_same_runs(reference, batch)
-    for b in (0, 5):
-        single = simulate(configs[b], engine="numba")
+    for b, cfg in enumerate(configs):
+        single = simulate(cfg, engine="numba")
         for name in RECORD_FIELDS:
             np.testing.assert_array_equal(single.data[name][:, 0], batch.data[name][:, b])
+
+
+@pytest.mark.slow
+def test_heterogeneous_batch_matches_the_numpy_engine() -> None:
+    configs = _heterogeneous_batch()
+    assert_same_runs(simulate_batch(configs, engine="numpy"), simulate_batch(configs))
 
 
 def test_keep_none_records_nothing_and_ends_in_the_same_state() -> None:

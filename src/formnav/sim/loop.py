@@ -220,7 +220,7 @@ def _member_steps(
     perceiving = params.perception_lidar
     scanning = perceiving or aparams.corridor
     scan_every = scan.scan_every
-    j_scan = 0
+    j_scan = np.int64(0)  # not the literal 0: a callee would compile once more for it
     if perceiving:
         obs = sto.ellipses[b]
         obs_ids = sto.ids[b]

@@ -528,8 +528,9 @@ def monitor_poses(
                 near_margin = near_margin or ubp < mp.margin
                 if lbp < best_p:  # may be a new minimum: kept, evaluated only if it must
                     if pcp[0] == pcp[0] and pcp[2] < ubp:  # it may be below this one
+                        # step -2: no warm start (np.int64: a literal compiles a variant)
                         dist = point_clearance(pcp[0], pcp[1], enclosing[o], c, s, near_t[i],
-                                               near_k[i], o, -2, pcd)  # fmt: skip
+                                               near_k[i], o, np.int64(-2), pcd)  # fmt: skip
                         min_clearance[i] = min(min_clearance[i], dist)
                     pcp[0], pcp[1], pcp[2], pcp[3] = xi, yi, lbp, ubp
             # -- the footprint's distance to the true obstacle: the same, on the corners
@@ -793,7 +794,7 @@ def sample_index(k: int, d_at_k: IntArray) -> int:
 @jit(nrt=False)
 def point_clearance(
     x: float, y: float, e: FloatArray, c: float, s: float, near_t: FloatArray,
-    near_k: IntArray, o: int, k: int, pcd: FloatArray,
+    near_k: IntArray, o: int, k: int | np.int64, pcd: FloatArray,
 ) -> float:  # fmt: skip
     """Signed distance of ``(x, y)`` to the enclosing ellipse ``e`` (``a ≥ b``) at step ``k``.
 
@@ -872,8 +873,10 @@ def flush_pending(
         for o in range(n_obs):
             pcp, fpp = pc_pend[i, o], fp_pend[i, o]
             if pcp[0] == pcp[0]:
-                dist = point_clearance(pcp[0], pcp[1], enclosing[o], rot[o, 0], rot[o, 1],
-                                       near_t[i], near_k[i], o, -2, pc_dir[i, o])  # fmt: skip
+                dist = point_clearance(
+                    pcp[0], pcp[1], enclosing[o], rot[o, 0], rot[o, 1], near_t[i], near_k[i], o,
+                    np.int64(-2), pc_dir[i, o],
+                )  # fmt: skip
                 min_clearance[i] = min(min_clearance[i], dist)
                 pcp[0], pcp[3] = np.nan, np.inf
             if fpp[0] == fpp[0]:
