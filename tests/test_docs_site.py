@@ -1,9 +1,10 @@
 """The documentation site builds offline with no warning, and says what the docstrings say.
 
-One build (``sphinx-build -W --keep-going -n``, as ``make docs``) into a temporary folder,
-then checks of its pages: an API page per layer, every function whose docstring summary
-cites an equation listed with it, the equation index, MathJax from the site itself, the
-gallery's links.
+One build (``sphinx-build -W --keep-going -n``, as ``make docs``; ``tests/sitebuild.py``):
+the one ``make test`` made while the engine compiled, or one of the session's own. Then
+checks of its pages: an API page per layer, every function whose docstring summary cites an
+equation listed with it, the equation index, MathJax from the site itself, the gallery's
+links.
 """
 
 from __future__ import annotations
@@ -11,16 +12,15 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import inspect
+import os
 import pkgutil
 import re
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
 
 import formnav
+import sitebuild
 from runcache import SharedBuild
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,23 +53,18 @@ def _numbers(text: str) -> set[int]:
     return out
 
 
-def _build_site(out: Path) -> None:
-    warnings = out / "warnings.txt"
-    cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-n", "-j", "auto", "-q"]
-    cmd += ["-b", "html", "-w", str(warnings), str(DOCS), str(out / "html")]
-    start = time.perf_counter()
-    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)
-    print(f"sphinx-build: {time.perf_counter() - start:.1f} s")
-    assert done.returncode == 0, done.stdout + done.stderr
-    assert warnings.read_text(encoding="utf-8").strip() == ""
-
-
 @pytest.fixture(scope="module")
 def site(shared_build: SharedBuild) -> Path:
-    """The site, built once per session (the test workers share the build)."""
+    """The site: the build ``make test`` made while the engine compiled, or one of our own.
+
+    Our own is built once per session (the test workers share it).
+    """
     if importlib.util.find_spec("sphinx") is None:
         pytest.skip("sphinx is not installed (pip install 'formnav[docs]')")
-    return shared_build("site", _build_site) / "html"
+    prebuilt = os.environ.get(sitebuild.PREBUILT_ENV)
+    if prebuilt:
+        return sitebuild.check(Path(prebuilt))
+    return sitebuild.check(shared_build("site", sitebuild.build))
 
 
 def _page(site: Path, name: str) -> str:
