@@ -37,20 +37,20 @@ lint: $(STAMP)
 TEST_ENV := MPLBACKEND=Agg PYTHONDONTWRITEBYTECODE=
 
 # the engines compile (once per source version, into the on-disk cache) while lint runs:
-# the compiled loop on one core; the numpy engine's stages, lint and one build of the
-# documentation site on the other (niced: the loop's compilation is the longest). The test
-# workers then load the engines instead of each compiling them again, and the docs tests
-# check that build (tests/sitebuild.py)
+# the compiled loop on one core; lint and then the numpy engine's stages on the other (most
+# of those stages the loop has compiled and cached by then, so they load); one build of the
+# documentation site beside them (niced, one process), which the docs tests check
+# (tests/sitebuild.py) instead of building their own. The test workers then load the
+# engines instead of each compiling them again.
 test: $(STAMP)
 	@site=$$(mktemp -d); \
-	  $(VENV)/bin/formnav warmup --engine numba -q & loop=$$!; \
-	  nice $(VENV)/bin/formnav warmup --engine numpy -q & stages=$$!; \
 	  nice $(PY) tests/sitebuild.py "$$site" --jobs 1 & docs=$$!; \
-	  $(MAKE) --no-print-directory lint || { kill $$loop $$stages $$docs; rm -rf "$$site"; exit 1; }; \
-	  wait $$loop; compiled=$$?; wait $$stages; stages_ok=$$?; wait $$docs; \
-	  if [ $$compiled != 0 ] || [ $$stages_ok != 0 ]; then rm -rf "$$site"; exit 1; fi; \
+	  $(VENV)/bin/formnav warmup --engine numba -q & loop=$$!; \
+	  { $(MAKE) --no-print-directory lint && $(VENV)/bin/formnav warmup --engine numpy -q; } \
+	    || { kill $$loop $$docs; rm -rf "$$site"; exit 1; }; \
+	  wait $$loop || { kill $$docs; rm -rf "$$site"; exit 1; }; \
 	  FORMNAV_TEST_SITE="$$site" $(TEST_ENV) $(PY) -m pytest -q -n 2 --dist worksteal; \
-	  tests=$$?; rm -rf "$$site"; exit $$tests
+	  tests=$$?; wait $$docs; rm -rf "$$site"; exit $$tests
 
 # the compiled engine first (a few seconds when the cache holds it; otherwise one
 # compilation instead of one per test worker), then lint alongside the tests (mypy takes

@@ -1,9 +1,9 @@
 """One build of the documentation site into a folder, with the flags of ``make docs``.
 
-The docs tests (``test_docs_site.py``) check the pages of one build. ``make test`` makes it
-while the engine compiles, on the core the compilation leaves free
-(``python tests/sitebuild.py OUT --jobs 1``), and hands the folder to pytest as
-``$FORMNAV_TEST_SITE``. Without that variable the tests build the site themselves, once per
+The docs tests (``test_docs_site.py``) check the pages of one build. ``make test`` starts it
+beside the engine's compilation (``python tests/sitebuild.py OUT --jobs 1``) and hands the
+folder to pytest as ``$FORMNAV_TEST_SITE``; the tests wait for that build to finish
+(:func:`wait_for`). Without that variable the tests build the site themselves, once per
 session. Both ways run :func:`build`, and :func:`check` judges the result.
 
 A build folder holds ``html/``, ``warnings.txt``, ``output.txt`` (Sphinx's own output) and
@@ -38,6 +38,14 @@ def build(out: Path, jobs: str = "auto") -> None:
         f"sphinx-build: {took:.1f} s\n{done.stdout}{done.stderr}", encoding="utf-8"
     )
     (out / "status").write_text(str(done.returncode), encoding="utf-8")
+
+
+def wait_for(out: Path, timeout_s: float = 1200.0) -> Path:
+    """``out`` once the build running into it has finished (its ``status`` written)."""
+    deadline = time.monotonic() + timeout_s
+    while not (out / "status").exists() and time.monotonic() < deadline:
+        time.sleep(0.5)
+    return out
 
 
 def check(out: Path) -> Path:

@@ -63,7 +63,7 @@ def site(shared_build: SharedBuild) -> Path:
         pytest.skip("sphinx is not installed (pip install 'formnav[docs]')")
     prebuilt = os.environ.get(sitebuild.PREBUILT_ENV)
     if prebuilt:
-        return sitebuild.check(Path(prebuilt))
+        return sitebuild.check(sitebuild.wait_for(Path(prebuilt)))
     return sitebuild.check(shared_build("site", sitebuild.build))
 
 

@@ -35,3 +35,10 @@ def test_a_failed_build_shows_sphinx_output(tmp_path: Path) -> None:
 def test_a_warning_fails_the_build(tmp_path: Path) -> None:
     with pytest.raises(AssertionError, match="undefined label"):
         sitebuild.check(_folder(tmp_path, "0", "index.md:3: WARNING: undefined label"))
+
+
+def test_waiting_ends_when_the_build_finishes_or_times_out(tmp_path: Path) -> None:
+    folder = _folder(tmp_path, None)
+    assert sitebuild.wait_for(folder, timeout_s=0.2) == folder  # gave up: check refuses it
+    (folder / "status").write_text("0", encoding="utf-8")
+    assert sitebuild.check(sitebuild.wait_for(folder, timeout_s=60.0)) == folder / "html"
