@@ -32,12 +32,17 @@ def build(out: Path, jobs: str = "auto") -> None:
     cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-n", "-j", jobs, "-q"]
     cmd += ["-b", "html", "-w", str(warnings), str(DOCS), str(out / "html")]
     start = time.perf_counter()
-    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)
-    took = time.perf_counter() - start
-    (out / "output.txt").write_text(
-        f"sphinx-build: {took:.1f} s\n{done.stdout}{done.stderr}", encoding="utf-8"
-    )
-    (out / "status").write_text(str(done.returncode), encoding="utf-8")
+    code, text = -1, "sphinx-build could not be run\n"
+    try:
+        done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)
+        code, text = done.returncode, done.stdout + done.stderr
+    except Exception as exc:  # still written below: no test waits for a build that never ends
+        text += f"{type(exc).__name__}: {exc}\n"
+        raise
+    finally:
+        took = time.perf_counter() - start
+        (out / "output.txt").write_text(f"sphinx-build: {took:.1f} s\n{text}", encoding="utf-8")
+        (out / "status").write_text(str(code), encoding="utf-8")
 
 
 def wait_for(out: Path, timeout_s: float = 1200.0) -> Path:

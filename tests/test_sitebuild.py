@@ -42,3 +42,16 @@ def test_waiting_ends_when_the_build_finishes_or_times_out(tmp_path: Path) -> No
     assert sitebuild.wait_for(folder, timeout_s=0.2) == folder  # gave up: check refuses it
     (folder / "status").write_text("0", encoding="utf-8")
     assert sitebuild.check(sitebuild.wait_for(folder, timeout_s=60.0)) == folder / "html"
+
+
+def test_a_build_that_cannot_start_still_finishes_as_failed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def broken(*args: object, **kwargs: object) -> None:
+        raise OSError("no such interpreter")
+
+    monkeypatch.setattr(sitebuild.subprocess, "run", broken)
+    with pytest.raises(OSError, match="no such interpreter"):
+        sitebuild.build(tmp_path)
+    with pytest.raises(AssertionError, match="no such interpreter"):
+        sitebuild.check(sitebuild.wait_for(tmp_path, timeout_s=0.0))
