@@ -262,3 +262,61 @@ def test_large_fleet_pair_skipping_misses_nothing(penalty: str) -> None:
     if penalty == "false":
         assert below > 0.0  # the case exercised pairs inside R_int
     assert st.pair_next[0].max() > 0.0  # pairs were skipped
+
+
+def _every_step_minima(log: RunLog) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest point and footprint clearances, every logged step and obstacle evaluated."""
+    from formnav.sensing.contact import footprint_into
+    from formnav.sim.monitor import footprint_clearance, monitor_world, point_clearance
+
+    setup = build_setup(list(log.configs))
+    mw, mp = monitor_world(setup.worlds), setup.monitor
+    x, y, th = (np.asarray(log[k][:, 0], dtype=np.float64) for k in ("x", "y", "theta"))
+    n_obs = int(mw.n_obstacles[0])
+    n = x.shape[1]
+    min_p, min_q = np.full(n, np.inf), np.full(n, np.inf)
+    quad, line = np.zeros((4, 2)), np.zeros(9)
+    near_t, near_k = np.full(n_obs, np.nan), np.full(n_obs, -2, dtype=np.int64)
+    for k in range(x.shape[0]):
+        for i in range(n):
+            footprint_into(quad, x[k, i], y[k, i], th[k, i], mp.length, mp.width, mp.rear_overhang)
+            for o in range(n_obs):
+                gap = footprint_clearance(quad, o, mw.prim[0], mw.ellipses[0], mw.edges[0], line)
+                min_q[i] = min(min_q[i], gap)
+                c, s = mw.rot[0, o, 0], mw.rot[0, o, 1]
+                dist = point_clearance(
+                    x[k, i],
+                    y[k, i],
+                    mw.enclosing[0, o],
+                    c,
+                    s,
+                    near_t,
+                    near_k,
+                    o,
+                    np.int64(-2),
+                    line,
+                )
+                min_p[i] = min(min_p[i], dist)
+    return min_p, min_q
+
+
+@pytest.mark.parametrize(
+    ("scenario", "overrides"),
+    [
+        ("avoid-formation", ["time.duration=47.13"]),  # not a whole number of blocks
+        ("cluttered", ["time.duration=30"]),
+        ("paper", ["time.duration=25"]),  # follower 1 waits: blocks of one pose
+    ],
+)
+def test_block_minima_equal_every_step_evaluated(scenario: str, overrides: list[str]) -> None:
+    """The smallest clearances, looked at in blocks of steps, are those of every step.
+
+    :func:`formnav.sim.monitor.monitor_block` rules most steps out by bounds; every
+    step of the log evaluated exactly with the same functions gives the same minima.
+    """
+    log = simulate(load_scenario(scenario, overrides))
+    assert log["x"].shape[0] == log.configs[0].time.steps  # the poses the monitor saw
+    min_p, min_q = _every_step_minima(log)
+    stats = log.final.stats
+    np.testing.assert_allclose(stats.min_fp[0], min_q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(stats.min_clearance[0], min_p, rtol=0, atol=1e-12)

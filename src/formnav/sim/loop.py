@@ -91,7 +91,7 @@ from formnav.model.vehicle import (
 from formnav.sensing.stage import fleet_scan_member, sense_member
 from formnav.sim.monitor import (
     RunStats,
-    flush_pending,
+    monitor_block,
     monitor_poses,
     monitor_progress,
     sample_index,
@@ -250,8 +250,7 @@ def _member_steps(
     touching, obstacle_contacts = stats.touching[b], stats.obstacle_contacts[b]
     min_clearance, travelled = stats.min_clearance[b], stats.travelled[b]
     next_check, near_t, near_k = stats.next_check[b], stats.near_t[b], stats.near_k[b]
-    pc_dir, pc_pend = stats.pc_dir[b], stats.pc_pend[b]
-    fp_dir, fp_pend = stats.fp_dir[b], stats.fp_pend[b]
+    pc_dir, fp_dir = stats.pc_dir[b], stats.fp_dir[b]
     spare = spare_all[b]
     progress_x, progress_y, progress_t = (
         stats.progress_x[b],
@@ -268,7 +267,14 @@ def _member_steps(
     )
     min_fp, vt, d_at = stats.min_fp[b], stats.vehicle[b], stats.d_at[b]
     min_pair, pair_next = stats.min_pair[b : b + 1], stats.pair_next[b]
-    bounds = (min_fp, near_t, near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare, min_pair, pair_next)
+    block = (
+        stats.next_min[b],
+        stats.blk_pose[b],
+        stats.blk_trav[b],
+        stats.blk_n[b],
+        stats.blk_work[b],
+    )
+    bounds = (min_fp, near_t, near_k, pc_dir, fp_dir, spare, min_pair, pair_next, block)
     settle, event_t, event_on = stats.settle[b], stats.event_t[b], stats.event_on[b]
     shape_prev, mode_prev = stats.shape_prev[b], stats.mode_prev[b]
     window_t, n_windows = stats.window_t[b], stats.n_windows[b]
@@ -601,10 +607,10 @@ def _member_steps(
                 progress_t, stalled_s, settled, settled_t, t_non_finite, t_deadlock, deadlock_s,
                 mparams,
             )  # fmt: skip
-    if monitoring and params.flush_each_call:  # the smallest clearances' pending steps
-        flush_pending(
-            enclosing, rot, n_world, prim, ellipses_w, edges_w, min_clearance, min_fp, near_t,
-            near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare, mparams,
+    if monitoring and params.flush_each_call:  # the smallest clearances of the waiting poses
+        monitor_block(
+            n, enclosing, rot, n_world, prim, ellipses_w, edges_w, min_clearance, min_fp, near_t,
+            near_k, pc_dir, fp_dir, spare, block, mparams,
         )  # fmt: skip
     _store_sums(b, stats, t_collision, below_r_int_s, below_margin_s, min_pair_margin,
                 t_non_finite, t_deadlock, deadlock_s)  # fmt: skip

@@ -15,10 +15,12 @@ into the run's outcome.
 
 Clearances are only computed where they can matter: each vehicle keeps the distance it
 has travelled, and after a look at an obstacle it skips that obstacle until it has
-travelled far enough to come within reach of its smallest clearance so far, of ``M_v``
-or of a contact (the footprint lies within ``fp_radius`` of the reference point).  Within
-reach, bounds from the last exact answer decide most steps and the smallest clearances
-are evaluated exactly only where the bounds cannot rule a step out (:func:`monitor_poses`).
+travelled far enough to come within reach of ``M_v`` or of a contact (the footprint lies
+within ``fp_radius`` of the reference point), at every step (:func:`monitor_poses`), or
+of its smallest clearances so far, once per block of :data:`BLOCK_STEPS` steps whose
+poses wait (:func:`monitor_block`).  Within reach, bounds from the last exact answer
+decide most steps, and a clearance is evaluated exactly only where the bounds cannot rule
+a step out.
 Pairs of vehicles in fleets above :data:`PAIR_VEHICLES_MAX` are skipped the same way, on
 the sum of what both travelled.
 
@@ -66,6 +68,8 @@ EVENT_CAPACITY = 64
 #: ``min_distance_m``); larger ones only the fleet's, and skip the pairs that cannot
 #: have come close enough to matter (:func:`monitor_poses`).
 PAIR_VEHICLES_MAX = 12
+#: Steps whose poses wait for one look at the smallest clearances (:func:`monitor_block`).
+BLOCK_STEPS = 32
 
 
 #: The per-vehicle metric fields of :attr:`RunStats.vehicle`: name, type and the
@@ -154,8 +158,19 @@ class RunStats(NamedTuple):
         nearest point of its ellipse at the last look (NaN: none yet).
     near_k : (B, N, K) int array
         Step of that look.
-    pc_dir, pc_pend, fp_dir, fp_pend : (B, N, K, 5), (B, N, K, 4), (B, N, K, 5), (B, N, K, 5)
-        The bounds and pending steps of the smallest clearances (:func:`monitor_poses`).
+    pc_dir, fp_dir : (B, N, K, 5), (B, N, K, 9) float arrays
+        The last exact answer of the reference point's and of the footprint's clearance
+        to each obstacle: the closest points' direction ``(ux, uy)``, the obstacle's
+        support ``h`` along it and its closest point (NaN: none, inside or in contact);
+        for the footprint also the pose of that answer and its corners' bound
+        (:func:`anchor_pose`).
+    next_min : (B, N, K) float array
+        Path length from which obstacle ``k`` can lower the vehicle's smallest clearances.
+    blk_pose, blk_trav : (B, N, BLOCK_STEPS, 3), (B, N, BLOCK_STEPS) float arrays
+        The poses and path lengths of the steps not yet looked at for the smallest
+        clearances (:func:`monitor_block`); ``blk_n`` ``(B, 1)`` how many.
+    blk_work : (B, N, K, 10) float array
+        Scratch of :func:`monitor_block`.
     progress_x, progress_y, progress_t : (B, N) float arrays
         Where and when the vehicle last made progress.
     stalled_s : (B, N) float array
@@ -213,9 +228,12 @@ class RunStats(NamedTuple):
     near_t: FloatArray
     near_k: IntArray
     pc_dir: FloatArray
-    pc_pend: FloatArray
     fp_dir: FloatArray
-    fp_pend: FloatArray
+    next_min: FloatArray
+    blk_pose: FloatArray
+    blk_trav: FloatArray
+    blk_n: IntArray
+    blk_work: FloatArray
     progress_x: FloatArray
     progress_y: FloatArray
     progress_t: FloatArray
@@ -263,9 +281,12 @@ class RunStats(NamedTuple):
             near_t=np.full((b_size, n, max(n_obstacles, 1)), np.nan),
             near_k=np.full((b_size, n, max(n_obstacles, 1)), -2, dtype=np.int64),
             pc_dir=np.full((b_size, n, max(n_obstacles, 1), 5), np.nan),
-            pc_pend=_pending((b_size, n, max(n_obstacles, 1), 4)),
-            fp_dir=np.full((b_size, n, max(n_obstacles, 1), 5), np.nan),
-            fp_pend=_pending((b_size, n, max(n_obstacles, 1), 5)),
+            fp_dir=np.full((b_size, n, max(n_obstacles, 1), 9), np.nan),
+            next_min=np.zeros((b_size, n, max(n_obstacles, 1))),
+            blk_pose=np.zeros((b_size, n, BLOCK_STEPS, 3)),
+            blk_trav=np.zeros((b_size, n, BLOCK_STEPS)),
+            blk_n=np.zeros((b_size, 1), dtype=np.int64),
+            blk_work=np.zeros((b_size, n, max(n_obstacles, 1), 10)),
             progress_x=np.array(x, dtype=np.float64),
             progress_y=np.array(y, dtype=np.float64),
             progress_t=np.zeros((b_size, n)),
@@ -290,13 +311,6 @@ class RunStats(NamedTuple):
     def copy(self) -> RunStats:
         """A copy of every array."""
         return self._replace(**{k: v.copy() for k, v in self._asdict().items()})
-
-
-def _pending(shape: tuple[int, ...]) -> FloatArray:
-    """No pending step: NaN position, infinite upper bound (the last entry)."""
-    out = np.full(shape, np.nan)
-    out[..., -1] = np.inf
-    return out
 
 
 class MonitorWorld(NamedTuple):
@@ -418,8 +432,7 @@ def monitor_poses(
         FloatArray,
         FloatArray,
         FloatArray,
-        FloatArray,
-        FloatArray,
+        tuple[FloatArray, FloatArray, FloatArray, IntArray, FloatArray],
     ],
 ) -> tuple[float, float, float, float]:
     """Pairs, contacts and clearances of one member at the poses of step ``k`` (time ``t``).
@@ -431,24 +444,25 @@ def monitor_poses(
     below_margin_s, min_pair_margin)``.  ``fp`` ``(N, 4, 2)`` / ``fp_step`` ``(N,)``
     hold this step's footprints.
 
-    The smallest clearances are exact without evaluating every step: after an exact
-    answer, a supporting line of the (convex hull of the) obstacle along the direction of
-    the closest points bounds the next steps' clearance from below, and the distance to
-    that answer's nearest obstacle point from above.  A step that may be a new minimum
-    is kept *pending*; the next such step replaces it when its upper bound is below the
-    pending one's lower bound, and evaluates it exactly otherwise; :func:`flush_pending`
-    evaluates what is left.  ``bounds = (min_fp, near_t, near_k, pc_dir, pc_pend,
-    fp_dir, fp_pend, spare, min_pair, pair_next)`` (one argument: a call of more than 30
-    arguments cannot be inlined), ``min_fp`` ``(N,)`` the smallest footprint clearances;
-    ``min_pair`` ``(1,)`` the fleet's smallest pair distance, ``pair_next`` ``(N, N)``
-    (:class:`RunStats`); ``pc_dir`` / ``fp_dir`` ``(N, K, 5)``: the line
-    ``(ux, uy, h)`` and nearest point of the last exact answer (NaN: none) of the point and
-    of the footprint; ``pc_pend`` ``(N, K, 4)`` ``(x, y, lb, ub)`` and ``fp_pend``
-    ``(N, K, 5)`` ``(x, y, θ, lb, ub)`` the pending steps (NaN ``x``: none, ``ub = inf``);
-    ``near_k`` the step of the last exact point clearance (Newton restarts from its answer
-    when it was the previous step); ``spare`` ``(4, 2)`` scratch.
+    Contacts and the time below ``M_v`` are decided at every step; the smallest
+    clearances wait for :func:`monitor_block`, which looks at the poses of
+    :data:`BLOCK_STEPS` steps at once (this function stores each step's poses and calls
+    it when the block is full).  Within reach of an obstacle, a supporting line of the
+    (convex hull of the) obstacle along the direction of the closest points of the last
+    exact answer bounds the clearance from below, and the distance to that answer's
+    nearest obstacle point from above; an exact answer is computed only where the bounds
+    cannot decide.  ``bounds = (min_fp, near_t, near_k, pc_dir, fp_dir, spare,
+    min_pair, pair_next, block)`` (one argument: a call of more than 30 arguments cannot
+    be inlined), ``min_fp`` ``(N,)`` the smallest footprint clearances; ``min_pair``
+    ``(1,)`` the fleet's smallest pair distance, ``pair_next`` ``(N, N)``
+    (:class:`RunStats`); ``pc_dir`` / ``fp_dir`` ``(N, K, 5)``: the line ``(ux, uy, h)``
+    and nearest point of the last exact answer (NaN: none) of the point and of the
+    footprint; ``near_k`` the step of the last exact point clearance (Newton restarts
+    from its answer when it was the previous step); ``spare`` ``(4, 2)`` scratch;
+    ``block = (next_min, blk_pose, blk_trav, blk_n, blk_work)`` the member's rows of
+    those :class:`RunStats` fields.
     """
-    min_fp, near_t, near_k, pc_dir, pc_pend, fp_dir, fp_pend, spare, min_pair, pair_next = bounds
+    min_fp, near_t, near_k, pc_dir, fp_dir, spare, min_pair, pair_next, block = bounds
     n = x.shape[0]
     contact = False
     below = False
@@ -489,7 +503,15 @@ def monitor_poses(
             contact = contact or touch
     if below:
         below_r_int_s += dt
+    # the poses wait for the look at the smallest clearances (monitor_block)
+    blk_pose, blk_trav, blk_n = block[1], block[2], block[3]
+    slot = blk_n[0]
+    for i in range(n):
+        blk_pose[i, slot, 0], blk_pose[i, slot, 1], blk_pose[i, slot, 2] = x[i], y[i], th[i]
+        blk_trav[i, slot] = travelled[i]
+    blk_n[0] = slot + 1
     near_margin = False
+    reach = max(mp.margin, mp.fp_radius)  # M_v, or a contact (footprint within R)
     for i in range(n):
         xi, yi = x[i], y[i]
         touch = False
@@ -499,21 +521,15 @@ def monitor_poses(
             cx, cy, a, b = enclosing[o, 0], enclosing[o, 1], enclosing[o, 2], enclosing[o, 3]
             c, s = rot[o, 0], rot[o, 1]
             du, dw = (xi - cx) * c + (yi - cy) * s, -(xi - cx) * s + (yi - cy) * c
-            rho = np.sqrt((du / a) ** 2 + (dw / b) ** 2)
-            # two lower bounds of the distance to the ellipse: the centre's (a ≥ b), and the
-            # normalised radius (the map to the unit circle stretches by at most 1/b)
-            lb = max(np.sqrt(du * du + dw * dw) - a, b * (rho - 1.0))
-            pcd, pcp, fpd, fpp = pc_dir[i, o], pc_pend[i, o], fp_dir[i, o], fp_pend[i, o]
-            best_p = min(min_clearance[i], pcp[3])  # the run's minimum is at most this
-            best_q = min(min_fp[i], fpp[4])
-            reach = max(best_p, mp.margin, mp.fp_radius, best_q + mp.fp_radius)
+            lb = ellipse_lower_bound(du, dw, a, b)
             if lb >= reach:
                 next_check[i, o] = travelled[i] + (lb - reach)
                 continue
             next_check[i, o] = travelled[i]
-            # -- the reference point's clearance to the enclosing ellipse (convex): a
-            # supporting line of the last exact answer bounds it from below, the distance
-            # to that answer's nearest point from above
+            pcd, fpd = pc_dir[i, o], fp_dir[i, o]
+            # -- the reference point's clearance to the enclosing ellipse (convex) against
+            # M_v: the supporting line of the last exact answer bounds it from below, the
+            # distance to that answer's nearest point from above
             lbp, ubp = -np.inf, np.inf
             if pcd[0] == pcd[0]:
                 lbp = pcd[0] * xi + pcd[1] * yi - pcd[2]
@@ -522,46 +538,23 @@ def monitor_poses(
                 dist = point_clearance(xi, yi, enclosing[o], c, s, near_t[i], near_k[i], o, k, pcd)
                 min_clearance[i] = min(min_clearance[i], dist)
                 near_margin = near_margin or dist < mp.margin
-                if pcp[0] == pcp[0] and pcp[2] >= dist:
-                    pcp[0], pcp[3] = np.nan, np.inf  # the pending step cannot be below this one
             else:
                 near_margin = near_margin or ubp < mp.margin
-                if lbp < best_p:  # may be a new minimum: kept, evaluated only if it must
-                    if pcp[0] == pcp[0] and pcp[2] < ubp:  # it may be below this one
-                        # step -2: no warm start (np.int64: a literal compiles a variant)
-                        dist = point_clearance(pcp[0], pcp[1], enclosing[o], c, s, near_t[i],
-                                               near_k[i], o, np.int64(-2), pcd)  # fmt: skip
-                        min_clearance[i] = min(min_clearance[i], dist)
-                    pcp[0], pcp[1], pcp[2], pcp[3] = xi, yi, lbp, ubp
-            # -- the footprint's distance to the true obstacle: the same, on the corners
-            rough = -np.inf  # a lower bound from the reference point (footprint within R)
-            if fpd[0] == fpd[0]:
-                rough = fpd[0] * xi + fpd[1] * yi - fpd[2] - mp.fp_radius
-            if rough > 0.0 and rough >= best_q:
-                continue  # no contact, no new minimum: no corners needed
+            # -- contact of the footprint with the true obstacle: the same, on the corners
+            if fpd[0] == fpd[0] and fpd[0] * xi + fpd[1] * yi - fpd[2] - mp.fp_radius > 0.0:
+                continue  # the footprint lies within R of the reference point: no contact
             quad = _quad(fp, fp_step, k, i, xi, yi, th[i], mp)
-            lbq, ubq = -np.inf, np.inf
-            if fpd[0] == fpd[0]:
-                lbq, ubq = corner_bounds(quad, fpd)
             if fpd[0] != fpd[0]:
                 gap = footprint_clearance(quad, o, prim, ellipses, edges, fpd)
+                anchor_pose(fpd, quad, xi, yi, th[i])
                 min_fp[i] = min(min_fp[i], gap)
                 touch = touch or gap == 0.0
-                if fpp[0] == fpp[0] and fpp[3] >= gap:
-                    fpp[0], fpp[4] = np.nan, np.inf
                 continue
-            if lbq <= 0.0 and not touch:  # contact is possible: the exact test
+            if not touch and corner_bounds(quad, fpd)[0] <= 0.0:  # possible: the exact test
                 if prim[o, 0] == PRIM_ELLIPSE:
                     touch = quad_hits_ellipse(quad, ellipses[prim[o, 1]])
                 else:
                     touch = quad_hits_polygon(quad, edges, prim[o, 1], prim[o, 2])
-            if lbq < best_q:
-                if fpp[0] == fpp[0] and fpp[3] < ubq:
-                    footprint_into(spare, fpp[0], fpp[1], fpp[2], mp.length, mp.width,
-                                   mp.rear_overhang)  # fmt: skip
-                    gap = footprint_clearance(spare, o, prim, ellipses, edges, fpd)
-                    min_fp[i] = min(min_fp[i], gap)
-                fpp[0], fpp[1], fpp[2], fpp[3], fpp[4] = xi, yi, th[i], lbq, ubq
         if touch and not touching[i]:
             obstacle_contacts[i] += 1
         touching[i] = touch
@@ -570,6 +563,9 @@ def monitor_poses(
         below_margin_s += dt
     if contact and t_collision == np.inf:
         t_collision = t
+    if blk_n[0] == BLOCK_STEPS:
+        monitor_block(n, enclosing, rot, n_obs, prim, ellipses, edges, min_clearance, min_fp,
+                      near_t, near_k, pc_dir, fp_dir, spare, block, mp)  # fmt: skip
     return t_collision, below_r_int_s, below_margin_s, min_pair_margin
 
 
@@ -861,27 +857,143 @@ def corner_bounds(quad: FloatArray, fpd: FloatArray) -> tuple[float, float]:
     return lb - fpd[2], np.sqrt(ub2)
 
 
+@jit(inline=True)
+def ellipse_lower_bound(du: float, dw: float, a: float, b: float) -> float:
+    """A lower bound of the distance of ``(du, dw)`` (ellipse frame) to an ellipse ``a ≥ b``.
+
+    The larger of two: the centre's distance less ``a``, and ``b (ρ − 1)`` with ``ρ``
+    the normalised radius (the map to the unit circle stretches by at most ``1/b``).
+    """
+    rho = np.sqrt((du / a) ** 2 + (dw / b) ** 2)
+    lb: float = max(np.sqrt(du * du + dw * dw) - a, b * (rho - 1.0))
+    return lb
+
+
+@jit(inline=True)
+def anchor_pose(fpd: FloatArray, quad: FloatArray, x: float, y: float, th: float) -> None:
+    """Store in ``fpd[5:9]`` the pose of the exact answer just stored and its corners' bound."""
+    if fpd[0] == fpd[0]:
+        fpd[5], fpd[6], fpd[7] = x, y, th
+        fpd[8] = corner_bounds(quad, fpd)[0]
+
+
+@jit(inline=True)
+def corner_shift(fpd: FloatArray, pose: FloatArray, fp_radius: float) -> float:
+    """A lower bound of the footprint's clearance at ``pose`` from the exact answer ``fpd``.
+
+    The answer's supporting line, moved with the reference point: every corner moves by
+    the translation plus at most ``fp_radius · |Δθ|`` for the turn.
+    """
+    turn = abs(wrap_angle(pose[2] - fpd[7]))
+    lb: float = fpd[8] + fpd[0] * (pose[0] - fpd[5]) + fpd[1] * (pose[1] - fpd[6])
+    return lb - fp_radius * turn
+
+
+@jit(inline=True)
+def wrap_angle(a: float) -> float:
+    """``a`` in ``[-π, π]`` for ``|a| < 3π`` (a difference of two wrapped headings)."""
+    if a > np.pi:
+        return a - 2.0 * np.pi
+    if a < -np.pi:
+        return a + 2.0 * np.pi
+    return a
+
+
 @jit(nrt=False)
-def flush_pending(
-    enclosing: FloatArray, rot: FloatArray, n_obs: int, prim: IntArray, ellipses: FloatArray,
-    edges: FloatArray, min_clearance: FloatArray, min_fp: FloatArray, near_t: FloatArray,
-    near_k: IntArray, pc_dir: FloatArray, pc_pend: FloatArray, fp_dir: FloatArray,
-    fp_pend: FloatArray, spare: FloatArray, mp: MonitorParams,
+def monitor_block(
+    n: int, enclosing: FloatArray, rot: FloatArray, n_obs: int, prim: IntArray,
+    ellipses: FloatArray, edges: FloatArray, min_clearance: FloatArray, min_fp: FloatArray,
+    near_t: FloatArray, near_k: IntArray, pc_dir: FloatArray, fp_dir: FloatArray,
+    spare: FloatArray,
+    block: tuple[FloatArray, FloatArray, FloatArray, IntArray, FloatArray],
+    mp: MonitorParams,
 ) -> None:  # fmt: skip
-    """Evaluate every pending step of :func:`monitor_poses` (at the end of a run's chunk)."""
-    for i in range(min_clearance.shape[0]):
+    """The smallest clearances over the ``blk_n`` steps stored by :func:`monitor_poses`.
+
+    Exact: every step of the block is ruled out, or evaluated.  For each vehicle and each
+    obstacle within reach (the vehicle's smallest clearances so far; a skip on the path
+    length travelled, as for the contacts), both clearances are evaluated exactly at the
+    block's last pose, and that answer bounds the others from below: the supporting line
+    along its closest points, less, for the footprint, the most its corners can have
+    turned about the reference point (``fp_radius · |Δθ|``).  A step whose bound is below
+    the smallest clearance so far is evaluated exactly.  Two passes, so that every step is
+    held against the smallest value of the block's last poses over all obstacles.
+
+    Called when the block is full, and at the end of a call of the loop
+    (``flush_each_call``) or by :func:`formnav.sim.engine.flush`.  Compiled on its own,
+    not inlined: called once per block, and it would only lengthen the loop's
+    compilation.  ``block = (next_min, blk_pose, blk_trav, blk_n, blk_work)``.
+    """
+    next_min, blk_pose, blk_trav, blk_n, work = block
+    m = blk_n[0]
+    blk_n[0] = 0
+    if m == 0:
+        return
+    for i in range(n):
+        xe, ye, te = blk_pose[i, m - 1, 0], blk_pose[i, m - 1, 1], blk_pose[i, m - 1, 2]
+        trav_e = blk_trav[i, m - 1]
+        span = trav_e - blk_trav[i, 0]
+        # pass 1: exact clearances at the block's last pose, where they can matter
         for o in range(n_obs):
-            pcp, fpp = pc_pend[i, o], fp_pend[i, o]
-            if pcp[0] == pcp[0]:
-                dist = point_clearance(
-                    pcp[0], pcp[1], enclosing[o], rot[o, 0], rot[o, 1], near_t[i], near_k[i], o,
-                    np.int64(-2), pc_dir[i, o],
-                )  # fmt: skip
+            work[i, o, 0] = 0.0
+            if trav_e < next_min[i, o]:
+                continue
+            cx, cy, a, b = enclosing[o, 0], enclosing[o, 1], enclosing[o, 2], enclosing[o, 3]
+            c, s = rot[o, 0], rot[o, 1]
+            du, dw = (xe - cx) * c + (ye - cy) * s, -(xe - cx) * s + (ye - cy) * c
+            lb = ellipse_lower_bound(du, dw, a, b)
+            reach = max(min_clearance[i], min_fp[i] + mp.fp_radius)
+            if lb - span >= reach:  # no step of the block within reach either
+                next_min[i, o] = trav_e + (lb - reach)
+                continue
+            pcd, fpd = pc_dir[i, o], fp_dir[i, o]
+            # the last exact answers' bounds over the block's steps: the same supporting
+            # lines, less what the footprint turned since its answer
+            lbp, lbq = -np.inf, -np.inf
+            if pcd[0] == pcd[0]:
+                lbp = np.inf
+                for j in range(m):
+                    lbp = min(lbp, pcd[0] * blk_pose[i, j, 0] + pcd[1] * blk_pose[i, j, 1])
+                lbp -= pcd[2]
+            if fpd[0] == fpd[0]:
+                lbq = np.inf
+                for j in range(m):
+                    lbq = min(lbq, corner_shift(fpd, blk_pose[i, j], mp.fp_radius))
+            flags = 0.0
+            if not lbp >= min_clearance[i]:  # a step may be a new minimum: look again
+                dist = point_clearance(xe, ye, enclosing[o], c, s, near_t[i], near_k[i], o,
+                                       np.int64(-2), pcd)  # fmt: skip
                 min_clearance[i] = min(min_clearance[i], dist)
-                pcp[0], pcp[3] = np.nan, np.inf
-            if fpp[0] == fpp[0]:
-                footprint_into(spare, fpp[0], fpp[1], fpp[2], mp.length, mp.width,
-                               mp.rear_overhang)  # fmt: skip
-                gap = footprint_clearance(spare, o, prim, ellipses, edges, fp_dir[i, o])
+                flags += 1.0
+            if not lbq >= min_fp[i]:
+                footprint_into(spare, xe, ye, te, mp.length, mp.width, mp.rear_overhang)
+                gap = footprint_clearance(spare, o, prim, ellipses, edges, fpd)
+                anchor_pose(fpd, spare, xe, ye, te)
                 min_fp[i] = min(min_fp[i], gap)
-                fpp[0], fpp[4] = np.nan, np.inf
+                flags += 2.0
+            work[i, o, 0] = flags
+        # pass 2: the block's other steps, ruled out by the last pose's answers or exact
+        for o in range(n_obs):
+            flags = work[i, o, 0]
+            if flags == 0.0:
+                continue
+            pcd, fpd = pc_dir[i, o], fp_dir[i, o]
+            c, s = rot[o, 0], rot[o, 1]
+            scratch = work[i, o, 1:]  # the exact answers of these steps: not the bounds'
+            for j in range(m - 1):
+                xj, yj, tj = blk_pose[i, j, 0], blk_pose[i, j, 1], blk_pose[i, j, 2]
+                if xj == xe and yj == ye and tj == te:
+                    continue  # the last pose's own answer
+                if flags != 2.0 and (
+                    pcd[0] != pcd[0] or pcd[0] * xj + pcd[1] * yj - pcd[2] < min_clearance[i]
+                ):
+                    dist = point_clearance(xj, yj, enclosing[o], c, s, near_t[i], near_k[i],
+                                           o, np.int64(-2), scratch)  # fmt: skip
+                    min_clearance[i] = min(min_clearance[i], dist)
+                if flags != 1.0 and (
+                    fpd[0] != fpd[0]
+                    or not corner_shift(fpd, blk_pose[i, j], mp.fp_radius) >= min_fp[i]
+                ):
+                    footprint_into(spare, xj, yj, tj, mp.length, mp.width, mp.rear_overhang)
+                    gap = footprint_clearance(spare, o, prim, ellipses, edges, scratch)
+                    min_fp[i] = min(min_fp[i], gap)
