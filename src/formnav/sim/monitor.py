@@ -70,6 +70,8 @@ EVENT_CAPACITY = 64
 PAIR_VEHICLES_MAX = 12
 #: Steps whose poses wait for one look at the smallest clearances (:func:`monitor_block`).
 BLOCK_STEPS = 32
+#: Entries of :attr:`RunStats.blk_work`: a flag and two exact answers' records.
+WORK_SLOTS = 15
 
 
 #: The per-vehicle metric fields of :attr:`RunStats.vehicle`: name, type and the
@@ -153,9 +155,17 @@ class RunStats(NamedTuple):
         Smallest signed distance of the reference point to an obstacle's enclosing ellipse.
     travelled : (B, N) float array
         Path length so far.
-    next_check, near_t : (B, N, K) float arrays
-        Path length at which obstacle ``k`` is looked at again; the parameter of the
-        nearest point of its ellipse at the last look (NaN: none yet).
+    next_check : (B, N, K, 2) float array
+        When obstacle ``k`` is looked at again, for ``M_v`` and for a contact: when the
+        corners can have swept this far (path length plus ``fp_radius`` times the turn).
+    sweep : (B, N, 4) float array
+        The turn so far (sum of the heading's changes), the last heading (NaN: none), the
+        first of the vehicle's ``next_check`` and, in a large fleet, the path length from
+        which its row of pairs is looked at again (the first of its ``pair_next`` less the
+        longest path of the fleet).
+    near_t : (B, N, K) float array
+        The parameter of the nearest point of the obstacle's ellipse at the last look
+        (NaN: none yet).
     near_k : (B, N, K) int array
         Step of that look.
     pc_dir, fp_dir : (B, N, K, 5), (B, N, K, 9) float arrays
@@ -169,7 +179,7 @@ class RunStats(NamedTuple):
     blk_pose, blk_trav : (B, N, BLOCK_STEPS, 3), (B, N, BLOCK_STEPS) float arrays
         The poses and path lengths of the steps not yet looked at for the smallest
         clearances (:func:`monitor_block`); ``blk_n`` ``(B, 1)`` how many.
-    blk_work : (B, N, K, 10) float array
+    blk_work : (B, N, K, 15) float array
         Scratch of :func:`monitor_block`.
     progress_x, progress_y, progress_t : (B, N) float arrays
         Where and when the vehicle last made progress.
@@ -230,6 +240,7 @@ class RunStats(NamedTuple):
     pc_dir: FloatArray
     fp_dir: FloatArray
     next_min: FloatArray
+    sweep: FloatArray
     blk_pose: FloatArray
     blk_trav: FloatArray
     blk_n: IntArray
@@ -277,7 +288,10 @@ class RunStats(NamedTuple):
             touching=np.zeros((b_size, n), dtype=bool),
             min_clearance=np.full((b_size, n), np.inf),
             travelled=np.zeros((b_size, n)),
-            next_check=np.zeros((b_size, n, max(n_obstacles, 1))),
+            next_check=np.zeros((b_size, n, max(n_obstacles, 1), 2)),
+            sweep=np.stack(
+                (np.zeros(shape), np.full(shape, np.nan), np.zeros(shape), np.zeros(shape)), axis=-1
+            ),
             near_t=np.full((b_size, n, max(n_obstacles, 1)), np.nan),
             near_k=np.full((b_size, n, max(n_obstacles, 1)), -2, dtype=np.int64),
             pc_dir=np.full((b_size, n, max(n_obstacles, 1), 5), np.nan),
@@ -286,7 +300,7 @@ class RunStats(NamedTuple):
             blk_pose=np.zeros((b_size, n, BLOCK_STEPS, 3)),
             blk_trav=np.zeros((b_size, n, BLOCK_STEPS)),
             blk_n=np.zeros((b_size, 1), dtype=np.int64),
-            blk_work=np.zeros((b_size, n, max(n_obstacles, 1), 10)),
+            blk_work=np.zeros((b_size, n, max(n_obstacles, 1), WORK_SLOTS)),
             progress_x=np.array(x, dtype=np.float64),
             progress_y=np.array(y, dtype=np.float64),
             progress_t=np.zeros((b_size, n)),
@@ -432,7 +446,7 @@ def monitor_poses(
         FloatArray,
         FloatArray,
         FloatArray,
-        tuple[FloatArray, FloatArray, FloatArray, IntArray, FloatArray],
+        tuple[FloatArray, FloatArray, FloatArray, IntArray, FloatArray, FloatArray],
     ],
 ) -> tuple[float, float, float, float]:
     """Pairs, contacts and clearances of one member at the poses of step ``k`` (time ``t``).
@@ -459,8 +473,8 @@ def monitor_poses(
     and nearest point of the last exact answer (NaN: none) of the point and of the
     footprint; ``near_k`` the step of the last exact point clearance (Newton restarts
     from its answer when it was the previous step); ``spare`` ``(4, 2)`` scratch;
-    ``block = (next_min, blk_pose, blk_trav, blk_n, blk_work)`` the member's rows of
-    those :class:`RunStats` fields.
+    ``block = (next_min, blk_pose, blk_trav, blk_n, blk_work, sweep)`` the member's rows
+    of those :class:`RunStats` fields.
     """
     min_fp, near_t, near_k, pc_dir, fp_dir, spare, min_pair, pair_next, block = bounds
     n = x.shape[0]
@@ -471,10 +485,19 @@ def monitor_poses(
     # only once the two have travelled far enough, together, to close on what matters
     # (the fleet's minimum, R_int, its smallest margin, a contact)
     skipping = n > PAIR_VEHICLES_MAX
+    sweep = block[5]
+    far = 0.0  # the longest path of the fleet: a row whose pairs cannot be due is skipped
+    if skipping:
+        for i in range(n):
+            far = max(far, travelled[i])
     for i in range(n):
+        if skipping and travelled[i] + far < sweep[i, 3]:
+            continue
+        row = np.inf
         for j in range(i + 1, n):
             moved = travelled[i] + travelled[j]
             if skipping and moved < pair_next[i, j]:
+                row = min(row, pair_next[i, j])
                 continue
             dx, dy = x[j] - x[i], y[j] - y[i]
             d2 = dx * dx + dy * dy  # square roots only where a minimum can change
@@ -491,6 +514,7 @@ def monitor_poses(
                 lim = max(min_pair[0], r + min_pair_margin, r, reach)
                 if d2 > lim * lim:
                     pair_next[i, j] = moved + (np.sqrt(d2) - lim)
+                row = min(row, pair_next[i, j])
             touch = False
             if d2 <= reach * reach:
                 touch = quads_touch(
@@ -501,60 +525,84 @@ def monitor_poses(
                 pair_contacts[i, j] += 1
             pair_touching[i, j] = touch
             contact = contact or touch
+        sweep[i, 3] = row
     if below:
         below_r_int_s += dt
-    # the poses wait for the look at the smallest clearances (monitor_block)
+    # the poses wait for the look at the smallest clearances (monitor_block); what each
+    # vehicle's corners can have swept since the start: the path plus R times the turn
     blk_pose, blk_trav, blk_n = block[1], block[2], block[3]
     slot = blk_n[0]
     for i in range(n):
         blk_pose[i, slot, 0], blk_pose[i, slot, 1], blk_pose[i, slot, 2] = x[i], y[i], th[i]
         blk_trav[i, slot] = travelled[i]
+        if sweep[i, 1] == sweep[i, 1]:
+            sweep[i, 0] += abs(wrap_angle(th[i] - sweep[i, 1]))
+        sweep[i, 1] = th[i]
     blk_n[0] = slot + 1
     near_margin = False
-    reach = max(mp.margin, mp.fp_radius)  # M_v, or a contact (footprint within R)
     for i in range(n):
         xi, yi = x[i], y[i]
+        swept = travelled[i] + mp.fp_radius * sweep[i, 0]
         touch = False
+        if swept < sweep[i, 2]:  # no obstacle due: no contact, not within M_v
+            touching[i] = False
+            continue
         for o in range(n_obs):
-            if travelled[i] < next_check[i, o]:
-                continue  # cannot have come within reach of this obstacle yet
+            chk = next_check[i, o]
+            near_p, near_q = swept >= chk[0], swept >= chk[1]
+            if not (near_p or near_q):
+                continue  # cannot have come within M_v, or within reach of a contact, yet
             cx, cy, a, b = enclosing[o, 0], enclosing[o, 1], enclosing[o, 2], enclosing[o, 3]
             c, s = rot[o, 0], rot[o, 1]
             du, dw = (xi - cx) * c + (yi - cy) * s, -(xi - cx) * s + (yi - cy) * c
             lb = ellipse_lower_bound(du, dw, a, b)
-            if lb >= reach:
-                next_check[i, o] = travelled[i] + (lb - reach)
-                continue
-            next_check[i, o] = travelled[i]
             pcd, fpd = pc_dir[i, o], fp_dir[i, o]
             # -- the reference point's clearance to the enclosing ellipse (convex) against
             # M_v: the supporting line of the last exact answer bounds it from below, the
             # distance to that answer's nearest point from above
-            lbp, ubp = -np.inf, np.inf
-            if pcd[0] == pcd[0]:
-                lbp = pcd[0] * xi + pcd[1] * yi - pcd[2]
-                ubp = float(norm(xi - pcd[3], yi - pcd[4]))
-            if pcd[0] != pcd[0] or (lbp < mp.margin <= ubp):  # undecided: exact, now
-                dist = point_clearance(xi, yi, enclosing[o], c, s, near_t[i], near_k[i], o, k, pcd)
-                min_clearance[i] = min(min_clearance[i], dist)
-                near_margin = near_margin or dist < mp.margin
-            else:
-                near_margin = near_margin or ubp < mp.margin
+            if near_p and lb >= mp.margin:
+                chk[0] = swept + (lb - mp.margin)
+            elif near_p:
+                lbp, ubp = -np.inf, np.inf
+                if pcd[0] == pcd[0]:
+                    lbp = pcd[0] * xi + pcd[1] * yi - pcd[2]
+                    ubp = float(norm(xi - pcd[3], yi - pcd[4]))
+                if pcd[0] != pcd[0] or (lbp < mp.margin <= ubp):  # undecided: exact, now
+                    lbp = point_clearance(xi, yi, enclosing[o], c, s, near_t[i], near_k[i], o, k,
+                                          pcd)  # fmt: skip
+                    min_clearance[i] = min(min_clearance[i], lbp)
+                    near_margin = near_margin or lbp < mp.margin
+                else:
+                    near_margin = near_margin or ubp < mp.margin
+                chk[0] = swept + max(lbp - mp.margin, 0.0)
+            if not near_q:
+                continue
             # -- contact of the footprint with the true obstacle: the same, on the corners
-            if fpd[0] == fpd[0] and fpd[0] * xi + fpd[1] * yi - fpd[2] - mp.fp_radius > 0.0:
-                continue  # the footprint lies within R of the reference point: no contact
+            # (those of the last exact answer moved with the vehicle, then its own)
+            lbq = lb - mp.fp_radius  # the footprint lies within R of the reference point
+            if lbq <= 0.0 and fpd[0] == fpd[0]:
+                lbq = corner_shift(fpd, xi, yi, th[i], mp.fp_radius)
+            if lbq > 0.0:
+                chk[1] = swept + lbq
+                continue
             quad = _quad(fp, fp_step, k, i, xi, yi, th[i], mp)
             if fpd[0] != fpd[0]:
-                gap = footprint_clearance(quad, o, prim, ellipses, edges, fpd)
+                lbq = footprint_clearance(quad, o, prim, ellipses, edges, fpd)
                 anchor_pose(fpd, quad, xi, yi, th[i])
-                min_fp[i] = min(min_fp[i], gap)
-                touch = touch or gap == 0.0
-                continue
-            if not touch and corner_bounds(quad, fpd)[0] <= 0.0:  # possible: the exact test
-                if prim[o, 0] == PRIM_ELLIPSE:
-                    touch = quad_hits_ellipse(quad, ellipses[prim[o, 1]])
-                else:
-                    touch = quad_hits_polygon(quad, edges, prim[o, 1], prim[o, 2])
+                min_fp[i] = min(min_fp[i], lbq)
+                touch = touch or lbq == 0.0
+            else:
+                lbq = corner_bounds(quad, fpd)[0]
+                if lbq <= 0.0 and not touch:  # possible: the exact test
+                    if prim[o, 0] == PRIM_ELLIPSE:
+                        touch = quad_hits_ellipse(quad, ellipses[prim[o, 1]])
+                    else:
+                        touch = quad_hits_polygon(quad, edges, prim[o, 1], prim[o, 2])
+            chk[1] = swept + max(lbq, 0.0)
+        due = np.inf  # the first of this vehicle's next looks
+        for o in range(n_obs):
+            due = min(due, next_check[i, o, 0], next_check[i, o, 1])
+        sweep[i, 2] = due
         if touch and not touching[i]:
             obstacle_contacts[i] += 1
         touching[i] = touch
@@ -878,14 +926,14 @@ def anchor_pose(fpd: FloatArray, quad: FloatArray, x: float, y: float, th: float
 
 
 @jit(inline=True)
-def corner_shift(fpd: FloatArray, pose: FloatArray, fp_radius: float) -> float:
-    """A lower bound of the footprint's clearance at ``pose`` from the exact answer ``fpd``.
+def corner_shift(fpd: FloatArray, x: float, y: float, th: float, fp_radius: float) -> float:
+    """A lower bound of the footprint's clearance at ``(x, y, θ)`` from the exact answer ``fpd``.
 
     The answer's supporting line, moved with the reference point: every corner moves by
     the translation plus at most ``fp_radius · |Δθ|`` for the turn.
     """
-    turn = abs(wrap_angle(pose[2] - fpd[7]))
-    lb: float = fpd[8] + fpd[0] * (pose[0] - fpd[5]) + fpd[1] * (pose[1] - fpd[6])
+    turn = abs(wrap_angle(th - fpd[7]))
+    lb: float = fpd[8] + fpd[0] * (x - fpd[5]) + fpd[1] * (y - fpd[6])
     return lb - fp_radius * turn
 
 
@@ -905,7 +953,7 @@ def monitor_block(
     ellipses: FloatArray, edges: FloatArray, min_clearance: FloatArray, min_fp: FloatArray,
     near_t: FloatArray, near_k: IntArray, pc_dir: FloatArray, fp_dir: FloatArray,
     spare: FloatArray,
-    block: tuple[FloatArray, FloatArray, FloatArray, IntArray, FloatArray],
+    block: tuple[FloatArray, FloatArray, FloatArray, IntArray, FloatArray, FloatArray],
     mp: MonitorParams,
 ) -> None:  # fmt: skip
     """The smallest clearances over the ``blk_n`` steps stored by :func:`monitor_poses`.
@@ -922,9 +970,9 @@ def monitor_block(
     Called when the block is full, and at the end of a call of the loop
     (``flush_each_call``) or by :func:`formnav.sim.engine.flush`.  Compiled on its own,
     not inlined: called once per block, and it would only lengthen the loop's
-    compilation.  ``block = (next_min, blk_pose, blk_trav, blk_n, blk_work)``.
+    compilation.  ``block = (next_min, blk_pose, blk_trav, blk_n, blk_work, sweep)``.
     """
-    next_min, blk_pose, blk_trav, blk_n, work = block
+    next_min, blk_pose, blk_trav, blk_n, work = block[0], block[1], block[2], block[3], block[4]
     m = blk_n[0]
     blk_n[0] = 0
     if m == 0:
@@ -958,7 +1006,8 @@ def monitor_block(
             if fpd[0] == fpd[0]:
                 lbq = np.inf
                 for j in range(m):
-                    lbq = min(lbq, corner_shift(fpd, blk_pose[i, j], mp.fp_radius))
+                    xj, yj, tj = blk_pose[i, j, 0], blk_pose[i, j, 1], blk_pose[i, j, 2]
+                    lbq = min(lbq, corner_shift(fpd, xj, yj, tj, mp.fp_radius))
             flags = 0.0
             if not lbp >= min_clearance[i]:  # a step may be a new minimum: look again
                 dist = point_clearance(xe, ye, enclosing[o], c, s, near_t[i], near_k[i], o,
@@ -972,28 +1021,39 @@ def monitor_block(
                 min_fp[i] = min(min_fp[i], gap)
                 flags += 2.0
             work[i, o, 0] = flags
-        # pass 2: the block's other steps, ruled out by the last pose's answers or exact
+        # pass 2: the block's other steps, from the last one back: each ruled out by the
+        # bounds of the nearest exact answer after it, or evaluated exactly (its answer
+        # then bounds the steps before it)
         for o in range(n_obs):
             flags = work[i, o, 0]
             if flags == 0.0:
                 continue
-            pcd, fpd = pc_dir[i, o], fp_dir[i, o]
             c, s = rot[o, 0], rot[o, 1]
-            scratch = work[i, o, 1:]  # the exact answers of these steps: not the bounds'
-            for j in range(m - 1):
+            pca, fpa = pc_dir[i, o], fp_dir[i, o]
+            pc_own, fp_own = work[i, o, 1:6], work[i, o, 6:15]  # this pass's exact answers
+            for j in range(m - 2, -1, -1):
                 xj, yj, tj = blk_pose[i, j, 0], blk_pose[i, j, 1], blk_pose[i, j, 2]
                 if xj == xe and yj == ye and tj == te:
                     continue  # the last pose's own answer
                 if flags != 2.0 and (
-                    pcd[0] != pcd[0] or pcd[0] * xj + pcd[1] * yj - pcd[2] < min_clearance[i]
+                    pca[0] != pca[0] or pca[0] * xj + pca[1] * yj - pca[2] < min_clearance[i]
                 ):
                     dist = point_clearance(xj, yj, enclosing[o], c, s, near_t[i], near_k[i],
-                                           o, np.int64(-2), scratch)  # fmt: skip
+                                           o, np.int64(-2), pc_own)  # fmt: skip
                     min_clearance[i] = min(min_clearance[i], dist)
-                if flags != 1.0 and (
-                    fpd[0] != fpd[0]
-                    or not corner_shift(fpd, blk_pose[i, j], mp.fp_radius) >= min_fp[i]
-                ):
-                    footprint_into(spare, xj, yj, tj, mp.length, mp.width, mp.rear_overhang)
-                    gap = footprint_clearance(spare, o, prim, ellipses, edges, scratch)
-                    min_fp[i] = min(min_fp[i], gap)
+                    if pc_own[0] == pc_own[0]:
+                        pca = pc_own
+                if flags == 1.0:
+                    continue
+                anchored = fpa[0] == fpa[0]
+                if anchored and corner_shift(fpa, xj, yj, tj, mp.fp_radius) >= min_fp[i]:
+                    continue
+                # the turn's allowance was too coarse: the corners of this pose, on the line
+                footprint_into(spare, xj, yj, tj, mp.length, mp.width, mp.rear_overhang)
+                if anchored and corner_bounds(spare, fpa)[0] >= min_fp[i]:
+                    continue
+                gap = footprint_clearance(spare, o, prim, ellipses, edges, fp_own)
+                anchor_pose(fp_own, spare, xj, yj, tj)
+                min_fp[i] = min(min_fp[i], gap)
+                if fp_own[0] == fp_own[0]:
+                    fpa = fp_own
