@@ -69,7 +69,12 @@ EVENT_CAPACITY = 64
 #: have come close enough to matter (:func:`monitor_poses`).
 PAIR_VEHICLES_MAX = 12
 #: Steps whose poses wait for one look at the smallest clearances (:func:`monitor_block`).
-BLOCK_STEPS = 32
+BLOCK_STEPS = 128
+#: A step whose lower bound is within this of the smallest clearance so far is not
+#: evaluated: the smallest clearances are exact to this [m] (a footprint edge parallel to
+#: the obstacle's keeps one clearance for many steps, which no bound can tell from a lower
+#: one by less than a rounding error).
+TIE_M = 1e-12
 #: Entries of :attr:`RunStats.blk_work`: a flag and two exact answers' records.
 WORK_SLOTS = 15
 
@@ -911,6 +916,8 @@ def ellipse_lower_bound(du: float, dw: float, a: float, b: float) -> float:
 
     The larger of two: the centre's distance less ``a``, and ``b (ρ − 1)`` with ``ρ``
     the normalised radius (the map to the unit circle stretches by at most ``1/b``).
+    A bound of the distance from outside only (it is positive there); inside, where the
+    signed distance is negative, it is not one.
     """
     rho = np.sqrt((du / a) ** 2 + (dw / b) ** 2)
     lb: float = max(np.sqrt(du * du + dw * dw) - a, b * (rho - 1.0))
@@ -1009,12 +1016,12 @@ def monitor_block(
                     xj, yj, tj = blk_pose[i, j, 0], blk_pose[i, j, 1], blk_pose[i, j, 2]
                     lbq = min(lbq, corner_shift(fpd, xj, yj, tj, mp.fp_radius))
             flags = 0.0
-            if not lbp >= min_clearance[i]:  # a step may be a new minimum: look again
+            if not lbp >= min_clearance[i] - TIE_M:  # a step may be a new minimum: look
                 dist = point_clearance(xe, ye, enclosing[o], c, s, near_t[i], near_k[i], o,
                                        np.int64(-2), pcd)  # fmt: skip
                 min_clearance[i] = min(min_clearance[i], dist)
                 flags += 1.0
-            if not lbq >= min_fp[i]:
+            if not lbq >= min_fp[i] - TIE_M:
                 footprint_into(spare, xe, ye, te, mp.length, mp.width, mp.rear_overhang)
                 gap = footprint_clearance(spare, o, prim, ellipses, edges, fpd)
                 anchor_pose(fpd, spare, xe, ye, te)
@@ -1035,22 +1042,27 @@ def monitor_block(
                 xj, yj, tj = blk_pose[i, j, 0], blk_pose[i, j, 1], blk_pose[i, j, 2]
                 if xj == xe and yj == ye and tj == te:
                     continue  # the last pose's own answer
-                if flags != 2.0 and (
-                    pca[0] != pca[0] or pca[0] * xj + pca[1] * yj - pca[2] < min_clearance[i]
-                ):
-                    dist = point_clearance(xj, yj, enclosing[o], c, s, near_t[i], near_k[i],
-                                           o, np.int64(-2), pc_own)  # fmt: skip
-                    min_clearance[i] = min(min_clearance[i], dist)
-                    if pc_own[0] == pc_own[0]:
-                        pca = pc_own
+                low = min_clearance[i] - TIE_M
+                if flags != 2.0 and (pca[0] != pca[0] or pca[0] * xj + pca[1] * yj - pca[2] < low):
+                    cx, cy = enclosing[o, 0], enclosing[o, 1]
+                    du, dw = (xj - cx) * c + (yj - cy) * s, -(xj - cx) * s + (yj - cy) * c
+                    crude = ellipse_lower_bound(du, dw, enclosing[o, 2], enclosing[o, 3])
+                    if not (crude >= low and crude > 0.0):  # (a bound only outside; exact
+                        # for a circle)
+                        dist = point_clearance(xj, yj, enclosing[o], c, s, near_t[i], near_k[i],
+                                               o, np.int64(-2), pc_own)  # fmt: skip
+                        min_clearance[i] = min(min_clearance[i], dist)
+                        if pc_own[0] == pc_own[0]:
+                            pca = pc_own
                 if flags == 1.0:
                     continue
                 anchored = fpa[0] == fpa[0]
-                if anchored and corner_shift(fpa, xj, yj, tj, mp.fp_radius) >= min_fp[i]:
+                low = min_fp[i] - TIE_M
+                if anchored and corner_shift(fpa, xj, yj, tj, mp.fp_radius) >= low:
                     continue
                 # the turn's allowance was too coarse: the corners of this pose, on the line
                 footprint_into(spare, xj, yj, tj, mp.length, mp.width, mp.rear_overhang)
-                if anchored and corner_bounds(spare, fpa)[0] >= min_fp[i]:
+                if anchored and corner_bounds(spare, fpa)[0] >= low:
                     continue
                 gap = footprint_clearance(spare, o, prim, ellipses, edges, fp_own)
                 anchor_pose(fp_own, spare, xj, yj, tj)
