@@ -13,6 +13,7 @@ from formnav.sensing.contact import (
     quad_hits_ellipse,
     quad_hits_polygon,
     quad_polygon_nearest,
+    quads_gap,
     quads_touch,
 )
 from formnav.sensing.world import ellipse_polygon, footprint_corners
@@ -120,6 +121,17 @@ def test_two_footprints_match_shapely(x: float, y: float, th: float, th2: float)
     expected = bool(shapely.intersects(shapely.Polygon(p), shapely.Polygon(q)))
     assert quads_touch(p, q) == expected
     assert quads_touch(q, p) == expected
+
+
+@settings(max_examples=400, deadline=None)
+@given(x=coord, y=coord, th=angle, th2=angle)
+def test_footprint_gap_matches_shapely(x: float, y: float, th: float, th2: float) -> None:
+    """The distance between two footprints (the run monitor's pair contacts) is shapely's."""
+    p, q = _quad(0.0, 0.0, th2), _quad(x, y, th)
+    expected = shapely.distance(shapely.Polygon(p), shapely.Polygon(q))
+    assert quads_gap(p, q) == pytest.approx(expected, abs=1e-9)
+    assert quads_gap(q, p) == pytest.approx(expected, abs=1e-9)
+    assert (quads_gap(p, q) == 0.0) == quads_touch(p, q)
 
 
 def test_contained_shapes_touch() -> None:

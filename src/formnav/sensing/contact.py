@@ -181,6 +181,29 @@ def _segment_foot(
     return fx, fy, (px - fx) ** 2 + (py - fy) ** 2
 
 
+@jit(inline=True)
+def quads_gap(p: FloatArray, q: FloatArray) -> float:
+    """Distance between two footprints ``(4, 2)`` (0: they share a point).
+
+    Disjoint convex polygons are closest at a vertex of one and an edge of the other.
+    """
+    if quads_touch(p, q):
+        return 0.0
+    best = np.inf
+    for k in range(4):
+        kn = (k + 1) % 4
+        for m in range(4):
+            mn = (m + 1) % 4
+            best = min(
+                best, _segment_foot(p[k, 0], p[k, 1], q[m, 0], q[m, 1], q[mn, 0], q[mn, 1])[2]
+            )
+            best = min(
+                best, _segment_foot(q[m, 0], q[m, 1], p[k, 0], p[k, 1], p[kn, 0], p[kn, 1])[2]
+            )
+    gap: float = np.sqrt(best)
+    return gap
+
+
 @jit
 def quad_ellipse_nearest(
     quad: FloatArray, e: FloatArray

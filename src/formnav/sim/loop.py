@@ -274,6 +274,7 @@ def _member_steps(
         stats.blk_n[b],
         stats.blk_work[b],
         stats.sweep[b],
+        stats.pair_due[b],
     )
     bounds = (min_fp, near_t, near_k, pc_dir, fp_dir, spare, min_pair, pair_next, block)
     settle, event_t, event_on = stats.settle[b], stats.event_t[b], stats.event_on[b]

@@ -45,7 +45,7 @@ from formnav.sensing.contact import (
     quad_hits_ellipse,
     quad_hits_polygon,
     quad_polygon_nearest,
-    quads_touch,
+    quads_gap,
 )
 from formnav.sensing.world import World
 
@@ -163,11 +163,15 @@ class RunStats(NamedTuple):
     next_check : (B, N, K, 2) float array
         When obstacle ``k`` is looked at again, for ``M_v`` and for a contact: when the
         corners can have swept this far (path length plus ``fp_radius`` times the turn).
-    sweep : (B, N, 4) float array
+    sweep : (B, N, 5) float array
         The turn so far (sum of the heading's changes), the last heading (NaN: none), the
-        first of the vehicle's ``next_check`` and, in a large fleet, the path length from
-        which its row of pairs is looked at again (the first of its ``pair_next`` less the
-        longest path of the fleet).
+        first of the vehicle's ``next_check``, in a large fleet the path length from which
+        its row of pairs is looked at again (the first of its ``pair_next`` less the
+        longest path of the fleet), and what its corners can have swept: the path length
+        plus ``fp_radius`` times the turn.
+    pair_due : (B, N, N) float array
+        When the pair's footprints are looked at again for a contact: once what the
+        corners of both can have swept adds up to this.
     near_t : (B, N, K) float array
         The parameter of the nearest point of the obstacle's ellipse at the last look
         (NaN: none yet).
@@ -246,6 +250,7 @@ class RunStats(NamedTuple):
     fp_dir: FloatArray
     next_min: FloatArray
     sweep: FloatArray
+    pair_due: FloatArray
     blk_pose: FloatArray
     blk_trav: FloatArray
     blk_n: IntArray
@@ -295,8 +300,9 @@ class RunStats(NamedTuple):
             travelled=np.zeros((b_size, n)),
             next_check=np.zeros((b_size, n, max(n_obstacles, 1), 2)),
             sweep=np.stack(
-                (np.zeros(shape), np.full(shape, np.nan), np.zeros(shape), np.zeros(shape)), axis=-1
+                (np.zeros(shape), np.full(shape, np.nan), *([np.zeros(shape)] * 3)), axis=-1
             ),
+            pair_due=np.zeros((b_size, n, n)),
             near_t=np.full((b_size, n, max(n_obstacles, 1)), np.nan),
             near_k=np.full((b_size, n, max(n_obstacles, 1)), -2, dtype=np.int64),
             pc_dir=np.full((b_size, n, max(n_obstacles, 1), 5), np.nan),
@@ -451,7 +457,7 @@ def monitor_poses(
         FloatArray,
         FloatArray,
         FloatArray,
-        tuple[FloatArray, FloatArray, FloatArray, IntArray, FloatArray, FloatArray],
+        tuple[FloatArray, FloatArray, FloatArray, IntArray, FloatArray, FloatArray, FloatArray],
     ],
 ) -> tuple[float, float, float, float]:
     """Pairs, contacts and clearances of one member at the poses of step ``k`` (time ``t``).
@@ -478,8 +484,8 @@ def monitor_poses(
     and nearest point of the last exact answer (NaN: none) of the point and of the
     footprint; ``near_k`` the step of the last exact point clearance (Newton restarts
     from its answer when it was the previous step); ``spare`` ``(4, 2)`` scratch;
-    ``block = (next_min, blk_pose, blk_trav, blk_n, blk_work, sweep)`` the member's rows
-    of those :class:`RunStats` fields.
+    ``block = (next_min, blk_pose, blk_trav, blk_n, blk_work, sweep, pair_due)`` the
+    member's rows of those :class:`RunStats` fields.
     """
     min_fp, near_t, near_k, pc_dir, fp_dir, spare, min_pair, pair_next, block = bounds
     n = x.shape[0]
@@ -490,7 +496,19 @@ def monitor_poses(
     # only once the two have travelled far enough, together, to close on what matters
     # (the fleet's minimum, R_int, its smallest margin, a contact)
     skipping = n > PAIR_VEHICLES_MAX
-    sweep = block[5]
+    sweep, pair_due = block[5], block[6]
+    # the poses wait for the look at the smallest clearances (monitor_block); what each
+    # vehicle's corners can have swept since the start: the path plus R times the turn
+    blk_pose, blk_trav, blk_n = block[1], block[2], block[3]
+    slot = blk_n[0]
+    for i in range(n):
+        blk_pose[i, slot, 0], blk_pose[i, slot, 1], blk_pose[i, slot, 2] = x[i], y[i], th[i]
+        blk_trav[i, slot] = travelled[i]
+        if sweep[i, 1] == sweep[i, 1]:
+            sweep[i, 0] += abs(wrap_angle(th[i] - sweep[i, 1]))
+        sweep[i, 1] = th[i]
+        sweep[i, 4] = travelled[i] + mp.fp_radius * sweep[i, 0]
+    blk_n[0] = slot + 1
     far = 0.0  # the longest path of the fleet: a row whose pairs cannot be due is skipped
     if skipping:
         for i in range(n):
@@ -520,12 +538,15 @@ def monitor_poses(
                 if d2 > lim * lim:
                     pair_next[i, j] = moved + (np.sqrt(d2) - lim)
                 row = min(row, pair_next[i, j])
-            touch = False
-            if d2 <= reach * reach:
-                touch = quads_touch(
+            touch = False  # a contact: once what both corners swept can close the gap
+            swept = sweep[i, 4] + sweep[j, 4]
+            if d2 <= reach * reach and swept >= pair_due[i, j]:
+                gap = quads_gap(
                     _quad(fp, fp_step, k, i, x[i], y[i], th[i], mp),
                     _quad(fp, fp_step, k, j, x[j], y[j], th[j], mp),
                 )
+                touch = gap <= 0.0
+                pair_due[i, j] = swept + gap
             if touch and not pair_touching[i, j]:
                 pair_contacts[i, j] += 1
             pair_touching[i, j] = touch
@@ -533,21 +554,10 @@ def monitor_poses(
         sweep[i, 3] = row
     if below:
         below_r_int_s += dt
-    # the poses wait for the look at the smallest clearances (monitor_block); what each
-    # vehicle's corners can have swept since the start: the path plus R times the turn
-    blk_pose, blk_trav, blk_n = block[1], block[2], block[3]
-    slot = blk_n[0]
-    for i in range(n):
-        blk_pose[i, slot, 0], blk_pose[i, slot, 1], blk_pose[i, slot, 2] = x[i], y[i], th[i]
-        blk_trav[i, slot] = travelled[i]
-        if sweep[i, 1] == sweep[i, 1]:
-            sweep[i, 0] += abs(wrap_angle(th[i] - sweep[i, 1]))
-        sweep[i, 1] = th[i]
-    blk_n[0] = slot + 1
     near_margin = False
     for i in range(n):
         xi, yi = x[i], y[i]
-        swept = travelled[i] + mp.fp_radius * sweep[i, 0]
+        swept = sweep[i, 4]
         touch = False
         if swept < sweep[i, 2]:  # no obstacle due: no contact, not within M_v
             touching[i] = False
@@ -960,7 +970,7 @@ def monitor_block(
     ellipses: FloatArray, edges: FloatArray, min_clearance: FloatArray, min_fp: FloatArray,
     near_t: FloatArray, near_k: IntArray, pc_dir: FloatArray, fp_dir: FloatArray,
     spare: FloatArray,
-    block: tuple[FloatArray, FloatArray, FloatArray, IntArray, FloatArray, FloatArray],
+    block: tuple[FloatArray, FloatArray, FloatArray, IntArray, FloatArray, FloatArray, FloatArray],
     mp: MonitorParams,
 ) -> None:  # fmt: skip
     """The smallest clearances over the ``blk_n`` steps stored by :func:`monitor_poses`.
@@ -977,7 +987,7 @@ def monitor_block(
     Called when the block is full, and at the end of a call of the loop
     (``flush_each_call``) or by :func:`formnav.sim.engine.flush`.  Compiled on its own,
     not inlined: called once per block, and it would only lengthen the loop's
-    compilation.  ``block = (next_min, blk_pose, blk_trav, blk_n, blk_work, sweep)``.
+    compilation.  ``block = (next_min, blk_pose, blk_trav, blk_n, blk_work, sweep, pair_due)``.
     """
     next_min, blk_pose, blk_trav, blk_n, work = block[0], block[1], block[2], block[3], block[4]
     m = blk_n[0]
