@@ -136,7 +136,7 @@ class BatchCore:
         if not self.interpret:
             _first_contact(self.setup, state, progress=True)  # says so when it compiles
         self.packed = fe.pack(self.setup, state, command_mode=mode)
-        # a period is a few steps: the monitor's pending clearances wait (:meth:`flush`)
+        # a period is a few steps: the monitor's smallest clearances wait (:meth:`flush`)
         self.packed["params"] = self.packed["params"]._replace(flush_each_call=False)
         self._resettable = fe.state_arrays(self.packed)
         self._initial = [a.copy() for a, _ in self._resettable]
@@ -321,7 +321,7 @@ class BatchCore:
         cmd[rows[:, None], idx[None, :], 1] = u_g
 
     def flush(self) -> None:
-        """Evaluate the monitor's pending clearances.
+        """Look at the monitor's waiting poses for the smallest clearances.
 
         Before reading the smallest clearances of ``packed["stats"]``; nothing the
         environments report depends on them.

@@ -368,7 +368,7 @@ def advance(
 
 
 def flush(packed: dict[str, Any], *, interpret: bool = False) -> None:
-    """Evaluate the run monitor's pending clearances of every member (no step is taken).
+    """Look at the run monitor's waiting poses (smallest clearances) of every member (no step).
 
     For a batch packed with ``flush_each_call=False`` (short calls, clearances read
     later), before its smallest clearances are read.

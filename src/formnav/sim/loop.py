@@ -123,7 +123,7 @@ class LoopParams(NamedTuple):
     drives, and everywhere in a plain run); ``k_origin`` ``(B,)``: the global step at
     which each member's run started (0 in a plain run; a learning environment restarts
     members at different steps), so member ``b`` is at its own step ``k − k_origin[b]``.
-    ``flush_each_call``: evaluate the run monitor's pending clearances at the end of
+    ``flush_each_call``: look at the run monitor's waiting poses (smallest clearances) at the end of
     every call (off where calls are a few steps each and the clearances are read
     later: :func:`formnav.sim.engine.flush`).
     """

@@ -14,13 +14,13 @@ stalled.  :func:`formnav.results.outcomes.classify` turns the final :class:`RunS
 into the run's outcome.
 
 Clearances are only computed where they can matter: each vehicle keeps the distance it
-has travelled, and after a look at an obstacle it skips that obstacle until it has
-travelled far enough to come within reach of ``M_v`` or of a contact (the footprint lies
-within ``fp_radius`` of the reference point), at every step (:func:`monitor_poses`), or
-of its smallest clearances so far, once per block of :data:`BLOCK_STEPS` steps whose
-poses wait (:func:`monitor_block`).  Within reach, bounds from the last exact answer
-decide most steps, and a clearance is evaluated exactly only where the bounds cannot rule
-a step out.
+has travelled and what its footprint's corners can have swept (that distance plus
+``fp_radius`` times its turn), and after a look at an obstacle it skips that obstacle
+until it can have come within reach of ``M_v`` or of a contact, at every step
+(:func:`monitor_poses`), or of its smallest clearances so far, once per block of
+:data:`BLOCK_STEPS` steps whose poses wait (:func:`monitor_block`).  Within reach, bounds
+from the last exact answer decide most steps, and a clearance is evaluated exactly only
+where the bounds cannot rule a step out.
 Pairs of vehicles in fleets above :data:`PAIR_VEHICLES_MAX` are skipped the same way, on
 the sum of what both travelled.
 
@@ -38,7 +38,7 @@ import numpy as np
 from formnav._jit import jit
 from formnav._typing import BoolArray, FloatArray, IntArray
 from formnav.behaviour.ellipse import ellipse_signed_distance, newton_point
-from formnav.model.geometry import NEWTON_ITERATIONS, norm
+from formnav.model.geometry import NEWTON_ITERATIONS, norm, wrap_to_pi
 from formnav.sensing.contact import (
     footprint_into,
     quad_ellipse_nearest,
@@ -480,10 +480,11 @@ def monitor_poses(
     min_pair, pair_next, block)`` (one argument: a call of more than 30 arguments cannot
     be inlined), ``min_fp`` ``(N,)`` the smallest footprint clearances; ``min_pair``
     ``(1,)`` the fleet's smallest pair distance, ``pair_next`` ``(N, N)``
-    (:class:`RunStats`); ``pc_dir`` / ``fp_dir`` ``(N, K, 5)``: the line ``(ux, uy, h)``
-    and nearest point of the last exact answer (NaN: none) of the point and of the
-    footprint; ``near_k`` the step of the last exact point clearance (Newton restarts
-    from its answer when it was the previous step); ``spare`` ``(4, 2)`` scratch;
+    (:class:`RunStats`); ``pc_dir`` / ``fp_dir`` ``(N, K, 5)`` / ``(N, K, 9)``: the line
+    ``(ux, uy, h)`` and nearest point of the last exact answer (NaN: none) of the point
+    and of the footprint (:class:`RunStats`); ``near_k`` the step of the last exact point
+    clearance (Newton restarts from its answer when it was the previous step); ``spare``
+    ``(4, 2)`` scratch;
     ``block = (next_min, blk_pose, blk_trav, blk_n, blk_work, sweep, pair_due)`` the
     member's rows of those :class:`RunStats` fields.
     """
@@ -505,7 +506,7 @@ def monitor_poses(
         blk_pose[i, slot, 0], blk_pose[i, slot, 1], blk_pose[i, slot, 2] = x[i], y[i], th[i]
         blk_trav[i, slot] = travelled[i]
         if sweep[i, 1] == sweep[i, 1]:
-            sweep[i, 0] += abs(wrap_angle(th[i] - sweep[i, 1]))
+            sweep[i, 0] += abs(wrap_to_pi(th[i] - sweep[i, 1]))
         sweep[i, 1] = th[i]
         sweep[i, 4] = travelled[i] + mp.fp_radius * sweep[i, 0]
     blk_n[0] = slot + 1
@@ -567,10 +568,8 @@ def monitor_poses(
             near_p, near_q = swept >= chk[0], swept >= chk[1]
             if not (near_p or near_q):
                 continue  # cannot have come within M_v, or within reach of a contact, yet
-            cx, cy, a, b = enclosing[o, 0], enclosing[o, 1], enclosing[o, 2], enclosing[o, 3]
             c, s = rot[o, 0], rot[o, 1]
-            du, dw = (xi - cx) * c + (yi - cy) * s, -(xi - cx) * s + (yi - cy) * c
-            lb = ellipse_lower_bound(du, dw, a, b)
+            lb = ellipse_lower_bound(xi, yi, enclosing[o], c, s)
             pcd, fpd = pc_dir[i, o], fp_dir[i, o]
             # -- the reference point's clearance to the enclosing ellipse (convex) against
             # M_v: the supporting line of the last exact answer bounds it from below, the
@@ -607,7 +606,7 @@ def monitor_poses(
                 min_fp[i] = min(min_fp[i], lbq)
                 touch = touch or lbq == 0.0
             else:
-                lbq = corner_bounds(quad, fpd)[0]
+                lbq = corner_bound(quad, fpd)
                 if lbq <= 0.0 and not touch:  # possible: the exact test
                     if prim[o, 0] == PRIM_ELLIPSE:
                         touch = quad_hits_ellipse(quad, ellipses[prim[o, 1]])
@@ -911,24 +910,27 @@ def footprint_clearance(
 
 
 @jit(inline=True)
-def corner_bounds(quad: FloatArray, fpd: FloatArray) -> tuple[float, float]:
-    """Lower and upper bounds of the footprint's clearance from the last exact answer ``fpd``."""
-    lb, ub2 = np.inf, np.inf
+def corner_bound(quad: FloatArray, fpd: FloatArray) -> float:
+    """A lower bound of the footprint's clearance: its corners on the line of the answer ``fpd``."""
+    lb = np.inf
     for m in range(4):
         lb = min(lb, fpd[0] * quad[m, 0] + fpd[1] * quad[m, 1])
-        ub2 = min(ub2, (quad[m, 0] - fpd[3]) ** 2 + (quad[m, 1] - fpd[4]) ** 2)
-    return lb - fpd[2], np.sqrt(ub2)
+    bound: float = lb - fpd[2]
+    return bound
 
 
 @jit(inline=True)
-def ellipse_lower_bound(du: float, dw: float, a: float, b: float) -> float:
-    """A lower bound of the distance of ``(du, dw)`` (ellipse frame) to an ellipse ``a ≥ b``.
+def ellipse_lower_bound(x: float, y: float, e: FloatArray, c: float, s: float) -> float:
+    """A lower bound of the distance of ``(x, y)`` to the ellipse ``e`` (``a ≥ b``).
 
-    The larger of two: the centre's distance less ``a``, and ``b (ρ − 1)`` with ``ρ``
-    the normalised radius (the map to the unit circle stretches by at most ``1/b``).
-    A bound of the distance from outside only (it is positive there); inside, where the
-    signed distance is negative, it is not one.
+    ``c, s``: cosine and sine of its orientation.  The larger of two: the centre's
+    distance less ``a``, and ``b (ρ − 1)`` with ``ρ`` the normalised radius (the map to
+    the unit circle stretches by at most ``1/b``).  A bound of the distance from outside
+    only (it is positive there); inside, where the signed distance is negative, it is
+    not one.
     """
+    a, b = e[2], e[3]
+    du, dw = (x - e[0]) * c + (y - e[1]) * s, -(x - e[0]) * s + (y - e[1]) * c
     rho = np.sqrt((du / a) ** 2 + (dw / b) ** 2)
     lb: float = max(np.sqrt(du * du + dw * dw) - a, b * (rho - 1.0))
     return lb
@@ -939,7 +941,7 @@ def anchor_pose(fpd: FloatArray, quad: FloatArray, x: float, y: float, th: float
     """Store in ``fpd[5:9]`` the pose of the exact answer just stored and its corners' bound."""
     if fpd[0] == fpd[0]:
         fpd[5], fpd[6], fpd[7] = x, y, th
-        fpd[8] = corner_bounds(quad, fpd)[0]
+        fpd[8] = corner_bound(quad, fpd)
 
 
 @jit(inline=True)
@@ -949,19 +951,9 @@ def corner_shift(fpd: FloatArray, x: float, y: float, th: float, fp_radius: floa
     The answer's supporting line, moved with the reference point: every corner moves by
     the translation plus at most ``fp_radius · |Δθ|`` for the turn.
     """
-    turn = abs(wrap_angle(th - fpd[7]))
-    lb: float = fpd[8] + fpd[0] * (x - fpd[5]) + fpd[1] * (y - fpd[6])
-    return lb - fp_radius * turn
-
-
-@jit(inline=True)
-def wrap_angle(a: float) -> float:
-    """``a`` in ``[-π, π]`` for ``|a| < 3π`` (a difference of two wrapped headings)."""
-    if a > np.pi:
-        return a - 2.0 * np.pi
-    if a < -np.pi:
-        return a + 2.0 * np.pi
-    return a
+    turn = abs(wrap_to_pi(th - fpd[7]))
+    lb: float = fpd[8] + fpd[0] * (x - fpd[5]) + fpd[1] * (y - fpd[6]) - fp_radius * turn
+    return lb
 
 
 @jit(nrt=False)
@@ -975,14 +967,18 @@ def monitor_block(
 ) -> None:  # fmt: skip
     """The smallest clearances over the ``blk_n`` steps stored by :func:`monitor_poses`.
 
-    Exact: every step of the block is ruled out, or evaluated.  For each vehicle and each
-    obstacle within reach (the vehicle's smallest clearances so far; a skip on the path
-    length travelled, as for the contacts), both clearances are evaluated exactly at the
-    block's last pose, and that answer bounds the others from below: the supporting line
-    along its closest points, less, for the footprint, the most its corners can have
-    turned about the reference point (``fp_radius · |Δθ|``).  A step whose bound is below
-    the smallest clearance so far is evaluated exactly.  Two passes, so that every step is
-    held against the smallest value of the block's last poses over all obstacles.
+    Every step of the block is ruled out by a bound or evaluated (exact to
+    :data:`TIE_M`).  For each vehicle and each obstacle within reach of its smallest
+    clearances so far (a skip on the path length), pass 1 bounds the block's steps by the
+    last exact answer (its supporting line; for the footprint, less the most its corners
+    can have turned about the reference point since, ``fp_radius · |Δθ|``,
+    :func:`corner_shift`).  A clearance these bounds cannot rule out is evaluated exactly
+    at the block's last pose.  Pass 2 holds the block's other steps, walking back from
+    the last one, against the bounds of the nearest exact answer after them: a step not
+    ruled out gets a second bound (its own corners on the line; for the reference point,
+    :func:`ellipse_lower_bound`), then an exact answer, which bounds the steps before it.
+    Two passes, so that every step is held against the smallest value of the block's last
+    poses over all obstacles.
 
     Called when the block is full, and at the end of a call of the loop
     (``flush_each_call``) or by :func:`formnav.sim.engine.flush`.  Compiled on its own,
@@ -1003,10 +999,8 @@ def monitor_block(
             work[i, o, 0] = 0.0
             if trav_e < next_min[i, o]:
                 continue
-            cx, cy, a, b = enclosing[o, 0], enclosing[o, 1], enclosing[o, 2], enclosing[o, 3]
             c, s = rot[o, 0], rot[o, 1]
-            du, dw = (xe - cx) * c + (ye - cy) * s, -(xe - cx) * s + (ye - cy) * c
-            lb = ellipse_lower_bound(du, dw, a, b)
+            lb = ellipse_lower_bound(xe, ye, enclosing[o], c, s)
             reach = max(min_clearance[i], min_fp[i] + mp.fp_radius)
             if lb - span >= reach:  # no step of the block within reach either
                 next_min[i, o] = trav_e + (lb - reach)
@@ -1037,6 +1031,7 @@ def monitor_block(
                 anchor_pose(fpd, spare, xe, ye, te)
                 min_fp[i] = min(min_fp[i], gap)
                 flags += 2.0
+            # what pass 2 looks at: 1 the point's clearance, 2 the footprint's, 3 both
             work[i, o, 0] = flags
         # pass 2: the block's other steps, from the last one back: each ruled out by the
         # bounds of the nearest exact answer after it, or evaluated exactly (its answer
@@ -1054,9 +1049,7 @@ def monitor_block(
                     continue  # the last pose's own answer
                 low = min_clearance[i] - TIE_M
                 if flags != 2.0 and (pca[0] != pca[0] or pca[0] * xj + pca[1] * yj - pca[2] < low):
-                    cx, cy = enclosing[o, 0], enclosing[o, 1]
-                    du, dw = (xj - cx) * c + (yj - cy) * s, -(xj - cx) * s + (yj - cy) * c
-                    crude = ellipse_lower_bound(du, dw, enclosing[o, 2], enclosing[o, 3])
+                    crude = ellipse_lower_bound(xj, yj, enclosing[o], c, s)
                     if not (crude >= low and crude > 0.0):  # (a bound only outside; exact
                         # for a circle)
                         dist = point_clearance(xj, yj, enclosing[o], c, s, near_t[i], near_k[i],
@@ -1072,7 +1065,7 @@ def monitor_block(
                     continue
                 # the turn's allowance was too coarse: the corners of this pose, on the line
                 footprint_into(spare, xj, yj, tj, mp.length, mp.width, mp.rear_overhang)
-                if anchored and corner_bounds(spare, fpa)[0] >= low:
+                if anchored and corner_bound(spare, fpa) >= low:
                     continue
                 gap = footprint_clearance(spare, o, prim, ellipses, edges, fp_own)
                 anchor_pose(fp_own, spare, xj, yj, tj)
