@@ -40,8 +40,10 @@ QUICK = os.environ.get("FORMNAV_BENCH_QUICK") == "1"
 
 
 # ------------------------------------------------------------------ timing helpers
-def _loop_seconds(configs: list[Any], engine: str, steps: int) -> float:
+def _loop_seconds(configs: list[Any], engine: str, steps: int, monitor: bool = True) -> float:
     """Wall time of the time loop of ``steps`` steps, set-up untimed, nothing recorded.
+
+    ``monitor=False``: the run monitor and the online metrics off (the bare simulation).
 
     ``numba``: the loop's machine code; ``numpy``: its Python source (the same
     chunks).  A LIDAR track store that overflows (flagged by the loop) is enlarged and
@@ -57,7 +59,7 @@ def _loop_seconds(configs: list[Any], engine: str, steps: int) -> float:
     max_tracks = None
     while True:
         setup, state = build_setup(configs), initial_state(configs, max_tracks)
-        packed = fr.pack(setup, state)
+        packed = fr.pack(setup, state, monitor=monitor)
         rec = fr.record_buffers(0, *state.shape)
         t0 = time.perf_counter()
         try:

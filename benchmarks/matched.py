@@ -101,19 +101,25 @@ def matched_scenario(n_cars: int = 3, beams: int = 0, steps: int = 2000) -> Scen
 
 
 def time_formnav(
-    n_cars: int, beams: int, steps: int, repeats: int = 5, engine: str = "numba"
+    n_cars: int,
+    beams: int,
+    steps: int,
+    repeats: int = 5,
+    engine: str = "numba",
+    monitor: bool = True,
 ) -> dict[str, float]:
     """Median steps/s of formnav's closed loop on the matched world (nothing recorded).
 
     As for the peers, each repeat builds its world untimed and times the stepping
     only: the compiled loop (``engine="numba"``) or :func:`formnav.sim.step.step`
     (``"numpy"``).  One warm-up run first (it also loads or compiles the engine).
+    ``monitor=False``: the run monitor and the online metrics off (the simulation alone).
     """
     import statistics
 
     from bench_engine import _loop_seconds
 
     cfg = matched_scenario(n_cars, beams, steps)
-    _loop_seconds([cfg], engine, min(steps, 50))
-    rates = [steps / _loop_seconds([cfg], engine, steps) for _ in range(repeats)]
+    _loop_seconds([cfg], engine, min(steps, 50), monitor)
+    rates = [steps / _loop_seconds([cfg], engine, steps, monitor) for _ in range(repeats)]
     return {"median": statistics.median(rates), "min": min(rates), "max": max(rates)}

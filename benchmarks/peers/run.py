@@ -183,8 +183,13 @@ def compare_scans(peer: str, peer_scan: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def time_formnav(n_cars: int, beams: int, steps: int, repeats: int) -> dict[str, Any]:
+def time_formnav(
+    n_cars: int, beams: int, steps: int, repeats: int, monitor: bool = True
+) -> dict[str, Any]:
     """``matched.time_formnav``, numba engine first; labelled fallbacks.
+
+    ``monitor=False`` times the simulation without the run monitor and online metrics
+    (the ``formnav_bare`` column: what the engine costs without the outcome detector).
 
     The numba engine may refuse a scenario (formnav's ``EngineError``, e.g. for ``lidar``
     perception) or fail; then the numpy engine is timed and the reason kept in ``notes``.
@@ -196,7 +201,7 @@ def time_formnav(n_cars: int, beams: int, steps: int, repeats: int) -> dict[str,
     notes = []
     for engine in ("numba", "numpy"):
         try:
-            res = matched.time_formnav(n_cars, beams, steps, repeats, engine=engine)
+            res = matched.time_formnav(n_cars, beams, steps, repeats, engine, monitor)
             return {**res, "engine": engine, "keep": "none", "notes": notes}
         except TypeError as exc:  # simulate() has no engine/keep arguments (yet)
             notes.append(f"simulate(engine={engine!r}, keep='none') unavailable: {exc}")
@@ -300,11 +305,12 @@ def main() -> None:
         if not passed[peer]:
             results["peers"][peer]["timed_despite_failed_check"] = True
     if not args.skip_formnav:
-        results["timing"]["formnav"] = []
+        results["timing"]["formnav"], results["timing"]["formnav_bare"] = [], []
         for n, b, s in rows:
             print(f"[formnav] {n} cars {b} beams {s} steps ...", file=sys.stderr)
-            res = time_formnav(n, b, s, repeats)
-            results["timing"]["formnav"].append({"n_cars": n, "beams": b, "steps": s, **res})
+            for key, monitor in (("formnav", True), ("formnav_bare", False)):
+                res = time_formnav(n, b, s, repeats, monitor)
+                results["timing"][key].append({"n_cars": n, "beams": b, "steps": s, **res})
     results["machine"]["load_avg_at_end"] = list(os.getloadavg())
     print_table(results)
     write(args.out, results)
@@ -328,22 +334,24 @@ def print_check(results: dict[str, Any]) -> None:
 
 def print_table(results: dict[str, Any]) -> None:
     timing = results["timing"]
-    sims = [s for s in ("formnav", "irsim", "navground") if s in timing]
+    sims = [s for s in ("formnav", "formnav_bare", "irsim", "navground") if s in timing]
     by = {s: {(r["n_cars"], r["beams"]): r for r in timing[s]} for s in sims}
     fn = by.get("formnav", {})
     print(f"\nMedian steps/s of the whole world ({results['repeats']} repeats after a warm-up; "
-          "formnav closed loop, peers open loop)")  # fmt: skip
+          "formnav closed loop with its run monitor and online metrics, formnav_bare without "
+          "them, peers open loop)")  # fmt: skip
     head = f"{'cars':>4} {'beams':>5} {'steps':>5} " + " ".join(f"{s:>12}" for s in sims)
-    peers = [s for s in sims if s != "formnav"]
-    head += "".join(f" {'formnav/' + s:>18}" for s in peers if fn)
+    peers = [s for s in sims if not s.startswith("formnav")]
+    ours = [s for s in sims if s.startswith("formnav")]
+    head += "".join(f" {o + '/' + s:>23}" for o in ours for s in peers)
     print(head + ("  formnav engine" if fn else ""))
     for n, b, s in results["rows"]:
         line = f"{n:>4} {b:>5} {s:>5} "
         line += " ".join(f"{fmt_rate(by[x].get((n, b), {}).get('median')):>12}" for x in sims)
-        for peer in peers:
-            if fn:
-                f, q = fn.get((n, b), {}).get("median"), by[peer].get((n, b), {}).get("median")
-                line += f" {(f / q if f and q else float('nan')):>17.3g}×"
+        for o in ours:
+            for peer in peers:
+                f, q = by[o].get((n, b), {}).get("median"), by[peer].get((n, b), {}).get("median")
+                line += f" {(f / q if f and q else float('nan')):>22.3g}×"
         if fn:
             line += f"  {fn.get((n, b), {}).get('engine', '—')}"
         print(line)
