@@ -773,11 +773,13 @@ class SafetyConfig(_Model):
         description="cap each speed by its stopping distance to R_int (v²/2amax and one "
         "step), so the acceleration limit cannot carry a vehicle through the penalty band",
     )
-    deadlock: Literal["none", "yield"] = Field(
+    deadlock: Literal["none", "yield", "side_step"] = Field(
         "none",
         description="none: the paper's penalty (every vehicle within R_ext counts); yield: "
         "a vehicle is held back only by the vehicles ahead of it (its forward half-plane), "
-        "so one with the other beside or behind it drives off",
+        "so one with the other beside or behind it drives off; side_step: yield, and two "
+        "followers each ahead of the other within R_ext steer away from each other, more "
+        "the closer they are, so they do not stop face to face",
     )
     follower_avoidance: bool = Field(
         False,
@@ -1050,7 +1052,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "robust": {
         "safety.braking": True,
-        "safety.deadlock": "yield",
+        "safety.deadlock": "side_step",
         "safety.follower_avoidance": True,
         "safety.drivable_cycles": True,
     },

@@ -198,3 +198,17 @@ def select_obstacle(
             best, best_d = k, d
         dist[c] = d
     return best
+
+
+@jit(inline=True)
+def far_from_obstacles(x: float, y: float, obs: np.ndarray, n_obs: int, reach: float) -> bool:
+    """Whether every obstacle's bounding circle (radius ``max(a, b)``) is beyond ``reach``.
+
+    A cheap, conservative test (the bounding circle contains the ellipse).
+    """
+    for k in range(n_obs):
+        dx, dy = x - obs[k, 0], y - obs[k, 1]
+        r = reach + max(obs[k, 2], obs[k, 3])
+        if dx * dx + dy * dy <= r * r:
+            return False
+    return True

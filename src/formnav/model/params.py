@@ -101,7 +101,8 @@ class StopRule(NamedTuple):
 #: Codes of ``SafetyParams.deadlock``.
 DEADLOCK_NONE = 0
 DEADLOCK_YIELD = 1
-DEADLOCK_CODES = {"none": DEADLOCK_NONE, "yield": DEADLOCK_YIELD}
+DEADLOCK_SIDE_STEP = 2  # yield, and followers turn out of a mutual wait
+DEADLOCK_CODES = {"none": DEADLOCK_NONE, "yield": DEADLOCK_YIELD, "side_step": DEADLOCK_SIDE_STEP}
 
 #: Codes of ``LoopParams.command_mode``: how an external command (an agent's action, a
 #: safety filter's or another controller's output) enters a vehicle's law
@@ -125,7 +126,9 @@ class SafetyParams(NamedTuple):
         Cap each speed by the stopping distance left before ``R_int``
         (:func:`formnav.model.penalty.braking_cap`).
     deadlock : int
-        ``DEADLOCK_NONE`` or ``DEADLOCK_YIELD`` (:func:`formnav.model.penalty.fleet_ahead_into`).
+        ``DEADLOCK_NONE``, ``DEADLOCK_YIELD`` (:func:`formnav.model.penalty.fleet_ahead_into`)
+        or ``DEADLOCK_SIDE_STEP`` (the yield rule, and followers that form a mutual wait
+        turn away from each other: :func:`formnav.model.penalty.fleet_side_steps_into`).
     follower_avoidance : bool
         Followers run their own limit cycle around an obstacle their path to the node
         would cross.

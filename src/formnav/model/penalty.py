@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from formnav._jit import jit
-from formnav._kern import asf, kernel, maximum, minimum
+from formnav._kern import asf, kernel, maximum, minimum, where
 from formnav._typing import ArrayOrFloat, FloatArray
 from formnav.model.geometry import norm
 
@@ -398,3 +398,76 @@ def fleet_ahead_into(
                 nearest[i] = min(nearest[i], d)
             if is_ahead(dx, dy, theta[i]):
                 psi[i] = min(psi[i], float(penalty_factor(d, r_int[i], r_ext)))
+
+
+#: The side-step reaches full lock this many times faster than ψ falls (half-way into
+#: the band: the vehicle still has half its speed to turn with).
+SIDE_STEP_GAIN = 2.0
+
+
+@jit(nrt=False)
+def fleet_side_steps_into(
+    x: np.ndarray,
+    y: np.ndarray,
+    theta: np.ndarray,
+    r_int: np.ndarray,
+    r_ext: float,
+    step: np.ndarray,
+) -> None:
+    r"""The side-steps of one fleet ``(N,)`` (``safety.deadlock: side_step``) into ``step``.
+
+    A pair in which each vehicle lies in the other's forward half-plane
+    (:func:`is_ahead`) is a mutual wait in the making: under the yield rule
+    neither can drive on without closing on the other, and once both stand at
+    ``R_int`` no forward motion gets them out (the turning circle is wider than
+    ``R_int``).  So each turns away while it is still moving: among the neighbours
+    j within ``R_ext`` that form such a pair with i, the one whose Eq. (22)
+    factor :math:`\psi_i^j` is smallest sets
+
+    .. math:: s_i = \mp \min(g\,(1 - \psi_i^j),\ 1), \quad g = 2
+
+    negative (turn right) when j lies on i's left or dead ahead, positive when
+    on its right; 0 without such a neighbour.  The weight grows from 0 at
+    ``R_ext`` to 1 (full lock, :func:`side_step_steering`) half-way into the band,
+    so the turn starts as the speed penalty does and is complete while the
+    vehicle still moves at half its speed.  The speeds are untouched: ψ and the braking
+    cap keep their guarantees.  ``O(N²)``.
+    """
+    n = x.shape[0]
+    for i in range(n):
+        step[i] = 0.0
+        best = 1.0
+        for j in range(n):
+            if j == i:
+                continue
+            dx, dy = x[j] - x[i], y[j] - y[i]
+            if dx * dx + dy * dy > r_ext * r_ext * (1.0 + SLACK):
+                continue
+            if not (is_ahead(dx, dy, theta[i]) and is_ahead(-dx, -dy, theta[j])):
+                continue
+            f = float(penalty_factor(norm(dx, dy), r_int[i], r_ext))
+            if f < best:
+                best = f
+                left = np.cos(theta[i]) * dy - np.sin(theta[i]) * dx >= 0.0
+                w = min(SIDE_STEP_GAIN * (1.0 - f), 1.0)
+                step[i] = -w if left else w
+
+
+@kernel
+def side_step_steering(
+    gamma: ArrayOrFloat, step: ArrayOrFloat, gamma_max: ArrayOrFloat
+) -> FloatArray:
+    r"""The steering blended towards full lock by a side-step ``s`` (:func:`fleet_side_steps_into`).
+
+    .. math:: \gamma' = \gamma + |s| \,(\operatorname{sign}(s)\,\gamma_{max} - \gamma)
+
+    ``s = 0`` keeps the law's steering, ``|s| = 1`` is full lock to the side of ``s``.
+
+    Examples
+    --------
+    >>> [round(float(side_step_steering(0.1, s, 0.5)), 3) for s in (0.0, 0.5, -1.0)]
+    [0.1, 0.3, -0.5]
+    """
+    s = asf(step)
+    full = where(s < 0.0, -asf(gamma_max), asf(gamma_max))
+    return asf(gamma + np.abs(s) * (full - gamma))

@@ -43,6 +43,7 @@ import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
+from formnav.behaviour.ellipse import far_from_obstacles
 from formnav.behaviour.selection import corridor_member, follower_member, select_member
 from formnav.behaviour.switching import (
     SWITCH_TIME_TOL,
@@ -70,6 +71,7 @@ from formnav.model.limitcycle import cycle_target, drivable_growth
 from formnav.model.params import (
     COMMAND_DIRECT,
     COMMAND_NONE,
+    DEADLOCK_SIDE_STEP,
     DEADLOCK_YIELD,
     ControlParams,
     FaultParams,
@@ -81,6 +83,8 @@ from formnav.model.penalty import (
     fleet_ahead_into,
     fleet_gaps_into,
     fleet_penalty_into,
+    fleet_side_steps_into,
+    side_step_steering,
 )
 from formnav.model.targets import TargetState, TargetTrack, motion_state
 from formnav.model.vehicle import (
@@ -211,7 +215,8 @@ def _member_steps(
     scan_log = params.scan_log_every
     if rscan.shape[0] == 0:
         scan_log = 0
-    psi_all, near_all, keys, order, dist_all, ids_all, spare_all, gap_all, ex_, ey_, eth_ = work
+    (psi_all, near_all, keys, order, dist_all, ids_all, spare_all, gap_all, ex_, ey_, eth_,
+     step_all) = work  # fmt: skip
     n = x.shape[1]
     dt = params.dt
     n_obs = params.n_obstacles[b]
@@ -233,6 +238,7 @@ def _member_steps(
     psi = psi_all[b]
     nearest = near_all[b]
     gap = gap_all[b]
+    side = step_all[b]
     r_int = params.r_int[b]
     k_r = params.k_r[b]
     xb, yb, thb = x[b], y[b], th[b]
@@ -426,8 +432,12 @@ def _member_steps(
         cmd[b, 0, 1] = lead_gamma
         lead_gamma = gam[b, 0] + faults.lag_gamma * (lead_gamma - gam[b, 0])
         # 5 penalty from the positions at t; leader's final command
-        if params.penalty_enabled and safety.deadlock == DEADLOCK_YIELD:
+        yielding = safety.deadlock == DEADLOCK_YIELD or safety.deadlock == DEADLOCK_SIDE_STEP
+        side_stepping = params.penalty_enabled and safety.deadlock == DEADLOCK_SIDE_STEP
+        if params.penalty_enabled and yielding:
             fleet_ahead_into(pxb, pyb, pthb, r_int, params.r_ext, psi, nearest)
+            if side_stepping:
+                fleet_side_steps_into(pxb, pyb, pthb, r_int, params.r_ext, side)
         elif params.penalty_enabled:
             fleet_penalty_into(
                 pxb, pyb, pthb, r_int, params.r_ext, params.combine, params.scope, psi, nearest,
@@ -438,8 +448,7 @@ def _member_steps(
             nearest[:] = np.inf
         if safety.braking:
             fleet_gaps_into(
-                pxb, pyb, pthb, r_int, params.braking_reach,
-                safety.deadlock == DEADLOCK_YIELD, gap,
+                pxb, pyb, pthb, r_int, params.braking_reach, yielding, gap,
             )  # fmt: skip
         stop = stop_latch(
             stop_rule.enabled and own, ref.v == 0.0 and not on, stopped[b, 0], err,
@@ -553,6 +562,14 @@ def _member_steps(
                     avoid.turning[b, i],
                     stop_rule.d_pass[b, i] if near_pass else 0.0,
                 )
+            if (  # out of a mutual wait; an obstacle in range comes first
+                side_stepping
+                and own
+                and not f_on
+                and side[i] != 0.0
+                and far_from_obstacles(px[b, i], py[b, i], obs, n_obs, aparams.detect_range)
+            ):
+                gamma_i = side_step_steering(gamma_i, side[i], lim.gamma_max)
             g_prev = gam[b, i]
             if lag_g and not np.isnan(cmd[b, i, 1]):
                 g_prev = cmd[b, i, 1]
