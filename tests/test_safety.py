@@ -3,8 +3,9 @@
 The kernels on hand-made states, the preset's key filling, and each option on the
 constructed case that makes the paper's method fail (``tests/cases``): a static goal
 behind or beside the start, a follower entering the penalty band at ``v_max``, a node
-that sweeps through an obstacle, a limit cycle tighter than the turning radius, and
-five and seven vehicles whose nodes swap sides and freeze.
+that sweeps through an obstacle, a limit cycle tighter than the turning radius,
+five and seven vehicles whose nodes swap sides and freeze, and two followers that cross
+at a column switch and stop face to face.
 """
 
 from __future__ import annotations
@@ -21,7 +22,14 @@ from formnav.config import PRESETS
 from formnav.model.control import forward_steering, tracking_errors
 from formnav.model.limitcycle import drivable_growth
 from formnav.model.params import VehicleLimits
-from formnav.model.penalty import braking_cap, fleet_ahead_into, fleet_gaps_into
+from formnav.model.penalty import (
+    SIDE_STEP_COS,
+    braking_cap,
+    fleet_ahead_into,
+    fleet_gaps_into,
+    fleet_side_steps_into,
+    side_step_steering,
+)
 from formnav.model.vehicle import rate_limit_steering
 from formnav.results.log import RunLog
 from formnav.results.metrics import compute_metrics
@@ -157,6 +165,47 @@ def test_gaps_share_the_distance_only_where_both_close() -> None:
     assert np.all(np.isinf(gap))  # beyond reach
 
 
+def test_side_steps_turn_a_mutual_pair_away_from_each_other() -> None:
+    r = np.array([2.0, 2.0])
+    step = np.zeros(2)
+    # facing each other, 2.35 m apart along x and 0.5 m across: both turn right
+    x, y, th = np.array([0.0, 2.35]), np.array([0.0, 0.5]), np.array([0.0, math.pi])
+    fleet_side_steps_into(x, y, th, r, 2.7, step)
+    w = min(2.0 * (1.0 - (math.hypot(2.35, 0.5) - 2.0) / 0.7), 1.0)
+    np.testing.assert_allclose(step, [-w, -w])
+    # mirrored across the x axis: both turn left
+    fleet_side_steps_into(x, -y, th, r, 2.7, step)
+    np.testing.assert_allclose(step, [w, w])
+    # one behind the other, same heading: no mutual wait, no side-step
+    fleet_side_steps_into(np.array([0.0, 2.35]), np.zeros(2), np.zeros(2), r, 2.7, step)
+    np.testing.assert_array_equal(step, [0.0, 0.0])
+    # beyond R_ext: nothing; half-way into the band and closer: full lock
+    fleet_side_steps_into(np.array([0.0, 2.8]), np.zeros(2), th, r, 2.7, step)
+    np.testing.assert_array_equal(step, [0.0, 0.0])
+    fleet_side_steps_into(np.array([0.0, 2.3]), np.zeros(2), th, r, 2.7, step)
+    np.testing.assert_array_equal(np.abs(step), [1.0, 1.0])
+    # j well inside the band, heading almost at i, seen from i at a bearing whose cosine
+    # is half the fade's: the pair's weight halves; j on i's left, i on j's right
+    bearing = math.acos(SIDE_STEP_COS / 2)
+    xj, yj = 2.2 * math.cos(bearing), 2.2 * math.sin(bearing)
+    th = np.array([0.0, bearing + math.pi + 0.05])
+    fleet_side_steps_into(np.array([0.0, xj]), np.array([0.0, yj]), th, r, 2.7, step)
+    np.testing.assert_allclose(step, [-0.5, 0.5])
+    # beyond 90° of i's heading: no side-step for either
+    fleet_side_steps_into(
+        np.array([0.0, -0.1]), np.array([0.0, 2.2]), np.array([0.0, -math.pi / 2]), r, 2.7, step
+    )
+    np.testing.assert_array_equal(step, [0.0, 0.0])
+
+
+def test_side_step_steering_blends_towards_full_lock() -> None:
+    gamma = np.array([0.2, 0.2, -0.1, 0.3])
+    step = np.array([0.0, 1.0, -0.5, -1.0])
+    out = side_step_steering(gamma, step, 0.5)
+    np.testing.assert_allclose(out, [0.2, 0.5, -0.3, -0.5])
+    assert np.all(np.abs(out) <= 0.5)
+
+
 # --------------------------------------------------------------------------- presets
 
 
@@ -261,16 +310,51 @@ def test_robust_preset_keeps_r_int_in_the_side_swap(case: str) -> None:
     assert robust["outcome"]["vehicle_vehicle_contacts"] == 0
 
 
+def test_side_step_resolves_the_crossing_at_a_column_switch() -> None:
+    """crossing: both followers head for the centre line and stop face to face under yield."""
+    _, held = _run("crossing", "preset=robust", "safety.deadlock=yield")
+    assert held["outcome"]["outcome"] == "deadlock"
+    _, robust = _run("crossing", "preset=robust")  # side_step
+    o = robust["outcome"]
+    assert o["outcome"] == "success"
+    assert o["time_below_r_int_s"] == 0.0
+    assert o["vehicle_vehicle_contacts"] == 0
+    assert o["vehicle_obstacle_contacts"] == 0
+    assert o["deadlock_time_s"] == 0.0
+
+
+@pytest.mark.parametrize("case", ["deadlock-5", "deadlock-7"])
+def test_robust_preset_resolves_the_side_swap_freeze(case: str) -> None:
+    _, held = _run(case, "preset=robust", "safety.deadlock=yield")
+    assert held["outcome"]["outcome"] == "deadlock"
+    _, robust = _run(case, "preset=robust")
+    assert robust["outcome"]["outcome"] == "success"
+
+
 HEAD_ON = (
-    "two forward-only vehicles facing each other within R_int both wait: "
-    "resolving it needs a manoeuvre formnav does not have"
+    "two followers crossing 8 m at v_max meet almost head-on: the side-step starts at R_ext "
+    "and the turning circle is too wide to leave the other's half-plane before both stop"
 )
 
 
 @pytest.mark.xfail(strict=True, reason=HEAD_ON)
-def test_robust_preset_resolves_the_side_swap_freeze() -> None:
-    _, robust = _run("deadlock-5", "preset=robust")
+def test_robust_preset_resolves_the_mirrored_v() -> None:
+    _, robust = _run("v-mirror-5", "preset=robust")
     assert robust["outcome"]["outcome"] == "success"
+
+
+def test_engines_agree_on_the_side_step() -> None:
+    # the side-step acts from 26.5 s to 34.3 s; from about 36 s F2's own law chatters
+    # (full lock and back from one step to the next), which amplifies last bits
+    over = ["preset=robust", "time.duration=35.5"]
+    fast, _ = _run("crossing", *over)
+    slow, _ = _run("crossing", *over, engine="numpy")
+    for key in ("x", "y", "theta", "v", "gamma"):
+        np.testing.assert_allclose(fast.data[key], slow.data[key], rtol=0, atol=1e-8)
+    # the side-step acted in that window: the followers steered otherwise under yield
+    held, _ = _run("crossing", *over, "safety.deadlock=yield")
+    turned = np.abs(fast.data["gamma"][:, 0, 1:] - held.data["gamma"][:, 0, 1:]).max(axis=0)
+    assert np.all(turned > 0.3)
 
 
 def test_steering_rate_limit_bounds_the_largest_step() -> None:

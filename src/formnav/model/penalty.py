@@ -403,6 +403,9 @@ def fleet_ahead_into(
 #: The side-step reaches full lock this many times faster than ψ falls (half-way into
 #: the band: the vehicle still has half its speed to turn with).
 SIDE_STEP_GAIN = 2.0
+#: The side-step has its full weight while the other vehicle lies within
+#: ``arccos(SIDE_STEP_COS)`` ≈ 75.5° of the heading, and fades to 0 at 90°.
+SIDE_STEP_COS = 0.25
 
 
 @jit(nrt=False)
@@ -420,37 +423,46 @@ def fleet_side_steps_into(
     (:func:`is_ahead`) is a mutual wait in the making: under the yield rule
     neither can drive on without closing on the other, and once both stand at
     ``R_int`` no forward motion gets them out (the turning circle is wider than
-    ``R_int``).  So each turns away while it is still moving: among the neighbours
-    j within ``R_ext`` that form such a pair with i, the one whose Eq. (22)
-    factor :math:`\psi_i^j` is smallest sets
+    ``R_int``).  So each turns away while it is still moving, with the weight
 
-    .. math:: s_i = \mp \min(g\,(1 - \psi_i^j),\ 1), \quad g = 2
+    .. math::
+        w_{ij} = \min\bigl(g\,(1 - \psi_i^j), 1\bigr)\;
+                 \min\bigl(\cos\beta_i / c, 1\bigr)\;\min\bigl(\cos\beta_j / c, 1\bigr),
+        \quad g = 2,\ c = \tfrac14
 
-    negative (turn right) when j lies on i's left or dead ahead, positive when
-    on its right; 0 without such a neighbour.  The weight grows from 0 at
-    ``R_ext`` to 1 (full lock, :func:`side_step_steering`) half-way into the band,
-    so the turn starts as the speed penalty does and is complete while the
-    vehicle still moves at half its speed.  The speeds are untouched: ψ and the braking
-    cap keep their guarantees.  ``O(N²)``.
+    where :math:`\psi_i^j` is Eq. (22) and :math:`\beta_i` the bearing of j from
+    i's heading (:math:`\beta_j` of i from j's).  The first factor grows from 0 at
+    ``R_ext`` to 1 half-way into the band, so the turn starts with the speed
+    penalty and is complete while the vehicle still has half its speed; the bearing
+    factors make the weight fade to 0 as either vehicle leaves the other's
+    half-plane, so the steering is continuous in the poses (a switch on the
+    half-plane alone chatters from one step to the next).  The neighbour of the
+    largest weight sets :math:`s_i = \mp w_{ij}`: negative (turn right) when j lies
+    on i's left or dead ahead, positive on its right; 0 without one.  The speeds
+    are untouched: ψ and the braking cap keep their guarantees.  ``O(N²)``.
     """
     n = x.shape[0]
     for i in range(n):
         step[i] = 0.0
-        best = 1.0
+        best = 0.0
+        ci, si = np.cos(theta[i]), np.sin(theta[i])
         for j in range(n):
             if j == i:
                 continue
             dx, dy = x[j] - x[i], y[j] - y[i]
             if dx * dx + dy * dy > r_ext * r_ext * (1.0 + SLACK):
                 continue
-            if not (is_ahead(dx, dy, theta[i]) and is_ahead(-dx, -dy, theta[j])):
+            d = norm(dx, dy)
+            cos_i = (dx * ci + dy * si) / d
+            cos_j = -(dx * np.cos(theta[j]) + dy * np.sin(theta[j])) / d
+            if cos_i <= 0.0 or cos_j <= 0.0:
                 continue
-            f = float(penalty_factor(norm(dx, dy), r_int[i], r_ext))
-            if f < best:
-                best = f
-                left = np.cos(theta[i]) * dy - np.sin(theta[i]) * dx >= 0.0
-                w = min(SIDE_STEP_GAIN * (1.0 - f), 1.0)
-                step[i] = -w if left else w
+            f = float(penalty_factor(d, r_int[i], r_ext))
+            w = min(SIDE_STEP_GAIN * (1.0 - f), 1.0)
+            w *= min(cos_i / SIDE_STEP_COS, 1.0) * min(cos_j / SIDE_STEP_COS, 1.0)
+            if w > best:
+                best = w
+                step[i] = -w if ci * dy - si * dx >= 0.0 else w
 
 
 @kernel

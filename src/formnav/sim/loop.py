@@ -562,12 +562,12 @@ def _member_steps(
                     avoid.turning[b, i],
                     stop_rule.d_pass[b, i] if near_pass else 0.0,
                 )
-            if (  # out of a mutual wait; an obstacle in range comes first
+            if (  # out of a mutual wait; an obstacle the turn could reach comes first
                 side_stepping
                 and own
                 and not f_on
                 and side[i] != 0.0
-                and far_from_obstacles(px[b, i], py[b, i], obs, n_obs, aparams.detect_range)
+                and far_from_obstacles(px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead)
             ):
                 gamma_i = side_step_steering(gamma_i, side[i], lim.gamma_max)
             g_prev = gam[b, i]
