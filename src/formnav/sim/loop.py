@@ -567,7 +567,9 @@ def _member_steps(
                 and own
                 and not f_on
                 and side[i] != 0.0
-                and far_from_obstacles(px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead)
+                and far_from_obstacles(
+                    px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead
+                )
             ):
                 gamma_i = side_step_steering(gamma_i, side[i], lim.gamma_max)
             g_prev = gam[b, i]
