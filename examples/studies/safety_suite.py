@@ -116,7 +116,7 @@ def main(argv: list[str]) -> int:
         ax.set_title(f"{key} [%]")
         ax.set_xlim(0, 100)
         ax.set_yticks([k + 0.19 for k in range(len(results))], list(results))
-    axes[0].legend(loc="lower left")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncols=2)
     fig.savefig(ROOT / "docs" / "figures" / "safety-suite.png", dpi=110)
     print("wrote docs/safety-results.md and docs/figures/safety-suite.png")
     return 0

@@ -779,7 +779,8 @@ class SafetyConfig(_Model):
         "a vehicle is held back only by the vehicles ahead of it (its forward half-plane), "
         "so one with the other beside or behind it drives off; side_step: yield, and two "
         "followers each ahead of the other within R_ext steer away from each other, more "
-        "the closer they are, so they do not stop face to face",
+        "the closer and the more squarely they face, so they do not stop face to face "
+        "(not within M_v + follower_lookahead of an obstacle)",
     )
     follower_avoidance: bool = Field(
         False,
