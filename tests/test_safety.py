@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from formnav import ScenarioError, load_scenario, simulate
+from formnav.behaviour.ellipse import growth_room
 from formnav.behaviour.selection import SIDE_COMMIT, AvoidState, follower_member, settle_side
 from formnav.config import PRESETS
 from formnav.model.control import forward_steering, tracking_errors
@@ -287,6 +288,45 @@ def test_drivable_cycles_follow_the_turning_radius() -> None:
     assert float(np.min(b**2 / a)) >= R_TURN - 1e-9
 
 
+def test_growth_room_is_the_gap_between_bounding_circles() -> None:
+    obs = np.array(
+        [[0.0, 0.0, 3.0, 1.0, 0.0], [20.0, 0.0, 2.0, 2.0, 0.0], [0.0, 7.0, 3.5, 0.7, 0.0]]
+    )
+    assert math.isinf(growth_room(obs, 1, 0, 0.0, 0.0, 4.0, 2.0, 1.0))  # alone
+    # obstacle 1 only: 20 − 2 (its radius) − 4 (the cycle's) − 1 (clearance)
+    assert growth_room(obs, 2, 0, 0.0, 0.0, 4.0, 2.0, 1.0) == pytest.approx(13.0)
+    assert growth_room(obs, 3, 0, 0.0, 0.0, 4.0, 2.0, 1.0) == 0.0  # a wall 7 m away
+    assert growth_room(obs, 3, -1, 0.0, 0.0, 4.0, 2.0, 1.0) == 0.0  # its own obstacle too
+
+
+WIDE_CORRIDOR = [f"obstacles.{k}.center.1={3.5 if k % 2 == 0 else -3.5}" for k in range(12)]
+
+
+def test_drivable_cycles_keep_the_paper_size_between_walls() -> None:
+    """corridor, 6 m between the walls (a draw of suite-5): grown to the turning radius,
+    the leader's cycle round a wall segment reached the opposite wall, and it hit it."""
+    over = [*WIDE_CORRIDOR, "fleet.leader.start.x=-0.346", "fleet.leader.start.y=-0.181",
+            "fleet.followers.offset=[-0.887,-0.716]", "formation.sfr.k_r=0.481"]  # fmt: skip
+    runs = {}
+    for drivable in ("true", "false"):
+        cfg = load_scenario(
+            "corridor", ["preset=robust", f"safety.drivable_cycles={drivable}", *over]
+        )
+        log = simulate(cfg)
+        runs[drivable] = (log, compute_metrics(log)["outcome"])
+    log, outcome = runs["true"]
+    assert outcome["outcome"] == "success"
+    assert outcome["vehicle_obstacle_contacts"] == 0
+    # no room between the walls: every cycle the leader drove keeps the size it has without
+    # drivable cycles (the obstacle enlarged by M_v + R_f)
+    sizes = {}
+    for key, (run, _) in runs.items():
+        on = run.data["mode"][:, 0, 0] == 1
+        assert on.any()
+        sizes[key] = np.unique(np.round(run.data["cycle"][on, 0, 2:4], 9), axis=0)
+    np.testing.assert_array_equal(sizes["true"], sizes["false"])
+
+
 def test_yield_frees_a_vehicle_held_back_by_one_behind_it() -> None:
     """band-at-vmax: F1 comes up behind F2, and the paper's penalty holds both for good."""
     _, paper = _run("band-at-vmax")
@@ -459,7 +499,18 @@ def test_link_max_age_must_exceed_the_delay() -> None:
 # --------------------------------------------------------------------------- suite
 
 
-@pytest.mark.parametrize("name", ["suite-1", "suite-2", "suite-3"])
+LEVELS = {  # what sets each level apart, read from its resolved runs
+    "suite-1": lambda c: len(c.r_int) == 3 and len(c.obstacles) == 1,
+    "suite-2": lambda c: len(c.r_int) == 5 and len(c.obstacles) == 3,
+    "suite-3": lambda c: c.faults.localization.sigma_xy > 0 and c.faults.leader_link.loss > 0,
+    "suite-4": lambda c: c.perception.mode == "lidar",
+    "suite-5": lambda c: c.avoidance.corridor.enabled and len(c.obstacles) == 12,
+    "suite-6": lambda c: c.fleet.leader.target.kind == "path",
+    "suite-7": lambda c: len(c.r_int) == 9,
+}
+
+
+@pytest.mark.parametrize("name", sorted(LEVELS))
 def test_suite_levels_resolve_to_valid_paired_runs(name: str) -> None:
     """Each level's sweep file is valid; both presets run every draw with the same seed."""
     pytest.importorskip("pyarrow", reason="the sweep extra (formnav[sweep]) is not installed")
@@ -469,7 +520,9 @@ def test_suite_levels_resolve_to_valid_paired_runs(name: str) -> None:
     spec, base, _ = load_sweep(name)
     small = spec.model_copy(update={"space": spec.space.model_copy(update={"samples": 3})})
     runs = resolve_runs(small, base)
-    assert len(runs) == 6
+    zipped = len(next(iter(spec.space.zip.values()))) if spec.space.zip else 1
+    assert len(runs) == 2 * 3 * zipped
+    assert all(LEVELS[name](run.config) for run in runs)
     by_preset: dict[str, list[int]] = {}
     for run in runs:
         by_preset.setdefault(run.config.preset, []).append(run.seed)

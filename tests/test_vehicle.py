@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from tests import strategies
@@ -332,6 +332,7 @@ _any_float = st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from([0
 
 @settings(max_examples=300, deadline=None)
 @given(a=_any_float, b=_any_float)
+@example(a=3.853216230143792e16, b=7.0158249805072056e16)  # numpy's arctan2 loop: 1 ulp off
 def test_kernel_spellings_on_scalars_equal_compiled_code_and_numpy(
     compiled_spellings, a: float, b: float
 ) -> None:
@@ -347,4 +348,9 @@ def test_kernel_spellings_on_scalars_equal_compiled_code_and_numpy(
             assert _same(float(scalar), float(fn(a, b))), (name, a, b)
             if name in ("maximum", "minimum") and a == b == 0.0:
                 continue  # the sign of max(+0, −0): numpy's vector loop may pick either
+            if name == "arctan2" and np.isfinite(array) and np.isfinite(scalar):
+                # numpy's vector loop for arctan2 (SIMD) is not correctly rounded: found
+                # 1 ulp away from the C library's atan2, which compiled code calls
+                assert abs(float(scalar) - float(array)) <= np.spacing(abs(float(array))), (a, b)
+                continue
             assert _same(float(scalar), float(array)), (name, a, b)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from formnav._jit import jit
-from formnav.model.geometry import HALF_PI, NEWTON_ITERATIONS
+from formnav.model.geometry import HALF_PI, NEWTON_ITERATIONS, norm
 
 #: Relative slack of the squared-distance pre-tests: a pair within it of the threshold
 #: takes the exact test, so the shortcut never changes a result.
@@ -212,3 +212,33 @@ def far_from_obstacles(x: float, y: float, obs: np.ndarray, n_obs: int, reach: f
         if dx * dx + dy * dy <= r * r:
             return False
     return True
+
+
+@jit(inline=True)
+def growth_room(
+    obs: np.ndarray,
+    n_obs: int,
+    k: int,
+    cx: float,
+    cy: float,
+    a: float,
+    b: float,
+    clearance: float,
+) -> float:
+    """How far a cycle round obstacle ``k`` can grow (``safety.drivable_cycles``).
+
+    The gap between the cycle's bounding circle (centre ``(cx, cy)``, radius
+    ``max(a, b)`` of its semi-axes) and every other obstacle's (radius
+    ``max(a_j, b_j)``), less ``clearance``; ``inf`` without another obstacle (``k``
+    is skipped; ``-1`` skips none).  A conservative test (bounding circles contain the
+    ellipses): the grown cycle never reaches within ``clearance`` of another obstacle,
+    which the paper assumes of its enlarged ellipses.  Where obstacles stand close (the
+    wall segments of a corridor) the room is 0 and the cycle keeps the paper's size.
+    """
+    room = np.inf
+    for j in range(n_obs):
+        if j == k:
+            continue
+        gap = norm(obs[j, 0] - cx, obs[j, 1] - cy)
+        room = min(room, gap - max(obs[j, 2], obs[j, 3]) - max(a, b) - clearance)
+    return max(room, 0.0)

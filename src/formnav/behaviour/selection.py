@@ -16,7 +16,7 @@ import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import BoolArray, FloatArray, IntArray
-from formnav.behaviour.ellipse import row5, select_obstacle, way_blocked
+from formnav.behaviour.ellipse import growth_room, row5, select_obstacle, way_blocked
 from formnav.behaviour.rules import avoidance_direction, obstacle_frame
 from formnav.model.geometry import norm
 from formnav.model.limitcycle import cycle_target, drivable_growth
@@ -259,7 +259,9 @@ def select_member(
     the selection (measured: 1.40M against 1.65M steps/s on the matched 3-car world).
     ``r_turn > 0`` (``safety.drivable_cycles``): the cycle grows further until its
     tightest bend is that turning radius (:func:`~formnav.model.limitcycle.drivable_growth`),
-    and obstacles are looked for that much earlier.
+    no further than the other obstacles leave room
+    (:func:`~formnav.behaviour.ellipse.growth_room`), and obstacles are looked for that
+    much earlier.
     """
     request = -1
     xl, yl = x[b, 0], y[b, 0]
@@ -296,9 +298,11 @@ def select_member(
                 g = drivable_growth(obs[q, 2] + enlargement, obs[q, 3] + enlargement, r_turn)
                 reach = max(reach, detect_range + float(g))
         k = select_obstacle(xl, yl, gx, gy, obs, n_obs, reach, enlargement, near, dist)
-        if k >= 0 and r_turn > 0.0:
+        if k >= 0 and r_turn > 0.0:  # as far as the other obstacles leave room
             a_k, b_k = obs[k, 2] + enlargement, obs[k, 3] + enlargement
-            enlargement += float(drivable_growth(a_k, b_k, r_turn))
+            g = float(drivable_growth(a_k, b_k, r_turn))
+            room = growth_room(obs, n_obs, k, obs[k, 0], obs[k, 1], a_k, b_k, margin)
+            enlargement += min(g, room)
         if k >= 0:
             again = obs_ids[k] == obstacle_id[b]
             active[b] = True

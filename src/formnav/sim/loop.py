@@ -43,8 +43,13 @@ import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
-from formnav.behaviour.ellipse import far_from_obstacles
-from formnav.behaviour.selection import corridor_member, follower_member, select_member
+from formnav.behaviour.ellipse import far_from_obstacles, growth_room
+from formnav.behaviour.selection import (
+    corridor_member,
+    find_obstacle,
+    follower_member,
+    select_member,
+)
 from formnav.behaviour.switching import (
     SWITCH_TIME_TOL,
     apply_switch,
@@ -531,8 +536,14 @@ def _member_steps(
                 if f_on:
                     fc = avoid.f_cycle[b, i]
                     grow = 0.0
-                    if r_turn[i] > 0.0:
-                        grow = drivable_growth(fc[2], fc[3], r_turn[i])
+                    if r_turn[i] > 0.0:  # as far as the other obstacles leave room
+                        grow = min(
+                            drivable_growth(fc[2], fc[3], r_turn[i]),
+                            growth_room(
+                                obs, n_obs, find_obstacle(obs_ids, n_obs, avoid.f_id[b, i]),
+                                fc[0], fc[1], fc[2], fc[3], aparams.margin,
+                            ),
+                        )  # fmt: skip
                     ftx, fty = px[b, i], py[b, i]
                     ftth, ftc = cycle_target(
                         ftx, fty, fc[0], fc[1], fc[2] + grow, fc[3] + grow, fc[4],
