@@ -300,9 +300,9 @@ def select_member(
         k = select_obstacle(xl, yl, gx, gy, obs, n_obs, reach, enlargement, near, dist)
         if k >= 0 and r_turn > 0.0:  # as far as the other obstacles leave room
             a_k, b_k = obs[k, 2] + enlargement, obs[k, 3] + enlargement
-            g = float(drivable_growth(a_k, b_k, r_turn))
-            room = growth_room(obs, n_obs, k, obs[k, 0], obs[k, 1], a_k, b_k, margin)
-            enlargement += min(g, room)
+            grow = float(drivable_growth(a_k, b_k, r_turn))
+            room = float(growth_room(obs, n_obs, k, obs[k, 0], obs[k, 1], a_k, b_k, margin))
+            enlargement += min(grow, room)
         if k >= 0:
             again = obs_ids[k] == obstacle_id[b]
             active[b] = True
