@@ -327,6 +327,21 @@ def test_drivable_cycles_keep_the_paper_size_between_walls() -> None:
     np.testing.assert_array_equal(sizes["true"], sizes["false"])
 
 
+def test_a_cycle_without_room_to_grow_is_warned_of_at_load_time(capsys) -> None:
+    from formnav import scenario_warnings
+    from formnav.cli import main
+
+    warned = scenario_warnings(load_scenario("corridor", ["preset=robust"]))
+    assert len(warned) == 12  # every wall segment: its neighbours leave no room
+    assert warned[0].startswith("obstacles[0]: its limit cycle needs 2.76 m of growth")
+    assert "leave 0.00 m" in warned[0]
+    assert scenario_warnings(load_scenario("corridor")) == []  # paper: cycles not grown
+    assert scenario_warnings(load_scenario("cluttered", ["preset=robust"])) == []  # room
+    assert main(["validate", "corridor", "--set", "preset=robust"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("formnav: warning: obstacles[") == 12
+
+
 def test_yield_frees_a_vehicle_held_back_by_one_behind_it() -> None:
     """band-at-vmax: F1 comes up behind F2, and the paper's penalty holds both for good."""
     _, paper = _run("band-at-vmax")

@@ -18,7 +18,7 @@ from formnav._version import __version__
 from formnav.config import ScenarioConfig
 from formnav.results.log import RunLog
 from formnav.results.metrics import compute_metrics, run_metrics
-from formnav.scenario import ScenarioError, load_scenario, packaged_scenarios
+from formnav.scenario import ScenarioError, load_scenario, packaged_scenarios, scenario_warnings
 from formnav.sim.run import EngineError, batch_metrics, simulate, simulate_batch, warmup
 
 __all__ = [
@@ -32,6 +32,7 @@ __all__ = [
     "load_scenario",
     "packaged_scenarios",
     "run_metrics",
+    "scenario_warnings",
     "simulate",
     "simulate_batch",
     "warmup",

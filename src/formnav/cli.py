@@ -41,6 +41,7 @@ from formnav.scenario import (
     dump_scenario,
     load_scenario,
     packaged_scenarios,
+    scenario_warnings,
 )
 from formnav.sim.run import ENGINES, EngineError, simulate
 
@@ -398,6 +399,7 @@ def _cmd_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     cfg = load_scenario(args.scenario, overrides)
+    _print_warnings(cfg)
     out_dir = args.out if args.out is not None else Path("out") / cfg.name
     # refuse an unsafe or unwritable directory before the run, not after it
     out_dir = check_writable(out_dir)
@@ -661,8 +663,14 @@ def _warmup_cluster(scheduler: str, engines: tuple[str, ...]) -> dict[str, Any]:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     cfg = load_scenario(args.scenario, list(args.overrides))
+    _print_warnings(cfg)
     sys.stdout.write(dump_scenario(cfg))
     return 0
+
+
+def _print_warnings(cfg: ScenarioConfig) -> None:
+    for warning in scenario_warnings(cfg):
+        print(f"formnav: warning: {warning}", file=sys.stderr)
 
 
 def _cmd_scenarios() -> int:

@@ -472,3 +472,48 @@ def dump_scenario(cfg: ScenarioConfig) -> str:
     The text loads back into an equal configuration.
     """
     return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False, allow_unicode=True)
+
+
+def scenario_warnings(cfg: ScenarioConfig) -> list[str]:
+    """What a valid scenario will do that its author may not expect, one line each.
+
+    ``formnav run`` and ``formnav validate`` print them.  Today one kind:
+
+    * with ``safety.drivable_cycles``, an obstacle whose limit cycle cannot grow until
+      its tightest bend is the turning radius ``wheelbase / tan(gamma_max)``, because
+      other obstacles stand too close (the growth is capped by the room they leave,
+      :func:`formnav.behaviour.ellipse.growth_room`).  The cycle is the obstacle's
+      enclosing ellipse enlarged by ``M_v + R_f``, with ``R_f`` the
+      ``avoidance.formation_margin`` or, when none is given, the largest lateral
+      offset of the initial shape.  Perceived (LIDAR) ellipses can differ.
+    """
+    if not cfg.safety.drivable_cycles or len(cfg.obstacles) < 2:
+        return []  # a lone obstacle always has room to grow
+    from formnav.behaviour.ellipse import growth_room
+    from formnav.model.limitcycle import drivable_growth
+    from formnav.sensing.world import build_world
+    from formnav.sim.layout import shape_nodes
+
+    room_of = getattr(growth_room, "py_func", growth_room)  # no compilation at load time
+    enc = build_world(cfg.obstacles).enclosing
+    r_turn = cfg.vehicle.wheelbase / math.tan(cfg.vehicle.gamma_max)
+    av = cfg.avoidance
+    if av.formation_margin is not None:
+        r_f = float(av.formation_margin)
+    else:
+        nodes = shape_nodes(cfg.formation.shapes[cfg.formation.initial], cfg.n_vehicles - 1)
+        r_f = float(abs(nodes[:, 1]).max()) if len(nodes) else 0.0
+    out = []
+    for k in range(len(enc)):
+        a, b = enc[k, 2] + av.margin + r_f, enc[k, 3] + av.margin + r_f
+        need = float(drivable_growth(a, b, r_turn))
+        room = float(room_of(enc, len(enc), k, enc[k, 0], enc[k, 1], a, b, av.margin))
+        if need > room:
+            bend = (min(a, b) + room) ** 2 / (max(a, b) + room)
+            out.append(
+                f"obstacles[{k}]: its limit cycle needs {need:.2f} m of growth to turn no "
+                f"tighter than the turning radius ({r_turn:.2f} m), but the obstacles near "
+                f"it leave {room:.2f} m: its tightest bend stays {bend:.2f} m (space the "
+                "obstacles further apart, or accept the tighter cycle)"
+            )
+    return out
