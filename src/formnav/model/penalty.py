@@ -391,13 +391,11 @@ def fleet_ahead_into(
             if j == i:
                 continue
             dx, dy = x[j] - x[i], y[j] - y[i]
-            if dx * dx + dy * dy > r_ext * r_ext * (1.0 + SLACK):
-                continue
-            d = norm(dx, dy)
+            f, _, d = pair_factors(dx, dy, theta[i], theta[j], r_int[i], r_int[j], r_ext, False)
             if d < r_ext:
                 nearest[i] = min(nearest[i], d)
             if is_ahead(dx, dy, theta[i]):
-                psi[i] = min(psi[i], float(penalty_factor(d, r_int[i], r_ext)))
+                psi[i] = min(psi[i], f)
 
 
 #: The side-step reaches full lock this many times faster than ψ falls (half-way into
@@ -450,14 +448,13 @@ def fleet_side_steps_into(
             if j == i:
                 continue
             dx, dy = x[j] - x[i], y[j] - y[i]
-            if dx * dx + dy * dy > r_ext * r_ext * (1.0 + SLACK):
-                continue
-            d = norm(dx, dy)
+            f, _, d = pair_factors(dx, dy, theta[i], theta[j], r_int[i], r_int[j], r_ext, False)
+            if np.isinf(d):
+                continue  # beyond R_ext
             cos_i = (dx * ci + dy * si) / d
             cos_j = -(dx * np.cos(theta[j]) + dy * np.sin(theta[j])) / d
             if cos_i <= 0.0 or cos_j <= 0.0:
                 continue
-            f = float(penalty_factor(d, r_int[i], r_ext))
             w = min(SIDE_STEP_GAIN * (1.0 - f), 1.0)
             w *= min(cos_i / SIDE_STEP_COS, 1.0) * min(cos_j / SIDE_STEP_COS, 1.0)
             if w > best:
