@@ -31,9 +31,10 @@ from formnav.model.penalty import (
     fleet_side_steps_into,
     side_step_steering,
 )
-from formnav.model.vehicle import rate_limit_steering
+from formnav.model.vehicle import actuator_response, rate_limit_steering
 from formnav.results.log import RunLog
 from formnav.results.metrics import compute_metrics
+from formnav.results.outcomes import classify
 from formnav.scenario import apply_preset
 
 CASES = Path(__file__).parent / "cases"
@@ -503,6 +504,30 @@ def test_actuator_lag_follows_a_first_order_response() -> None:
     for k in range(50):
         prev = lagged[k] = prev + alpha * (free[k] - prev)
     np.testing.assert_allclose(v[:50], lagged, rtol=1e-9, atol=1e-15)
+
+
+def test_actuator_settles_on_its_command() -> None:
+    """Under a lag the actuator takes the command once within ACTUATOR_SETTLE; without, never."""
+    assert float(actuator_response(2e-6, 0.0, 0.1, True)) == pytest.approx(1.8e-6)
+    assert float(actuator_response(1e-6, 0.0, 0.1, True)) == 0.0
+    assert float(actuator_response(1e-6, 0.0, 0.1, False)) == pytest.approx(0.9e-6)
+    assert float(actuator_response(0.3, 0.3 + 5e-7, 1.0, False)) == 0.3 + 5e-7
+
+
+def test_a_lagged_leader_stops_and_its_followers_settle(engine: str) -> None:
+    """A speed lag must still let the leader stop for good, so the nodes stop too.
+
+    The followers' stop rule waits for the leader's speed to be exactly 0; a lag that
+    only tends to its command kept the leader a few ulps above it, and the followers
+    crept on at v_min past their nodes for the rest of the run (level 3 of the suite
+    timed out in 883 of 1,000 robust runs).
+    """
+    cfg = load_scenario("avoid-formation", ["preset=robust", "faults.actuator.tau_v=0.1",
+                                            "faults.actuator.tau_gamma=0.05"])  # fmt: skip
+    log = simulate(cfg, engine=engine)
+    assert log.data["v"][-1, 0, 0] == 0.0
+    assert classify(log)["outcome"] == "success"
+    assert float(np.max(log.data["d"][-1, 0, 1:])) < cfg.outcome.node_tolerance
 
 
 def test_link_max_age_must_exceed_the_delay() -> None:

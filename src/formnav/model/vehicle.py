@@ -111,6 +111,38 @@ def integrate_arc(
     return asf(x_new), asf(y_new), wrap_to_pi(theta + w * dt)
 
 
+#: An actuator under a first-order lag (``faults.actuator``) takes its command once it is
+#: this close [m/s, rad]: an exponential never reaches the command, and a speed that stays
+#: a few ulps above 0 would never count as stopped (the followers' stop rule tests the
+#: leader's speed for exactly 0).
+ACTUATOR_SETTLE = 1e-6
+
+
+@kernel
+def actuator_response(
+    previous: ArrayOrFloat, command: ArrayOrFloat, alpha: ArrayOrFloat, lagging: bool
+) -> FloatArray:
+    r"""The value an actuator reaches over one step -- the fault model ``faults.actuator``.
+
+    First-order lag discretised exactly over ``dt``, with ``alpha = 1 − exp(−dt/τ)``:
+
+    .. math:: u^+ = u + \alpha\,(u_c - u)
+
+    ``lagging`` (the model on): the actuator settles on the command once
+    :math:`|u_c - u^+| \le` :data:`ACTUATOR_SETTLE`, so a stop command reaches 0.
+    ``lagging`` false: the same formula with ``alpha = 1``, no settling.
+
+    Examples
+    --------
+    >>> float(actuator_response(1.0, 0.0, 0.5, True))
+    0.5
+    >>> float(actuator_response(1e-6, 0.0, 0.5, True))
+    0.0
+    """
+    new = previous + alpha * (command - previous)
+    return asf(where(lagging & (np.abs(command - new) <= ACTUATOR_SETTLE), command, new))
+
+
 @kernel
 def saturate(
     v_raw: ArrayOrFloat, gamma_raw: ArrayOrFloat, limits: VehicleLimits

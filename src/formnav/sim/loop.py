@@ -93,6 +93,7 @@ from formnav.model.penalty import (
 )
 from formnav.model.targets import TargetState, TargetTrack, motion_state
 from formnav.model.vehicle import (
+    actuator_response,
     integrate_arc,
     postprocess_speed,
     rate_limit_steering,
@@ -435,7 +436,7 @@ def _member_steps(
         if lim.gamma_rate < np.inf:
             lead_gamma = rate_limit_steering(lead_gamma, g_prev, lim, dt)
         cmd[b, 0, 1] = lead_gamma
-        lead_gamma = gam[b, 0] + faults.lag_gamma * (lead_gamma - gam[b, 0])
+        lead_gamma = actuator_response(gam[b, 0], lead_gamma, faults.lag_gamma, lag_g)
         # 5 penalty from the positions at t; leader's final command
         yielding = safety.deadlock == DEADLOCK_YIELD or safety.deadlock == DEADLOCK_SIDE_STEP
         side_stepping = params.penalty_enabled and safety.deadlock == DEADLOCK_SIDE_STEP
@@ -467,7 +468,7 @@ def _member_steps(
         if safety.braking:
             v_l = braking_cap(v_l, u_prev, gap[0], lim.a_max, dt)
         cmd[b, 0, 0] = v_l
-        v_l = v[b, 0] + faults.lag_v * (v_l - v[b, 0])
+        v_l = actuator_response(v[b, 0], v_l, faults.lag_v, lag_v)
         c_l = np.tan(lead_gamma) / lim.wheelbase
         c_l_rate = 0.0
         if k > 0 and params.beta_rate:
@@ -591,7 +592,7 @@ def _member_steps(
             if stale:  # no recent leader state: hold the steering
                 gamma_i = g_prev
             cmd[b, i, 1] = gamma_i
-            gamma_i = gam[b, i] + faults.lag_gamma * (gamma_i - gam[b, i])
+            gamma_i = actuator_response(gam[b, i], gamma_i, faults.lag_gamma, lag_g)
             stop_i = stop_latch(
                 stop_rule.enabled and own, node_v == 0.0 and not f_on, stopped[b, i], err,
                 stop_rule.d_stop[b, i],
@@ -607,7 +608,7 @@ def _member_steps(
             if stale:  # and stop, braking at a_max
                 v_i = max(u_prev - lim.a_max * dt, 0.0)
             cmd[b, i, 0] = v_i
-            v_i = v[b, i] + faults.lag_v * (v_i - v[b, i])
+            v_i = actuator_response(v[b, i], v_i, faults.lag_v, lag_v)
             if monitoring:
                 t_non_finite = tally_vehicle(
                     i, k, t, dt, x[b, i], y[b, i], float(err.d), float(err.etheta),
