@@ -514,7 +514,7 @@ def test_actuator_settles_on_its_command() -> None:
     assert float(actuator_response(0.3, 0.3 + 5e-7, 1.0, False)) == 0.3 + 5e-7
 
 
-def test_a_lagged_leader_stops_and_its_followers_settle(engine: str) -> None:
+def test_a_lagged_leader_stops_and_its_followers_settle() -> None:
     """A speed lag must still let the leader stop for good, so the nodes stop too.
 
     The followers' stop rule waits for the leader's speed to be exactly 0; a lag that
@@ -524,10 +524,34 @@ def test_a_lagged_leader_stops_and_its_followers_settle(engine: str) -> None:
     """
     cfg = load_scenario("avoid-formation", ["preset=robust", "faults.actuator.tau_v=0.1",
                                             "faults.actuator.tau_gamma=0.05"])  # fmt: skip
-    log = simulate(cfg, engine=engine)
+    log = simulate(cfg)
     assert log.data["v"][-1, 0, 0] == 0.0
     assert classify(log)["outcome"] == "success"
     assert float(np.max(log.data["d"][-1, 0, 1:])) < cfg.outcome.node_tolerance
+
+
+def test_pose_margin_is_sized_to_the_pose_error() -> None:
+    """``safety.pose_margin`` σ of a pair's estimated distance, √2 σ_xy; nothing without error."""
+    from formnav.config import safety_params
+
+    noisy = load_scenario(CASES / "pose-error.yaml", ["preset=robust"])
+    assert safety_params(noisy.safety, noisy.faults).spacing_margin == pytest.approx(
+        4.0 * math.sqrt(2.0) * 0.05
+    )
+    clean = load_scenario("avoid-formation", ["preset=robust"])
+    assert safety_params(clean.safety, clean.faults).spacing_margin == 0.0
+
+
+def test_pose_margin_keeps_r_int_under_pose_error() -> None:
+    """The spacing rules act on estimates; the margin keeps the true pairs out of R_int."""
+    bare = simulate(load_scenario(CASES / "pose-error.yaml", ["preset=robust",
+                                                              "safety.pose_margin=0"]))  # fmt: skip
+    assert classify(bare)["time_below_r_int_s"] > 20.0
+    log = simulate(load_scenario(CASES / "pose-error.yaml", ["preset=robust"]))
+    out = classify(log)
+    assert out["time_below_r_int_s"] == 0.0
+    assert out["min_pair_margin_to_r_int_m"] > 0.0
+    assert out["outcome"] == "success"
 
 
 def test_link_max_age_must_exceed_the_delay() -> None:

@@ -814,6 +814,14 @@ class SafetyConfig(_Model):
         description="with stable_side: the side changes only when the point where the leader "
         "took the obstacle up lies more than this far on the other side [m] (hysteresis)",
     )
+    pose_margin: float = Field(
+        0.0,
+        ge=0.0,
+        le=10.0,
+        description="under faults.localization: the spacing rules (penalty, yield, side-step, "
+        "braking cap) act on the estimated positions, so R_int and R_ext grow by this many "
+        "standard deviations of a pair's estimated distance (sqrt(2) sigma_xy); 0: off",
+    )
 
 
 class LocalizationFault(_Model):
@@ -1056,6 +1064,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "safety.deadlock": "side_step",
         "safety.follower_avoidance": True,
         "safety.drivable_cycles": True,
+        "safety.pose_margin": 4.0,
     },
 }
 
@@ -1116,8 +1125,11 @@ def fault_params(cfg: FaultsConfig, dt: float) -> FaultParams:
     )
 
 
-def safety_params(cfg: SafetyConfig) -> SafetyParams:
-    """Numeric :class:`~formnav.model.params.SafetyParams` of a safety configuration."""
+def safety_params(cfg: SafetyConfig, faults: FaultsConfig) -> SafetyParams:
+    """Numeric :class:`~formnav.model.params.SafetyParams` of a safety configuration.
+
+    ``faults``: the pose error the spacing margin is sized to (``safety.pose_margin``).
+    """
     return SafetyParams(
         cfg.reverse == "turn",
         cfg.braking,
@@ -1127,4 +1139,5 @@ def safety_params(cfg: SafetyConfig) -> SafetyParams:
         float(cfg.follower_lookahead),
         cfg.stable_side,
         float(cfg.side_band),
+        float(cfg.pose_margin * math.sqrt(2.0) * faults.localization.sigma_xy),
     )

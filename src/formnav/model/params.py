@@ -142,6 +142,11 @@ class SafetyParams(NamedTuple):
         hysteresis (:func:`formnav.behaviour.selection.settle_side`).
     side_band : float [m]
         That hysteresis.
+    spacing_margin : float [m]
+        Added to ``R_int`` and ``R_ext`` in the spacing rules (the penalty, the yield
+        rule, the side-step and the braking cap), which act on estimated positions:
+        ``safety.pose_margin`` standard deviations of a pair's estimated distance
+        under ``faults.localization``; the run monitor keeps the true ``R_int``.
     """
 
     reverse_turn: bool
@@ -152,6 +157,7 @@ class SafetyParams(NamedTuple):
     follower_lookahead: float
     stable_side: bool
     side_band: float
+    spacing_margin: float
 
 
 class FaultParams(NamedTuple):

@@ -222,7 +222,7 @@ def _member_steps(
     if rscan.shape[0] == 0:
         scan_log = 0
     (psi_all, near_all, keys, order, dist_all, ids_all, spare_all, gap_all, ex_, ey_, eth_,
-     step_all) = work  # fmt: skip
+     step_all, r_space_all) = work  # fmt: skip
     n = x.shape[1]
     dt = params.dt
     n_obs = params.n_obstacles[b]
@@ -246,6 +246,12 @@ def _member_steps(
     gap = gap_all[b]
     side = step_all[b]
     r_int = params.r_int[b]
+    # the spacing rules act on estimated positions: radii grown by the pose error's margin
+    # (safety.pose_margin); the run monitor keeps the true R_int
+    r_space = r_space_all[b]
+    for i in range(n):
+        r_space[i] = r_int[i] + params.safety.spacing_margin
+    r_ext_space = params.r_ext + params.safety.spacing_margin
     k_r = params.k_r[b]
     xb, yb, thb = x[b], y[b], th[b]
     keys_b, order_b = keys[b], order[b]
@@ -441,12 +447,12 @@ def _member_steps(
         yielding = safety.deadlock == DEADLOCK_YIELD or safety.deadlock == DEADLOCK_SIDE_STEP
         side_stepping = params.penalty_enabled and safety.deadlock == DEADLOCK_SIDE_STEP
         if params.penalty_enabled and yielding:
-            fleet_ahead_into(pxb, pyb, pthb, r_int, params.r_ext, psi, nearest)
+            fleet_ahead_into(pxb, pyb, pthb, r_space, r_ext_space, psi, nearest)
             if side_stepping:
-                fleet_side_steps_into(pxb, pyb, pthb, r_int, params.r_ext, side)
+                fleet_side_steps_into(pxb, pyb, pthb, r_space, r_ext_space, side)
         elif params.penalty_enabled:
             fleet_penalty_into(
-                pxb, pyb, pthb, r_int, params.r_ext, params.combine, params.scope, psi, nearest,
+                pxb, pyb, pthb, r_space, r_ext_space, params.combine, params.scope, psi, nearest,
                 keys_b, order_b,
             )  # fmt: skip
         else:
@@ -454,7 +460,8 @@ def _member_steps(
             nearest[:] = np.inf
         if safety.braking:
             fleet_gaps_into(
-                pxb, pyb, pthb, r_int, params.braking_reach, yielding, gap,
+                pxb, pyb, pthb, r_space, params.braking_reach + params.safety.spacing_margin,
+                yielding, gap,
             )  # fmt: skip
         stop = stop_latch(
             stop_rule.enabled and own, ref.v == 0.0 and not on, stopped[b, 0], err,

@@ -430,7 +430,7 @@ def build_setup(configs: Sequence[ScenarioConfig]) -> Setup:
         r_ext=first.penalty.r_ext,
         penalty_enabled=first.penalty.enabled and n > 1,
         limit_first=first.penalty.order == "limit_first",
-        safety=safety_params(first.safety),
+        safety=safety_params(first.safety, first.faults),
         faults=fault_params(first.faults, first.time.dt),
         combine=COMBINE_PRODUCT if first.penalty.combine == "product" else COMBINE_MIN,
         scope=SCOPE_FRONT if first.penalty.scope == "front" else SCOPE_ALL,
