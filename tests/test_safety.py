@@ -27,6 +27,7 @@ from formnav.model.penalty import (
     SIDE_STEP_COS,
     braking_cap,
     fleet_ahead_into,
+    fleet_back_offs_into,
     fleet_gaps_into,
     fleet_side_steps_into,
     side_step_steering,
@@ -370,7 +371,7 @@ def test_side_step_resolves_the_crossing_at_a_column_switch() -> None:
     """crossing: both followers head for the centre line and stop face to face under yield."""
     _, held = _run("crossing", "preset=robust", "safety.deadlock=yield")
     assert held["outcome"]["outcome"] == "deadlock"
-    _, robust = _run("crossing", "preset=robust")  # side_step
+    _, robust = _run("crossing", "preset=robust", "safety.deadlock=side_step")
     o = robust["outcome"]
     assert o["outcome"] == "success"
     assert o["time_below_r_int_s"] == 0.0
@@ -387,16 +388,89 @@ def test_robust_preset_resolves_the_side_swap_freeze(case: str) -> None:
     assert robust["outcome"]["outcome"] == "success"
 
 
-HEAD_ON = (
-    "two followers crossing 8 m at v_max meet almost head-on: the side-step starts at R_ext "
-    "and the turning circle is too wide to leave the other's half-plane before both stop"
-)
+def test_back_off_resolves_the_mirrored_v() -> None:
+    """Two followers cross 8 m at v_max and meet almost head-on: too fast to side-step.
+
+    The turning circle is too wide to leave the other's half-plane before both stop, so
+    under side_step they stand face to face for good; under back_off one reverses.
+    """
+    _, held = _run("v-mirror-5", "preset=robust", "safety.deadlock=side_step")
+    assert held["outcome"]["outcome"] == "deadlock"
+    _, robust = _run("v-mirror-5", "preset=robust")  # back_off
+    o = robust["outcome"]
+    assert o["outcome"] == "success"
+    assert o["time_below_r_int_s"] == 0.0
+    assert o["vehicle_vehicle_contacts"] == 0
 
 
-@pytest.mark.xfail(strict=True, reason=HEAD_ON)
-def test_robust_preset_resolves_the_mirrored_v() -> None:
-    _, robust = _run("v-mirror-5", "preset=robust")
-    assert robust["outcome"]["outcome"] == "success"
+#: Draw 3 of level 2 (wedge-5): at the first column switch F3 crawls on its turn towards
+#: a node that swept behind it while F4 comes in fast, and the two stand face to face.
+LEVEL_2_DRAW_3 = [
+    "preset=robust", "fleet.leader.start.y=0.5635422515304214",
+    "fleet.leader.start.theta_deg=16.27814945306892",
+    "fleet.followers.offset=[-0.7895167220385022,1.0449903549521502]",
+    "control.gains.kd=1.2705591259103681", "control.gains.ko=8.334053227673202",
+    "formation.sfr.k_r=0.3600314890508848", "obstacles.0.center=[30.0,3.8358181508274476]",
+    "obstacles.1.center=[80.0,-3.6877637162007537]",
+]  # fmt: skip
+
+
+def test_back_off_resolves_the_converging_wait_at_a_column_switch(engine: str) -> None:
+    side = simulate(load_scenario("wedge-5", [*LEVEL_2_DRAW_3, "safety.deadlock=side_step"]))
+    assert classify(side)["outcome"] == "deadlock"
+    log = simulate(load_scenario("wedge-5", LEVEL_2_DRAW_3), engine=engine)
+    o = classify(log)
+    assert o["outcome"] == "success"
+    assert o["time_below_r_int_s"] == 0.0
+    backed = log.data["v"][:, 0, 1:] < 0.0
+    assert backed[:, 3].any() and not backed[:, :3].any()  # F4 alone, the later of the two
+    assert log.data["v"].min() >= -0.3 - 1e-12  # safety.back_off_speed
+
+
+def _standing(poses: list[tuple[float, float, float]]) -> tuple[np.ndarray, ...]:
+    x, y, th = (np.array(c, dtype=float) for c in zip(*poses, strict=True))
+    return x, y, th, np.zeros(len(poses)), np.zeros(len(poses), dtype=bool)
+
+
+def test_back_off_picks_one_of_a_face_to_face_pair() -> None:
+    # F1 and F2 stand 2 m apart, each seeing the other 45° off its heading
+    x, y, th, v, stopped = _standing([(-20.0, 0.0, 0.0), (0.0, 0.0, math.pi / 4),
+                                      (0.0, 2.0, -math.pi / 4)])  # fmt: skip
+    backing = np.zeros(3, dtype=bool)
+    fleet_back_offs_into(x, y, th, v, stopped, 2.7, 4.5, backing)
+    assert backing.tolist() == [False, False, True]  # the later in the fleet's order
+    # something behind F2: F1 backs off instead
+    x2, y2, th2, v2, st2 = _standing([(-20.0, 0.0, 0.0), (0.0, 0.0, math.pi / 4),
+                                      (0.0, 2.0, -math.pi / 4), (-1.0, 5.0, 0.0)])  # fmt: skip
+    backing = np.zeros(4, dtype=bool)
+    fleet_back_offs_into(x2, y2, th2, v2, st2, 2.7, 4.5, backing)
+    assert backing.tolist() == [False, True, False, False]
+    # still moving: the side-step's business, nobody backs off
+    backing = np.zeros(3, dtype=bool)
+    fleet_back_offs_into(x, y, th, np.array([0.0, 0.2, 0.0]), stopped, 2.7, 4.5, backing)
+    assert not backing.any()
+
+
+def test_back_off_waits_behind_a_vehicle_that_waits_and_not_behind_one_at_rest() -> None:
+    # F2 stands 2 m behind F1, which stands too (held by something else): F2 waits
+    x, y, th, v, stopped = _standing([(-20.0, 0.0, 0.0), (2.0, 0.0, 0.0), (0.0, 0.0, 0.0)])
+    backing = np.zeros(3, dtype=bool)
+    fleet_back_offs_into(x, y, th, v, stopped, 2.7, 4.5, backing)
+    assert not backing.any()
+    # F1 at rest on its node for good (its stop rule): F2 backs off
+    fleet_back_offs_into(x, y, th, v, np.array([False, True, False]), 2.7, 4.5, backing)
+    assert backing.tolist() == [False, False, True]
+    # it keeps backing while F1 is within R_ext ahead, and stops once F1 is beyond it
+    fleet_back_offs_into(x, y, th, np.array([0.0, 0.0, -0.3]), stopped, 2.7, 4.5, backing)
+    assert backing[2]
+    x[2] = -0.8
+    fleet_back_offs_into(x, y, th, np.array([0.0, 0.0, -0.3]), stopped, 2.7, 4.5, backing)
+    assert not backing[2]
+    # the leader never backs off, even behind a follower at rest
+    x, y, th, v, _ = _standing([(0.0, 0.0, 0.0), (2.0, 0.0, 0.0)])
+    backing = np.zeros(2, dtype=bool)
+    fleet_back_offs_into(x, y, th, v, np.array([False, True]), 2.7, 4.5, backing)
+    assert not backing.any()
 
 
 def test_engines_agree_on_the_side_step() -> None:
@@ -546,7 +620,7 @@ def test_pose_margin_keeps_r_int_under_pose_error() -> None:
     """The spacing rules act on estimates; the margin keeps the true pairs out of R_int."""
     bare = simulate(load_scenario(CASES / "pose-error.yaml", ["preset=robust",
                                                               "safety.pose_margin=0"]))  # fmt: skip
-    assert classify(bare)["time_below_r_int_s"] > 20.0
+    assert classify(bare)["time_below_r_int_s"] > 15.0
     log = simulate(load_scenario(CASES / "pose-error.yaml", ["preset=robust"]))
     out = classify(log)
     assert out["time_below_r_int_s"] == 0.0

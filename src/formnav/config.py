@@ -773,14 +773,23 @@ class SafetyConfig(_Model):
         description="cap each speed by its stopping distance to R_int (v²/2amax and one "
         "step), so the acceleration limit cannot carry a vehicle through the penalty band",
     )
-    deadlock: Literal["none", "yield", "side_step"] = Field(
+    deadlock: Literal["none", "yield", "side_step", "back_off"] = Field(
         "none",
         description="none: the paper's penalty (every vehicle within R_ext counts); yield: "
         "a vehicle is held back only by the vehicles ahead of it (its forward half-plane), "
         "so one with the other beside or behind it drives off; side_step: yield, and two "
         "followers each ahead of the other within R_ext steer away from each other, more "
         "the closer and the more squarely they face, so they do not stop face to face "
-        "(not within M_v + follower_lookahead of an obstacle)",
+        "(not within M_v + follower_lookahead of an obstacle); back_off: side_step, and a "
+        "follower that stands held by a stopped vehicle ahead reverses at back_off_speed "
+        "until that vehicle is beyond R_ext, if nothing is within R_ext behind it (of a "
+        "pair that hold each other, the one later in the fleet's order)",
+    )
+    back_off_speed: float = Field(
+        0.3,
+        gt=0.0,
+        le=5.0,
+        description="with deadlock: back_off: the speed at which a follower reverses [m/s]",
     )
     follower_avoidance: bool = Field(
         False,
@@ -1061,7 +1070,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "robust": {
         "safety.braking": True,
-        "safety.deadlock": "side_step",
+        "safety.deadlock": "back_off",
         "safety.follower_avoidance": True,
         "safety.drivable_cycles": True,
         "safety.pose_margin": 4.0,
@@ -1139,5 +1148,6 @@ def safety_params(cfg: SafetyConfig, faults: FaultsConfig) -> SafetyParams:
         float(cfg.follower_lookahead),
         cfg.stable_side,
         float(cfg.side_band),
+        float(cfg.back_off_speed),
         float(cfg.pose_margin * math.sqrt(2.0) * faults.localization.sigma_xy),
     )

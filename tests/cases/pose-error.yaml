@@ -4,14 +4,14 @@ description: >-
   5 cm / 0.5 deg (Gauss-Markov, 1 s), the leader's state reaches the followers 0.1 s late
   with a fifth of the messages lost, and the actuators lag (a draw of the safety suite's
   level 3). The spacing rules see only the estimates: without a margin for their error,
-  F1 and F2 spend 27 s closer than R_int while their estimates keep it.
-seed: 1945077464
+  a pair spends 19 s closer than R_int while their estimates keep it.
+seed: 2497569662
 time: {dt: 0.01, duration: 200}
 stop_rule: {enabled: true, d_stop: 0.5, d_pass: 1.0}
 fleet:
   leader:
     id: L
-    start: {x: -1.0735, y: -1.3846, theta_deg: -8.5111, v: 0.0}
+    start: {x: 1.33347, y: 0.53028, theta_deg: 7.65562, v: 0.0}
     target: {kind: static, x: 90.0, y: 0.0, theta_deg: 0}
     r_int: 1.8
     v_cap: 1.0
@@ -19,15 +19,15 @@ fleet:
     vehicles:
       - {id: F1, r_int: 2.2}
       - {id: F2, r_int: 2.0}
-    offset: [0.9386, 1.1379]
+    offset: [-0.230335, -1.040918]
 formation:
   initial: F
   shapes:
     F: {kind: explicit, nodes: [[-4.0, -2.0], [-4.0, 2.0]]}
     Fn: {kind: explicit, nodes: [[-6.0, 0.0], [-3.0, 0.0]]}
-  sfr: {k_r: 0.2442}
+  sfr: {k_r: 0.190459}
 control:
-  gains: {kd: 1.2226, kl: 3.1770, ko: 5.2157, kx: 0.07327}
+  gains: {kd: 0.520368, kl: 2.000583, ko: 6.839063, kx: 0.117202}
 penalty: {enabled: true, r_ext: 2.7, combine: min, scope: all}
 obstacles:
   - {kind: circle, center: [35.0, 1.0], radius: 2.0}

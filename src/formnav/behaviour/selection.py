@@ -57,6 +57,9 @@ class AvoidState(NamedTuple):
     turning : (B, N) bool array
         Each vehicle turning towards a target out of its reach
         (:func:`formnav.model.control.forward_steering`, ``safety.reverse: turn``).
+    backing : (B, N) bool array
+        Each follower backing off out of a wait (``safety.deadlock: back_off``,
+        :func:`formnav.model.penalty.fleet_back_offs_into`).
     link_ring, link_last : (B, D + 1, 7) and (B, 7) float arrays
         The leader's states sent in the last ``D + 1`` steps and the newest one the
         followers received, as ``(t, x, y, θ, v, c, ċ)`` (``faults.leader_link``;
@@ -91,6 +94,7 @@ class AvoidState(NamedTuple):
     f_alpha: FloatArray
     f_id: IntArray
     turning: BoolArray
+    backing: BoolArray
     link_ring: FloatArray
     link_last: FloatArray
     loc_noise: FloatArray
@@ -118,6 +122,7 @@ class AvoidState(NamedTuple):
             f_alpha=np.zeros((b_size, n)),
             f_id=np.full((b_size, n), -1, dtype=np.int64),
             turning=np.zeros((b_size, n), dtype=bool),
+            backing=np.zeros((b_size, n), dtype=bool),
             link_ring=np.full((b_size, link_slots, 7), -np.inf),
             link_last=np.full((b_size, 7), -np.inf),
             loc_noise=np.full((b_size, n, 3), np.nan),

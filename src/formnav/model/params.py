@@ -102,7 +102,13 @@ class StopRule(NamedTuple):
 DEADLOCK_NONE = 0
 DEADLOCK_YIELD = 1
 DEADLOCK_SIDE_STEP = 2  # yield, and followers turn out of a mutual wait
-DEADLOCK_CODES = {"none": DEADLOCK_NONE, "yield": DEADLOCK_YIELD, "side_step": DEADLOCK_SIDE_STEP}
+DEADLOCK_BACK_OFF = 3  # side_step, and a follower held by a stopped vehicle backs off
+DEADLOCK_CODES = {
+    "none": DEADLOCK_NONE,
+    "yield": DEADLOCK_YIELD,
+    "side_step": DEADLOCK_SIDE_STEP,
+    "back_off": DEADLOCK_BACK_OFF,
+}
 
 #: Codes of ``LoopParams.command_mode``: how an external command (an agent's action, a
 #: safety filter's or another controller's output) enters a vehicle's law
@@ -127,8 +133,10 @@ class SafetyParams(NamedTuple):
         (:func:`formnav.model.penalty.braking_cap`).
     deadlock : int
         ``DEADLOCK_NONE``, ``DEADLOCK_YIELD`` (:func:`formnav.model.penalty.fleet_ahead_into`)
-        or ``DEADLOCK_SIDE_STEP`` (the yield rule, and followers that form a mutual wait
-        turn away from each other: :func:`formnav.model.penalty.fleet_side_steps_into`).
+        , ``DEADLOCK_SIDE_STEP`` (the yield rule, and followers that form a mutual wait
+        turn away from each other: :func:`formnav.model.penalty.fleet_side_steps_into`)
+        or ``DEADLOCK_BACK_OFF`` (the side-step, and a follower held by a stopped vehicle
+        reverses out of its way: :func:`formnav.model.penalty.fleet_back_offs_into`).
     follower_avoidance : bool
         Followers run their own limit cycle around an obstacle their path to the node
         would cross.
@@ -142,6 +150,8 @@ class SafetyParams(NamedTuple):
         hysteresis (:func:`formnav.behaviour.selection.settle_side`).
     side_band : float [m]
         That hysteresis.
+    back_off_speed : float [m/s]
+        The reverse speed of a follower backing off (``DEADLOCK_BACK_OFF``).
     spacing_margin : float [m]
         Added to ``R_int`` and ``R_ext`` in the spacing rules (the penalty, the yield
         rule, the side-step and the braking cap), which act on estimated positions:
@@ -157,6 +167,7 @@ class SafetyParams(NamedTuple):
     follower_lookahead: float
     stable_side: bool
     side_band: float
+    back_off_speed: float
     spacing_margin: float
 
 

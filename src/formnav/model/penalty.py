@@ -480,3 +480,88 @@ def side_step_steering(
     s = asf(step)
     full = where(s < 0.0, -asf(gamma_max), asf(gamma_max))
     return asf(gamma + np.abs(s) * (full - gamma))
+
+
+#: A vehicle slower than this stands, for the back-off rule [m/s].
+BACK_OFF_STANDING = 0.01
+
+
+@jit(inline=True)
+def rear_clear(x: np.ndarray, y: np.ndarray, theta: np.ndarray, reach: float, i: int) -> bool:
+    """Whether no other vehicle lies within ``reach`` in vehicle ``i``'s rear half-plane.
+
+    Those are the only vehicles a reversing ``i`` can close on (to first order).
+    """
+    ci, si = np.cos(theta[i]), np.sin(theta[i])
+    for j in range(x.shape[0]):
+        if j == i:
+            continue
+        dx, dy = x[j] - x[i], y[j] - y[i]
+        if dx * dx + dy * dy < reach * reach and dx * ci + dy * si <= 0.0:
+            return False
+    return True
+
+
+@jit(nrt=False)
+def fleet_back_offs_into(
+    x: np.ndarray,
+    y: np.ndarray,
+    theta: np.ndarray,
+    v: np.ndarray,
+    stopped: np.ndarray,
+    r_ext: float,
+    rear: float,
+    backing: np.ndarray,
+) -> None:
+    r"""Which followers of one fleet ``(N,)`` back off (``safety.deadlock: back_off``), in place.
+
+    ``backing`` holds last step's answer and receives this step's.  A forward-only
+    vehicle that stands at ``R_int`` behind a vehicle that stands too can wait for good:
+    no forward motion increases the distance to a vehicle in its forward half-plane
+    (:func:`fleet_side_steps_into` turns a pair away while both still move; two that
+    stand are past it).  Reversing does: every vehicle ahead of i lies in its forward
+    half-plane, so backing i off increases its distance to each of them, to first order.
+
+    Follower i (never the leader) *starts* backing off when it stands (speed below
+    :data:`BACK_OFF_STANDING`), is not held by its own stop rule (``stopped``: it is not
+    at rest on a static target), has nothing within ``R_ext`` in its rear half-plane
+    (:func:`rear_clear`), and a standing vehicle j lies within ``R_ext`` in its
+    forward half-plane that will not move first:
+
+    * j is held by its stop rule (the leader at its goal, a follower at rest), or
+    * the two hold each other (i lies in j's forward half-plane too) and i gives way:
+      j is the leader, or i comes later in the fleet's order (``i > j``), or j cannot
+      back off (something behind it, or its stop rule).
+
+    Of a pair that hold each other exactly one backs off, so the rule cannot make both
+    wait or both reverse.  i *keeps* backing off while a vehicle lies within
+    ``R_ext`` in its forward half-plane and its rear stays clear; then the one it gave
+    way to drives off (its ψ is 1 again), and i follows its own law.  ``O(N²)``, and
+    ``O(N³)`` only over the standing pairs within ``R_ext``.
+    """
+    n = x.shape[0]
+    backing[0] = False
+    for i in range(1, n):
+        ci, si = np.cos(theta[i]), np.sin(theta[i])
+        if not rear_clear(x, y, theta, rear, i):
+            backing[i] = False
+            continue
+        held_ahead = False  # a vehicle within R_ext ahead of i
+        gives_way = False
+        for j in range(n):
+            if j == i:
+                continue
+            dx, dy = x[j] - x[i], y[j] - y[i]
+            if dx * dx + dy * dy >= r_ext * r_ext or dx * ci + dy * si <= 0.0:
+                continue
+            held_ahead = True
+            if backing[i] or stopped[i] or abs(v[i]) >= BACK_OFF_STANDING:
+                continue
+            if abs(v[j]) >= BACK_OFF_STANDING:
+                continue
+            # j will not move first: it rests for good, or the two hold each other and
+            # j is the leader, comes first in the fleet's order, or cannot back off
+            mutual = is_ahead(-dx, -dy, theta[j])
+            first = j == 0 or i > j or not rear_clear(x, y, theta, rear, j)
+            gives_way = gives_way or stopped[j] or (mutual and first)
+        backing[i] = held_ahead and (backing[i] or gives_way)

@@ -76,8 +76,9 @@ from formnav.model.limitcycle import cycle_target, drivable_growth
 from formnav.model.params import (
     COMMAND_DIRECT,
     COMMAND_NONE,
+    DEADLOCK_BACK_OFF,
+    DEADLOCK_NONE,
     DEADLOCK_SIDE_STEP,
-    DEADLOCK_YIELD,
     ControlParams,
     FaultParams,
     SafetyParams,
@@ -86,6 +87,7 @@ from formnav.model.params import (
 from formnav.model.penalty import (
     braking_cap,
     fleet_ahead_into,
+    fleet_back_offs_into,
     fleet_gaps_into,
     fleet_penalty_into,
     fleet_side_steps_into,
@@ -444,12 +446,20 @@ def _member_steps(
         cmd[b, 0, 1] = lead_gamma
         lead_gamma = actuator_response(gam[b, 0], lead_gamma, faults.lag_gamma, lag_g)
         # 5 penalty from the positions at t; leader's final command
-        yielding = safety.deadlock == DEADLOCK_YIELD or safety.deadlock == DEADLOCK_SIDE_STEP
-        side_stepping = params.penalty_enabled and safety.deadlock == DEADLOCK_SIDE_STEP
+        yielding = safety.deadlock != DEADLOCK_NONE
+        backing_off = params.penalty_enabled and safety.deadlock == DEADLOCK_BACK_OFF
+        side_stepping = params.penalty_enabled and (
+            safety.deadlock == DEADLOCK_SIDE_STEP or backing_off
+        )
         if params.penalty_enabled and yielding:
             fleet_ahead_into(pxb, pyb, pthb, r_space, r_ext_space, psi, nearest)
             if side_stepping:
                 fleet_side_steps_into(pxb, pyb, pthb, r_space, r_ext_space, side)
+            if backing_off:
+                fleet_back_offs_into(
+                    pxb, pyb, pthb, v[b], stopped[b], r_ext_space,
+                    params.braking_reach + params.safety.spacing_margin, avoid.backing[b],
+                )  # fmt: skip
         elif params.penalty_enabled:
             fleet_penalty_into(
                 pxb, pyb, pthb, r_space, r_ext_space, params.combine, params.scope, psi, nearest,
@@ -581,15 +591,21 @@ def _member_steps(
                     avoid.turning[b, i],
                     stop_rule.d_pass[b, i] if near_pass else 0.0,
                 )
-            if (  # out of a mutual wait; an obstacle the turn could reach comes first
-                side_stepping
-                and own
-                and not f_on
-                and side[i] != 0.0
-                and far_from_obstacles(
+            # out of a mutual wait: a side-step while both move, a back-off once they
+            # stand (straight back); an obstacle either could reach comes first
+            steps_aside, backs = False, False
+            if side_stepping and own and not f_on:
+                backs = backing_off and avoid.backing[b, i]
+                steps_aside = side[i] != 0.0 and not backs
+                if (steps_aside or backs) and not far_from_obstacles(
                     px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead
-                )
-            ):
+                ):
+                    steps_aside, backs = False, False
+            if backing_off:
+                avoid.backing[b, i] = backs
+            if backs:
+                gamma_i = 0.0
+            if steps_aside:
                 gamma_i = side_step_steering(gamma_i, side[i], lim.gamma_max)
             g_prev = gam[b, i]
             if lag_g and not np.isnan(cmd[b, i, 1]):
@@ -604,7 +620,7 @@ def _member_steps(
                 stop_rule.enabled and own, node_v == 0.0 and not f_on, stopped[b, i], err,
                 stop_rule.d_stop[b, i],
                 stop_rule.d_pass[b, i],
-            )  # fmt: skip
+            ) and not backs  # fmt: skip
             u_prev = v[b, i]
             if lag_v and not np.isnan(cmd[b, i, 0]):
                 u_prev = cmd[b, i, 0]
@@ -614,6 +630,8 @@ def _member_steps(
                 v_i = braking_cap(v_i, u_prev, gap[i], lim.a_max, dt)
             if stale:  # and stop, braking at a_max
                 v_i = max(u_prev - lim.a_max * dt, 0.0)
+            if backs:
+                v_i = max(u_prev - lim.a_max * dt, -safety.back_off_speed)
             cmd[b, i, 0] = v_i
             v_i = actuator_response(v[b, i], v_i, faults.lag_v, lag_v)
             if monitoring:
