@@ -423,7 +423,8 @@ def test_back_off_resolves_the_converging_wait_at_a_column_switch(engine: str) -
     assert o["outcome"] == "success"
     assert o["time_below_r_int_s"] == 0.0
     backed = log.data["v"][:, 0, 1:] < 0.0
-    assert backed[:, 3].any() and not backed[:, :3].any()  # F4 alone, the later of the two
+    assert backed[:, 3].any()  # F4 alone, the later of the two
+    assert not backed[:, :3].any()
     assert log.data["v"].min() >= -0.3 - 1e-12  # safety.back_off_speed
 
 
