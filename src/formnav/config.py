@@ -782,7 +782,7 @@ class SafetyConfig(_Model):
         "the closer and the more squarely they face, so they do not stop face to face "
         "(not within M_v + follower_lookahead of an obstacle); back_off: side_step, and a "
         "follower that stands held by a stopped vehicle ahead reverses at back_off_speed "
-        "until that vehicle is beyond R_ext, if nothing is within R_ext behind it (of a "
+        "until that vehicle is beyond R_ext, if nothing is within braking reach behind it (of a "
         "pair that hold each other, the one later in the fleet's order)",
     )
     back_off_speed: float = Field(

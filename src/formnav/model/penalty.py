@@ -524,8 +524,9 @@ def fleet_back_offs_into(
 
     Follower i (never the leader) *starts* backing off when it stands (speed below
     :data:`BACK_OFF_STANDING`), is not held by its own stop rule (``stopped``: it is not
-    at rest on a static target), has nothing within ``R_ext`` in its rear half-plane
-    (:func:`rear_clear`), and a standing vehicle j lies within ``R_ext`` in its
+    at rest on a static target), has nothing within ``rear`` in its rear half-plane
+    (:func:`rear_clear`; the loop passes the braking reach, so a vehicle coming from
+    behind can still stop short of it), and a standing vehicle j lies within ``R_ext`` in its
     forward half-plane that will not move first:
 
     * j is held by its stop rule (the leader at its goal, a follower at rest), or
