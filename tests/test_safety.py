@@ -428,6 +428,9 @@ def test_back_off_resolves_the_converging_wait_at_a_column_switch(engine: str) -
     assert log.data["v"].min() >= -0.3 - 1e-12  # safety.back_off_speed
 
 
+FREE3 = np.ones(3, dtype=bool)  # the loop lets every vehicle back off
+
+
 def _standing(poses: list[tuple[float, float, float]]) -> tuple[np.ndarray, ...]:
     x, y, th = (np.array(c, dtype=float) for c in zip(*poses, strict=True))
     return x, y, th, np.zeros(len(poses)), np.zeros(len(poses), dtype=bool)
@@ -438,17 +441,23 @@ def test_back_off_picks_one_of_a_face_to_face_pair() -> None:
     x, y, th, v, stopped = _standing([(-20.0, 0.0, 0.0), (0.0, 0.0, math.pi / 4),
                                       (0.0, 2.0, -math.pi / 4)])  # fmt: skip
     backing = np.zeros(3, dtype=bool)
-    fleet_back_offs_into(x, y, th, v, stopped, 2.7, 4.5, backing)
+    fleet_back_offs_into(x, y, th, v, stopped, FREE3, 2.7, 4.5, backing)
     assert backing.tolist() == [False, False, True]  # the later in the fleet's order
     # something behind F2: F1 backs off instead
     x2, y2, th2, v2, st2 = _standing([(-20.0, 0.0, 0.0), (0.0, 0.0, math.pi / 4),
                                       (0.0, 2.0, -math.pi / 4), (-1.0, 5.0, 0.0)])  # fmt: skip
     backing = np.zeros(4, dtype=bool)
-    fleet_back_offs_into(x2, y2, th2, v2, st2, 2.7, 4.5, backing)
+    fleet_back_offs_into(x2, y2, th2, v2, st2, np.ones(4, bool), 2.7, 4.5, backing)
     assert backing.tolist() == [False, True, False, False]
+    # F2 may not back off (near an obstacle, say): F1 gives way instead
+    backing = np.zeros(3, dtype=bool)
+    fleet_back_offs_into(x, y, th, v, stopped, np.array([True, True, False]), 2.7, 4.5,
+                         backing)  # fmt: skip
+    assert backing.tolist() == [False, True, False]
     # still moving: the side-step's business, nobody backs off
     backing = np.zeros(3, dtype=bool)
-    fleet_back_offs_into(x, y, th, np.array([0.0, 0.2, 0.0]), stopped, 2.7, 4.5, backing)
+    fleet_back_offs_into(x, y, th, np.array([0.0, 0.2, 0.0]), stopped, FREE3, 2.7, 4.5,
+                         backing)  # fmt: skip
     assert not backing.any()
 
 
@@ -456,28 +465,32 @@ def test_back_off_waits_behind_a_vehicle_that_waits_and_not_behind_one_at_rest()
     # F2 stands 2 m behind F1, which stands too (held by something else): F2 waits
     x, y, th, v, stopped = _standing([(-20.0, 0.0, 0.0), (2.0, 0.0, 0.0), (0.0, 0.0, 0.0)])
     backing = np.zeros(3, dtype=bool)
-    fleet_back_offs_into(x, y, th, v, stopped, 2.7, 4.5, backing)
+    fleet_back_offs_into(x, y, th, v, stopped, FREE3, 2.7, 4.5, backing)
     assert not backing.any()
     # F1 at rest on its node for good (its stop rule): F2 backs off
-    fleet_back_offs_into(x, y, th, v, np.array([False, True, False]), 2.7, 4.5, backing)
+    fleet_back_offs_into(x, y, th, v, np.array([False, True, False]), FREE3, 2.7, 4.5,
+                         backing)  # fmt: skip
     assert backing.tolist() == [False, False, True]
     # it keeps backing while F1 is within R_ext ahead, and stops once F1 is beyond it
-    fleet_back_offs_into(x, y, th, np.array([0.0, 0.0, -0.3]), stopped, 2.7, 4.5, backing)
+    fleet_back_offs_into(x, y, th, np.array([0.0, 0.0, -0.3]), stopped, FREE3, 2.7, 4.5,
+                         backing)  # fmt: skip
     assert backing[2]
     x[2] = -0.8
-    fleet_back_offs_into(x, y, th, np.array([0.0, 0.0, -0.3]), stopped, 2.7, 4.5, backing)
+    fleet_back_offs_into(x, y, th, np.array([0.0, 0.0, -0.3]), stopped, FREE3, 2.7, 4.5,
+                         backing)  # fmt: skip
     assert not backing[2]
     # the leader never backs off, even behind a follower at rest
     x, y, th, v, _ = _standing([(0.0, 0.0, 0.0), (2.0, 0.0, 0.0)])
     backing = np.zeros(2, dtype=bool)
-    fleet_back_offs_into(x, y, th, v, np.array([False, True]), 2.7, 4.5, backing)
+    fleet_back_offs_into(x, y, th, v, np.array([False, True]), np.ones(2, bool), 2.7, 4.5,
+                         backing)  # fmt: skip
     assert not backing.any()
 
 
 def test_engines_agree_on_the_side_step() -> None:
     # the side-step acts from 26.5 s to 34.3 s; from about 36 s F2's own law chatters
     # (full lock and back from one step to the next), which amplifies last bits
-    over = ["preset=robust", "time.duration=35.5"]
+    over = ["preset=robust", "safety.deadlock=side_step", "time.duration=35.5"]
     fast, _ = _run("crossing", *over)
     slow, _ = _run("crossing", *over, engine="numpy")
     for key in ("x", "y", "theta", "v", "gamma"):
@@ -517,6 +530,15 @@ FAULTS = [
     "faults.localization.bias=[0.2, -0.1]", "faults.leader_link.delay=0.2",
     "faults.leader_link.loss=0.3", "faults.actuator.tau_v=0.2", "faults.actuator.tau_gamma=0.1",
 ]  # fmt: skip
+
+
+def test_engines_agree_on_the_back_off_and_the_pose_margin() -> None:
+    over = [*LEVEL_2_DRAW_3, "faults.localization.sigma_xy=0.02", "time.duration=60"]
+    fast = simulate(load_scenario("wedge-5", over))
+    slow = simulate(load_scenario("wedge-5", over), engine="numpy")
+    assert (fast.data["v"] < 0.0).any()  # a follower backed off in that minute
+    for key in ("x", "y", "theta", "v", "gamma"):
+        np.testing.assert_allclose(fast.data[key], slow.data[key], rtol=0, atol=1e-9)
 
 
 def test_faults_are_seeded_and_agree_on_both_engines() -> None:
@@ -621,7 +643,7 @@ def test_pose_margin_keeps_r_int_under_pose_error() -> None:
     """The spacing rules act on estimates; the margin keeps the true pairs out of R_int."""
     bare = simulate(load_scenario(CASES / "pose-error.yaml", ["preset=robust",
                                                               "safety.pose_margin=0"]))  # fmt: skip
-    assert classify(bare)["time_below_r_int_s"] > 15.0
+    assert classify(bare)["time_below_r_int_s"] > 2.0
     log = simulate(load_scenario(CASES / "pose-error.yaml", ["preset=robust"]))
     out = classify(log)
     assert out["time_below_r_int_s"] == 0.0

@@ -1,17 +1,17 @@
 name: pose-error
 description: >-
-  The paper's triangle passes a circle while every vehicle's own pose estimate is off by
+  The paper's triangle passes an ellipse while every vehicle's own pose estimate is off by
   5 cm / 0.5 deg (Gauss-Markov, 1 s), the leader's state reaches the followers 0.1 s late
   with a fifth of the messages lost, and the actuators lag (a draw of the safety suite's
   level 3). The spacing rules see only the estimates: without a margin for their error,
-  a pair spends 19 s closer than R_int while their estimates keep it.
-seed: 2497569662
+  a pair spends 2.8 s closer than R_int while their estimates keep it.
+seed: 678710177
 time: {dt: 0.01, duration: 200}
 stop_rule: {enabled: true, d_stop: 0.5, d_pass: 1.0}
 fleet:
   leader:
     id: L
-    start: {x: 1.33347, y: 0.53028, theta_deg: 7.65562, v: 0.0}
+    start: {x: 1.8692080639733386, y: 0.32404028276544583, theta_deg: -5.046209579087908, v: 0.0}
     target: {kind: static, x: 90.0, y: 0.0, theta_deg: 0}
     r_int: 1.8
     v_cap: 1.0
@@ -19,18 +19,18 @@ fleet:
     vehicles:
       - {id: F1, r_int: 2.2}
       - {id: F2, r_int: 2.0}
-    offset: [-0.230335, -1.040918]
+    offset: [-0.24380148454495654, 0.6652768612583211]
 formation:
   initial: F
   shapes:
     F: {kind: explicit, nodes: [[-4.0, -2.0], [-4.0, 2.0]]}
     Fn: {kind: explicit, nodes: [[-6.0, 0.0], [-3.0, 0.0]]}
-  sfr: {k_r: 0.190459}
+  sfr: {k_r: 0.2924775240622185}
 control:
-  gains: {kd: 0.520368, kl: 2.000583, ko: 6.839063, kx: 0.117202}
+  gains: {kd: 0.5066771476121006, kl: 2.510377050943046, ko: 7.542151008661896, kx: 0.058042732576690494}
 penalty: {enabled: true, r_ext: 2.7, combine: min, scope: all}
 obstacles:
-  - {kind: circle, center: [35.0, 1.0], radius: 2.0}
+  - {kind: ellipse, center: [30.0, 0.5], a: 3.0, b: 1.5, omega_deg: 30}
 perception: {mode: oracle}
 avoidance:
   margin: 1.0

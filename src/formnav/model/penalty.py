@@ -509,6 +509,7 @@ def fleet_back_offs_into(
     theta: np.ndarray,
     v: np.ndarray,
     stopped: np.ndarray,
+    free: np.ndarray,
     r_ext: float,
     rear: float,
     backing: np.ndarray,
@@ -522,7 +523,9 @@ def fleet_back_offs_into(
     stand are past it).  Reversing does: every vehicle ahead of i lies in its forward
     half-plane, so backing i off increases its distance to each of them, to first order.
 
-    Follower i (never the leader) *starts* backing off when it stands (speed below
+    ``free`` ``(N,)``: the vehicles the loop lets back off at all (followers driven by
+    their own law, not on their own limit cycle, away from obstacles, with a recent
+    leader state).  Follower i *starts* backing off when it is free, stands (speed below
     :data:`BACK_OFF_STANDING`), is not held by its own stop rule (``stopped``: it is not
     at rest on a static target), has nothing within ``rear`` in its rear half-plane
     (:func:`rear_clear`; the loop passes the braking reach, so a vehicle coming from
@@ -532,19 +535,19 @@ def fleet_back_offs_into(
     * j is held by its stop rule (the leader at its goal, a follower at rest), or
     * the two hold each other (i lies in j's forward half-plane too) and i gives way:
       j is the leader, or i comes later in the fleet's order (``i > j``), or j cannot
-      back off (something behind it, or its stop rule).
+      back off (not free, or something behind it).
 
-    Of a pair that hold each other exactly one backs off, so the rule cannot make both
-    wait or both reverse.  i *keeps* backing off while a vehicle lies within
-    ``R_ext`` in its forward half-plane and its rear stays clear; then the one it gave
+    Of a pair that hold each other, one backs off whenever either can, and never both.
+    i *keeps* backing off while it is free, a vehicle lies within ``R_ext`` in its
+    forward half-plane and its rear stays clear; then the one it gave
     way to drives off (its ψ is 1 again), and i follows its own law.  ``O(N²)``, and
     ``O(N³)`` only over the standing pairs within ``R_ext``.
     """
     n = x.shape[0]
-    backing[0] = False
+    backing[0] = False  # the leader never backs off
     for i in range(1, n):
         ci, si = np.cos(theta[i]), np.sin(theta[i])
-        if not rear_clear(x, y, theta, rear, i):
+        if not free[i] or not rear_clear(x, y, theta, rear, i):
             backing[i] = False
             continue
         held_ahead = False  # a vehicle within R_ext ahead of i
@@ -563,6 +566,6 @@ def fleet_back_offs_into(
             # j will not move first: it rests for good, or the two hold each other and
             # j is the leader, comes first in the fleet's order, or cannot back off
             mutual = is_ahead(-dx, -dy, theta[j])
-            first = j == 0 or i > j or not rear_clear(x, y, theta, rear, j)
+            first = j == 0 or i > j or not free[j] or not rear_clear(x, y, theta, rear, j)
             gives_way = gives_way or stopped[j] or (mutual and first)
         backing[i] = held_ahead and (backing[i] or gives_way)

@@ -213,7 +213,8 @@ def postprocess_speed(
     Returns
     -------
     (...) float array
-        Speed applied over ``[t, t + dt]`` [m/s], ``≥ 0``.
+        Speed applied over ``[t, t + dt]`` [m/s]; ``≥ 0`` unless the vehicle was
+        reversing (``safety.deadlock: back_off``), which this slows by at most ``a_max·dt``.
 
     Examples
     --------
@@ -230,7 +231,21 @@ def postprocess_speed(
         v = minimum(maximum(v_law, v_prev - dv), v_prev + dv) * psi
     else:
         v = minimum(maximum(v_law * psi, v_prev - dv), v_prev + dv)
-    return asf(where(stop_mask, maximum(v_prev - dv, 0.0), v))
+    return asf(where(stop_mask, brake_to_stop(v_prev, dv), v))
+
+
+@kernel
+def brake_to_stop(v_prev: ArrayOrFloat, dv: ArrayOrFloat) -> FloatArray:
+    """The speed one step nearer to 0, by at most ``dv = a_max·dt`` (from either side).
+
+    A vehicle reversing (``safety.deadlock: back_off``) stops as one driving forward does.
+
+    Examples
+    --------
+    >>> [float(brake_to_stop(v, 0.01)) for v in (0.5, 0.005, -0.3)]
+    [0.49, 0.0, -0.29]
+    """
+    return asf(where(v_prev >= 0.0, maximum(v_prev - dv, 0.0), minimum(v_prev + dv, 0.0)))
 
 
 @kernel

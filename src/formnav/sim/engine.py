@@ -147,7 +147,7 @@ def pack(
                  np.zeros((2, b_size, max(k_max, capacity(stores)))),
                  np.tile(np.arange(k_max), (b_size, 1)), np.zeros((b_size, 4, 2)),
                  np.full(shape, np.inf), state.x.copy(), state.y.copy(), state.theta.copy(),
-                 np.zeros(shape), np.zeros(shape)),
+                 np.zeros(shape), np.zeros(shape), np.zeros(shape, dtype=bool)),
         "lid": lid,
         "sto": stores,
         "noise": np.zeros((b_size, 0, 2, rows, n_beams)),

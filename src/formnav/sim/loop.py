@@ -96,6 +96,7 @@ from formnav.model.penalty import (
 from formnav.model.targets import TargetState, TargetTrack, motion_state
 from formnav.model.vehicle import (
     actuator_response,
+    brake_to_stop,
     integrate_arc,
     postprocess_speed,
     rate_limit_steering,
@@ -224,7 +225,7 @@ def _member_steps(
     if rscan.shape[0] == 0:
         scan_log = 0
     (psi_all, near_all, keys, order, dist_all, ids_all, spare_all, gap_all, ex_, ey_, eth_,
-     step_all, r_space_all) = work  # fmt: skip
+     step_all, r_space_all, free_all) = work  # fmt: skip
     n = x.shape[1]
     dt = params.dt
     n_obs = params.n_obstacles[b]
@@ -455,11 +456,6 @@ def _member_steps(
             fleet_ahead_into(pxb, pyb, pthb, r_space, r_ext_space, psi, nearest)
             if side_stepping:
                 fleet_side_steps_into(pxb, pyb, pthb, r_space, r_ext_space, side)
-            if backing_off:
-                fleet_back_offs_into(
-                    pxb, pyb, pthb, v[b], stopped[b], r_ext_space,
-                    params.braking_reach + params.safety.spacing_margin, avoid.backing[b],
-                )  # fmt: skip
         elif params.penalty_enabled:
             fleet_penalty_into(
                 pxb, pyb, pthb, r_space, r_ext_space, params.combine, params.scope, psi, nearest,
@@ -532,6 +528,24 @@ def _member_steps(
                     last[1], last[2], last[3], last[4], np.arctan(last[5]), 1.0, age
                 )
                 vl, cl, cl_rate = last[4], last[5], 0.0
+        if backing_off:  # who may back off, then who does (poses and speeds at t)
+            free = free_all[b]
+            free[0] = False  # the leader never does
+            for i in range(1, n):
+                free[i] = (
+                    not stale
+                    and not avoid.f_active[b, i]
+                    and not (
+                        direct_mode and not (np.isnan(command[i, 0]) or np.isnan(command[i, 1]))
+                    )
+                    and far_from_obstacles(
+                        px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead
+                    )
+                )
+            fleet_back_offs_into(
+                pxb, pyb, pthb, v[b], stopped[b], free, r_ext_space,
+                params.braking_reach + params.safety.spacing_margin, avoid.backing[b],
+            )  # fmt: skip
         for i in range(1, n):
             elapsed = t - fs.t_switch[b, 0]
             h, h_dot = sfr_longitudinal(fs.h_new[b, i], fs.e_h[b, i], k_r, elapsed)
@@ -595,7 +609,7 @@ def _member_steps(
             # stand (straight back); an obstacle either could reach comes first
             steps_aside, backs = False, False
             if side_stepping and own and not f_on:
-                backs = backing_off and avoid.backing[b, i]
+                backs = backing_off and avoid.backing[b, i] and not stale
                 steps_aside = side[i] != 0.0 and not backs
                 if (steps_aside or backs) and not far_from_obstacles(
                     px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead
@@ -629,7 +643,7 @@ def _member_steps(
             if safety.braking:
                 v_i = braking_cap(v_i, u_prev, gap[i], lim.a_max, dt)
             if stale:  # and stop, braking at a_max
-                v_i = max(u_prev - lim.a_max * dt, 0.0)
+                v_i = brake_to_stop(u_prev, lim.a_max * dt)
             if backs:
                 v_i = max(u_prev - lim.a_max * dt, -safety.back_off_speed)
             cmd[b, i, 0] = v_i
