@@ -132,9 +132,9 @@ class SafetyParams(NamedTuple):
         Cap each speed by the stopping distance left before ``R_int``
         (:func:`formnav.model.penalty.braking_cap`).
     deadlock : int
-        ``DEADLOCK_NONE``, ``DEADLOCK_YIELD`` (:func:`formnav.model.penalty.fleet_ahead_into`)
-        , ``DEADLOCK_SIDE_STEP`` (the yield rule, and followers that form a mutual wait
-        turn away from each other: :func:`formnav.model.penalty.fleet_side_steps_into`)
+        ``DEADLOCK_NONE``; ``DEADLOCK_YIELD`` (:func:`formnav.model.penalty.fleet_ahead_into`);
+        ``DEADLOCK_SIDE_STEP`` (the yield rule, and followers that form a mutual wait
+        turn away from each other: :func:`formnav.model.penalty.fleet_side_steps_into`);
         or ``DEADLOCK_BACK_OFF`` (the side-step, and a follower held by a stopped vehicle
         reverses out of its way: :func:`formnav.model.penalty.fleet_back_offs_into`).
     follower_avoidance : bool

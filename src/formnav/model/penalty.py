@@ -552,6 +552,7 @@ def fleet_back_offs_into(
             continue
         held_ahead = False  # a vehicle within R_ext ahead of i
         gives_way = False
+        may_start = not backing[i] and not stopped[i] and abs(v[i]) < BACK_OFF_STANDING
         for j in range(n):
             if j == i:
                 continue
@@ -559,9 +560,7 @@ def fleet_back_offs_into(
             if dx * dx + dy * dy >= r_ext * r_ext or dx * ci + dy * si <= 0.0:
                 continue
             held_ahead = True
-            if backing[i] or stopped[i] or abs(v[i]) >= BACK_OFF_STANDING:
-                continue
-            if abs(v[j]) >= BACK_OFF_STANDING:
+            if not may_start or abs(v[j]) >= BACK_OFF_STANDING:
                 continue
             # j will not move first: it rests for good, or the two hold each other and
             # j is the leader, comes first in the fleet's order, or cannot back off

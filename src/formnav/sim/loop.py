@@ -606,17 +606,21 @@ def _member_steps(
                     stop_rule.d_pass[b, i] if near_pass else 0.0,
                 )
             # out of a mutual wait: a side-step while both move, a back-off once they
-            # stand (straight back); an obstacle either could reach comes first
-            steps_aside, backs = False, False
-            if side_stepping and own and not f_on:
-                backs = backing_off and avoid.backing[b, i] and not stale
-                steps_aside = side[i] != 0.0 and not backs
-                if (steps_aside or backs) and not far_from_obstacles(
-                    px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead
-                ):
-                    steps_aside, backs = False, False
+            # stand (straight back); an obstacle either could reach comes first (for the
+            # back-off, `free` above checked it, the vehicle's own law and the link)
+            backs = backing_off and avoid.backing[b, i] and not f_on
             if backing_off:
                 avoid.backing[b, i] = backs
+            steps_aside = (
+                side_stepping
+                and own
+                and not f_on
+                and side[i] != 0.0
+                and not backs
+                and far_from_obstacles(
+                    px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead
+                )
+            )
             if backs:
                 gamma_i = 0.0
             if steps_aside:
