@@ -431,6 +431,14 @@ def test_back_off_resolves_the_converging_wait_at_a_column_switch(engine: str) -
 FREE3 = np.ones(3, dtype=bool)  # the loop lets every vehicle back off
 
 
+def _back_offs(
+    x: np.ndarray, y: np.ndarray, th: np.ndarray, v: np.ndarray, stopped: np.ndarray,
+    free: np.ndarray, backing: np.ndarray,
+) -> None:  # fmt: skip
+    # R_ext 2.7 m; the rear checked out to 4.5 m (about the braking reach)
+    fleet_back_offs_into(x, y, th, v, stopped, free, 2.7, 4.5, backing, np.zeros(x.size, bool))
+
+
 def _standing(poses: list[tuple[float, float, float]]) -> tuple[np.ndarray, ...]:
     x, y, th = (np.array(c, dtype=float) for c in zip(*poses, strict=True))
     return x, y, th, np.zeros(len(poses)), np.zeros(len(poses), dtype=bool)
@@ -441,23 +449,21 @@ def test_back_off_picks_one_of_a_face_to_face_pair() -> None:
     x, y, th, v, stopped = _standing([(-20.0, 0.0, 0.0), (0.0, 0.0, math.pi / 4),
                                       (0.0, 2.0, -math.pi / 4)])  # fmt: skip
     backing = np.zeros(3, dtype=bool)
-    fleet_back_offs_into(x, y, th, v, stopped, FREE3, 2.7, 4.5, backing)
+    _back_offs(x, y, th, v, stopped, FREE3, backing)
     assert backing.tolist() == [False, False, True]  # the later in the fleet's order
     # something behind F2: F1 backs off instead
     x2, y2, th2, v2, st2 = _standing([(-20.0, 0.0, 0.0), (0.0, 0.0, math.pi / 4),
                                       (0.0, 2.0, -math.pi / 4), (-1.0, 5.0, 0.0)])  # fmt: skip
     backing = np.zeros(4, dtype=bool)
-    fleet_back_offs_into(x2, y2, th2, v2, st2, np.ones(4, bool), 2.7, 4.5, backing)
+    _back_offs(x2, y2, th2, v2, st2, np.ones(4, bool), backing)
     assert backing.tolist() == [False, True, False, False]
     # F2 may not back off (near an obstacle, say): F1 gives way instead
     backing = np.zeros(3, dtype=bool)
-    fleet_back_offs_into(x, y, th, v, stopped, np.array([True, True, False]), 2.7, 4.5,
-                         backing)  # fmt: skip
+    _back_offs(x, y, th, v, stopped, np.array([True, True, False]), backing)
     assert backing.tolist() == [False, True, False]
     # still moving: the side-step's business, nobody backs off
     backing = np.zeros(3, dtype=bool)
-    fleet_back_offs_into(x, y, th, np.array([0.0, 0.2, 0.0]), stopped, FREE3, 2.7, 4.5,
-                         backing)  # fmt: skip
+    _back_offs(x, y, th, np.array([0.0, 0.2, 0.0]), stopped, FREE3, backing)
     assert not backing.any()
 
 
@@ -465,26 +471,79 @@ def test_back_off_waits_behind_a_vehicle_that_waits_and_not_behind_one_at_rest()
     # F2 stands 2 m behind F1, which stands too (held by something else): F2 waits
     x, y, th, v, stopped = _standing([(-20.0, 0.0, 0.0), (2.0, 0.0, 0.0), (0.0, 0.0, 0.0)])
     backing = np.zeros(3, dtype=bool)
-    fleet_back_offs_into(x, y, th, v, stopped, FREE3, 2.7, 4.5, backing)
+    _back_offs(x, y, th, v, stopped, FREE3, backing)
     assert not backing.any()
     # F1 at rest on its node for good (its stop rule): F2 backs off
-    fleet_back_offs_into(x, y, th, v, np.array([False, True, False]), FREE3, 2.7, 4.5,
-                         backing)  # fmt: skip
+    _back_offs(x, y, th, v, np.array([False, True, False]), FREE3, backing)
     assert backing.tolist() == [False, False, True]
     # it keeps backing while F1 is within R_ext ahead, and stops once F1 is beyond it
-    fleet_back_offs_into(x, y, th, np.array([0.0, 0.0, -0.3]), stopped, FREE3, 2.7, 4.5,
-                         backing)  # fmt: skip
+    _back_offs(x, y, th, np.array([0.0, 0.0, -0.3]), stopped, FREE3, backing)
     assert backing[2]
     x[2] = -0.8
-    fleet_back_offs_into(x, y, th, np.array([0.0, 0.0, -0.3]), stopped, FREE3, 2.7, 4.5,
-                         backing)  # fmt: skip
+    _back_offs(x, y, th, np.array([0.0, 0.0, -0.3]), stopped, FREE3, backing)
     assert not backing[2]
     # the leader never backs off, even behind a follower at rest
     x, y, th, v, _ = _standing([(0.0, 0.0, 0.0), (2.0, 0.0, 0.0)])
     backing = np.zeros(2, dtype=bool)
-    fleet_back_offs_into(x, y, th, v, np.array([False, True]), np.ones(2, bool), 2.7, 4.5,
-                         backing)  # fmt: skip
+    _back_offs(x, y, th, v, np.array([False, True]), np.ones(2, bool), backing)
     assert not backing.any()
+
+
+def test_back_off_makes_room_from_the_back_of_a_queue() -> None:
+    # level 7's commonest wait: F1 and F2 stand side by side 2 m apart, each just in the
+    # other's forward half-plane, and F3 stands 2 m behind F2, within the rear reach of both
+    lead = (-20.0, 0.0, 0.0)
+    pair = [(27.83, -3.47, math.radians(-11.0)), (27.66, -5.46, math.radians(1.0))]
+    tail = (25.67, -5.64, math.radians(6.0))
+    x, y, th, v, stopped = _standing([lead, *pair, tail])
+    free = np.ones(4, dtype=bool)
+    backing = np.zeros(4, dtype=bool)
+    _back_offs(x, y, th, v, stopped, free, backing)
+    assert backing.tolist() == [False, False, False, True]  # F3 makes room
+    # F3, backing, keeps on past F2's rear reach (4.5 m) while F2 still wants to ...
+    x[3], y[3] = 22.8, -5.9
+    v[3] = -0.3
+    _back_offs(x, y, th, v, stopped, free, backing)
+    assert backing.tolist() == [False, False, True, True]  # ... and F2, the later, backs off
+    # once F1 is beyond R_ext of F2, both stop backing and follow their own laws
+    x[2], y[2] = 25.5, -5.5
+    v[2] = -0.3
+    _back_offs(x, y, th, v, stopped, free, backing)
+    assert not backing.any()
+    # a queue two deep: F4 behind F3 makes room first; F3 waits, its rear blocked
+    x, y, th, v, stopped = _standing([lead, *pair, tail, (23.2, -5.9, 0.0)])
+    backing = np.zeros(5, dtype=bool)
+    _back_offs(x, y, th, v, stopped, np.ones(5, dtype=bool), backing)
+    assert backing.tolist() == [False, False, False, False, True]
+    # nobody makes room when one of the pair can back off itself: F3 blocks F2's rear
+    # only, so F1 gives way and F3 stays
+    x, y, th, v, stopped = _standing([lead, *pair, (25.0, -7.5, 0.0)])
+    backing = np.zeros(4, dtype=bool)
+    _back_offs(x, y, th, v, stopped, free, backing)
+    assert backing.tolist() == [False, True, False, False]
+
+
+#: Draw 15 of level 7 (nine vehicles): after the second column switch F4 and F5 stand
+#: side by side, F6 and F7 stand behind them, and before the queue rule none could back off.
+LEVEL_7_DRAW_15 = [
+    "preset=robust", "time.duration=260",
+    "fleet.followers={count: 8, r_int: [2.2, 2.0, 2.2, 2.0, 2.2, 2.0, 2.2, 2.0], "
+    "offset: [1.0315476711760092, -0.5504266971037517]}",
+    "fleet.leader.start.y=1.8868112229278728",
+    "fleet.leader.start.theta_deg=3.6668886499463014", "control.gains.kd=0.9980815421531308",
+    "control.gains.ko=5.705403941221245", "formation.sfr.k_r=0.30360561836422917",
+    "obstacles.0.center=[30.0,3.865581664627098]",
+    "obstacles.1.center=[80.0,-2.4003365999300317]",
+]  # fmt: skip
+
+
+def test_back_off_frees_the_nine_vehicle_queue() -> None:
+    log = simulate(load_scenario("wedge-5", LEVEL_7_DRAW_15))
+    o = classify(log)
+    assert o["outcome"] == "success"
+    assert o["time_below_r_int_s"] == 0.0
+    assert o["vehicle_vehicle_contacts"] == 0
+    assert o["vehicle_obstacle_contacts"] == 0
 
 
 def test_engines_agree_on_the_side_step() -> None:

@@ -502,6 +502,28 @@ def rear_clear(x: np.ndarray, y: np.ndarray, theta: np.ndarray, reach: float, i:
     return True
 
 
+@jit(inline=True)
+def ahead_backs(
+    x: np.ndarray,
+    y: np.ndarray,
+    theta: np.ndarray,
+    want: np.ndarray,
+    r_ext: float,
+    rear: float,
+    j: int,
+) -> bool:
+    """Whether a vehicle within ``r_ext`` ahead of ``j`` wants to back off and can."""
+    cj, sj = np.cos(theta[j]), np.sin(theta[j])
+    for k in range(x.shape[0]):
+        if k == j or not want[k]:
+            continue
+        dx, dy = x[k] - x[j], y[k] - y[j]
+        ahead = dx * dx + dy * dy < r_ext * r_ext and dx * cj + dy * sj > 0.0
+        if ahead and rear_clear(x, y, theta, rear, k):
+            return True
+    return False
+
+
 @jit(nrt=False)
 def fleet_back_offs_into(
     x: np.ndarray,
@@ -513,43 +535,55 @@ def fleet_back_offs_into(
     r_ext: float,
     rear: float,
     backing: np.ndarray,
+    want: np.ndarray,
 ) -> None:
     r"""Which followers of one fleet ``(N,)`` back off (``safety.deadlock: back_off``), in place.
 
-    ``backing`` holds last step's answer and receives this step's.  A forward-only
-    vehicle that stands at ``R_int`` behind a vehicle that stands too can wait for good:
-    no forward motion increases the distance to a vehicle in its forward half-plane
-    (:func:`fleet_side_steps_into` turns a pair away while both still move; two that
-    stand are past it).  Reversing does: every vehicle ahead of i lies in its forward
-    half-plane, so backing i off increases its distance to each of them, to first order.
+    ``backing`` holds last step's answer and receives this step's; ``want`` ``(N,)`` is
+    scratch.  A forward-only vehicle that stands at ``R_int`` behind a vehicle that
+    stands too can wait for good: no forward motion increases the distance to a vehicle
+    in its forward half-plane (:func:`fleet_side_steps_into` turns a pair away while
+    both still move; two that stand are past it).  Reversing does: every vehicle ahead
+    of i lies in its forward half-plane, so backing i off increases its distance to
+    each of them, to first order.
 
     ``free`` ``(N,)``: the vehicles the loop lets back off at all (followers driven by
     their own law, not on their own limit cycle, away from obstacles, with a recent
-    leader state).  Follower i *starts* backing off when it is free, stands (speed below
-    :data:`BACK_OFF_STANDING`), is not held by its own stop rule (``stopped``: it is not
-    at rest on a static target), has nothing within ``rear`` in its rear half-plane
-    (:func:`rear_clear`; the loop passes the braking reach, so a vehicle coming from
-    behind can still stop short of it), and a standing vehicle j lies within ``R_ext`` in its
-    forward half-plane that will not move first:
+    leader state).  A free follower i that is not held by its own stop rule
+    (``stopped``: it is not at rest on a static target) *wants* to back off when it
+    stands (speed below :data:`BACK_OFF_STANDING`) and a standing vehicle j lies within
+    ``R_ext`` in its forward half-plane that will not move first:
 
     * j is held by its stop rule (the leader at its goal, a follower at rest), or
     * the two hold each other (i lies in j's forward half-plane too) and i gives way:
       j is the leader, or i comes later in the fleet's order (``i > j``), or j cannot
       back off (not free, or something behind it).
 
+    It also wants to when it stands *in the way* of one j that wants to: it lies within
+    ``rear`` in j's rear half-plane, j in its own forward half-plane, and no vehicle
+    within ``R_ext`` ahead of j that wants to back off can (:func:`ahead_backs`).  It
+    makes room, so a pair held by a third vehicle behind them is freed from the back of
+    the queue; applied until nothing changes, so down a whole queue.
+    i *backs off* when it wants to and nothing lies within ``rear`` in its rear
+    half-plane (:func:`rear_clear`; the loop passes the braking reach, so a vehicle
+    coming from behind can still stop short of it).
+
     Of a pair that hold each other, one backs off whenever either can, and never both.
-    i *keeps* backing off while it is free, a vehicle lies within ``R_ext`` in its
-    forward half-plane and its rear stays clear; then the one it gave
-    way to drives off (its ψ is 1 again), and i follows its own law.  ``O(N²)``, and
-    ``O(N³)`` only over the standing pairs within ``R_ext``.
+    i *keeps* wanting to while it is free and a vehicle lies within ``R_ext`` in its
+    forward half-plane, or, when it makes room, while the one it makes room for still
+    wants to and lies within ``rear + R_ext`` ahead (so it stays clear of that one's
+    rear while both reverse); then the one it gave way to drives off (its ψ is 1 again),
+    and i follows its own law.  ``O(N²)`` per pass, and ``O(N³)`` only over the
+    standing pairs within ``R_ext``.
     """
     n = x.shape[0]
     backing[0] = False  # the leader never backs off
+    want[0] = False
     for i in range(1, n):
-        ci, si = np.cos(theta[i]), np.sin(theta[i])
-        if not free[i] or not rear_clear(x, y, theta, rear, i):
-            backing[i] = False
+        want[i] = False
+        if not free[i]:
             continue
+        ci, si = np.cos(theta[i]), np.sin(theta[i])
         held_ahead = False  # a vehicle within R_ext ahead of i
         gives_way = False
         may_start = not backing[i] and not stopped[i] and abs(v[i]) < BACK_OFF_STANDING
@@ -567,4 +601,34 @@ def fleet_back_offs_into(
             mutual = is_ahead(-dx, -dy, theta[j])
             first = j == 0 or i > j or not free[j] or not rear_clear(x, y, theta, rear, j)
             gives_way = gives_way or stopped[j] or (mutual and first)
-        backing[i] = held_ahead and (backing[i] or gives_way)
+        want[i] = held_ahead and (backing[i] or gives_way)
+    # who stands in the way of one that wants to back off makes room, down the queue
+    changed = True
+    passes = 0
+    while changed and passes < n:
+        changed = False
+        passes += 1
+        for i in range(1, n):
+            if want[i] or not free[i]:
+                continue
+            if not (backing[i] or (not stopped[i] and abs(v[i]) < BACK_OFF_STANDING)):
+                continue
+            reach = rear + r_ext if backing[i] else rear
+            ci, si = np.cos(theta[i]), np.sin(theta[i])
+            for j in range(1, n):
+                if j == i or not want[j]:
+                    continue
+                dx, dy = x[j] - x[i], y[j] - y[i]
+                if not (
+                    dx * dx + dy * dy < reach * reach
+                    and dx * ci + dy * si > 0.0
+                    and dx * np.cos(theta[j]) + dy * np.sin(theta[j]) >= 0.0
+                ):
+                    continue
+                if not backing[j] and ahead_backs(x, y, theta, want, r_ext, rear, j):
+                    continue  # j need not: one it holds backs off
+                want[i] = True
+                changed = True
+                break
+    for i in range(1, n):
+        backing[i] = want[i] and rear_clear(x, y, theta, rear, i)

@@ -225,7 +225,7 @@ def _member_steps(
     if rscan.shape[0] == 0:
         scan_log = 0
     (psi_all, near_all, keys, order, dist_all, ids_all, spare_all, gap_all, ex_, ey_, eth_,
-     step_all, r_space_all, free_all) = work  # fmt: skip
+     step_all, r_space_all, free_all, want_all) = work  # fmt: skip
     n = x.shape[1]
     dt = params.dt
     n_obs = params.n_obstacles[b]
@@ -544,7 +544,7 @@ def _member_steps(
                 )
             fleet_back_offs_into(
                 pxb, pyb, pthb, v[b], stopped[b], free, r_ext_space,
-                params.braking_reach + params.safety.spacing_margin, avoid.backing[b],
+                params.braking_reach + params.safety.spacing_margin, avoid.backing[b], want_all[b],
             )  # fmt: skip
         for i in range(1, n):
             elapsed = t - fs.t_switch[b, 0]
