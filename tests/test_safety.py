@@ -764,14 +764,54 @@ def test_follower_cycle_follows_a_growing_perceived_obstacle(compiled: bool) -> 
     ids = np.array([7])
     near, dist = np.zeros(1), np.zeros(1)
     # the follower at the origin, its node beyond the obstacle: the way is blocked
-    assert run(0, 1, 0.0, 0.0, 20.0, 0.0, obs, ids, 1, avoid, margin, 0.0, 15.0, near, dist, -1.0)
+    here = (0.0, 0.0)  # no motion to check
+    assert run(0, 1, 0.0, 0.0, 20.0, 0.0, *here, obs, ids, 1, avoid, margin, 0.0, 15.0, near, dist,
+               -1.0)  # fmt: skip
     np.testing.assert_allclose(avoid.f_cycle[0, 1], [10.0, 0.0, 1.8, 1.3, 0.0])
     m0, alpha0 = avoid.f_m[0, 1], avoid.f_alpha[0, 1]
     grown = np.array([[10.5, 0.2, 2.0, 1.2, 0.1]])  # more of it seen: larger, re-centred
-    assert run(0, 1, 1.0, 0.0, 20.0, 0.0, grown, ids, 1, avoid, margin, 0.0, 15.0, near, dist, -1.0)
+    assert run(0, 1, 1.0, 0.0, 20.0, 0.0, 1.0, 0.0, grown, ids, 1, avoid, margin, 0.0, 15.0, near,
+               dist, -1.0)  # fmt: skip
     np.testing.assert_allclose(avoid.f_cycle[0, 1], [10.5, 0.2, 2.8, 2.0, 0.1])
     assert (avoid.f_m[0, 1], avoid.f_alpha[0, 1]) == (m0, alpha0)  # frozen at activation
     assert avoid.f_id[0, 1] == 7
+
+
+def test_follower_cycle_starts_on_an_obstacle_its_own_motion_meets() -> None:
+    # the way to the node (20, 0) misses the obstacle; the follower's heading does not
+    avoid = AvoidState.initial(1, 2)
+    obs = np.array([[5.0, 3.0, 1.0, 1.0, 0.0]])
+    ids, near, dist = np.array([4]), np.zeros(1), np.zeros(1)
+    probe = (5.0 * np.cos(0.6), 5.0 * np.sin(0.6))  # 5 m ahead, 34 deg to the left
+    assert not follower_member(0, 1, 0.0, 0.0, 20.0, 0.0, 0.0, 0.0, obs, ids, 1, avoid, 0.8,
+                               0.0, 15.0, near, dist, -1.0)  # fmt: skip
+    assert follower_member(0, 1, 0.0, 0.0, 20.0, 0.0, *probe, obs, ids, 1, avoid, 0.8, 0.0,
+                           15.0, near, dist, -1.0)  # fmt: skip
+    assert avoid.f_id[0, 1] == 4
+    # past the obstacle, the way to the node clear: it hands back only once its motion is
+    # clear too
+    assert follower_member(0, 1, 6.5, 4.5, 20.0, 0.0, 4.0, 3.0, obs, ids, 1, avoid, 0.8, 0.0,
+                           15.0, near, dist, -1.0)  # fmt: skip
+    assert not follower_member(0, 1, 6.5, 4.5, 20.0, 0.0, 10.5, 4.5, obs, ids, 1, avoid, 0.8,
+                               0.0, 15.0, near, dist, -1.0)  # fmt: skip
+
+
+#: Draw 143 of level 2: F4, 32 m behind its node after the column switch, turns hard
+#: at v_max towards the rectangle while the straight way to its node passes beside it.
+LEVEL_2_DRAW_143 = [
+    "preset=robust", "fleet.leader.start.y=0.7346758963966642",
+    "fleet.leader.start.theta_deg=24.344250355062734",
+    "fleet.followers.offset=[1.4648576593112885,-0.5671474796666365]",
+    "control.gains.kd=0.7705722146507928", "control.gains.ko=9.21015011227201",
+    "formation.sfr.k_r=0.25111277920228725", "obstacles.0.center=[30.0,3.9865620419826597]",
+    "obstacles.1.center=[80.0,-3.7260179671823126]",
+]  # fmt: skip
+
+
+def test_a_follower_far_behind_its_node_keeps_off_the_obstacle_its_path_meets() -> None:
+    o = classify(simulate(load_scenario("wedge-5", LEVEL_2_DRAW_143)))
+    assert o["vehicle_obstacle_contacts"] == 0
+    assert o["outcome"] == "success"
 
 
 # --------------------------------------------------------------------------- stable side
@@ -838,11 +878,11 @@ def test_follower_side_is_judged_again_with_stable_side(band: float) -> None:
     near, dist = np.zeros(1), np.zeros(1)
     ids = np.array([3])
     first = np.array([[10.0, 0.5, 1.0, 0.5, 0.0]])  # near face: the centre left of the path
-    assert follower_member(0, 1, 0.0, 0.0, 20.0, 0.0, first, ids, 1, avoid, 0.8, 0.0, 15.0,
-                           near, dist, band)  # fmt: skip
+    assert follower_member(0, 1, 0.0, 0.0, 20.0, 0.0, 0.0, 0.0, first, ids, 1, avoid, 0.8, 0.0,
+                           15.0, near, dist, band)  # fmt: skip
     assert avoid.f_m[0, 1] == -1.0
     np.testing.assert_array_equal(avoid.f_activation[0, 1], [0.0, 0.0])
     grown = np.array([[10.5, -0.5, 2.0, 1.2, 0.0]])  # more seen: the centre right of it
-    assert follower_member(0, 1, 1.0, 0.0, 20.0, 0.0, grown, ids, 1, avoid, 0.8, 0.0, 15.0,
-                           near, dist, band)  # fmt: skip
+    assert follower_member(0, 1, 1.0, 0.0, 20.0, 0.0, 1.0, 0.0, grown, ids, 1, avoid, 0.8, 0.0,
+                           15.0, near, dist, band)  # fmt: skip
     assert avoid.f_m[0, 1] == (-1.0 if band < 0 else 1.0)

@@ -475,6 +475,8 @@ def follower_member(
     yi: float,
     gx: float,
     gy: float,
+    hx: float,
+    hy: float,
     obs: FloatArray,
     obs_ids: IntArray,
     n_obs: int,
@@ -489,13 +491,17 @@ def follower_member(
     """Follower ``i``'s own avoidance (``safety.follower_avoidance``); whether it is active.
 
     The leader's mechanism (SPEC §6.3) run for one follower, on its way to the point
-    ``(gx, gy)`` (its node, looked ahead along the node's heading): it switches to
-    the limit cycle of the nearest obstacle within ``detect_range`` whose ellipse,
-    enlarged by the vehicle margin ``margin`` (and ``grow``, the drivable-cycle
-    growth), hinders that way, with the direction and the obstacle→node frame frozen
-    at activation; it hands back once past the obstacle (``x' > 0``) with the way
-    clear of the cycle.  A perceived obstacle that grows is followed as for the
-    leader: the cycle is its latest ellipse enlarged by ``margin + grow``, and with
+    ``(gx, gy)`` (its node, looked ahead along the node's heading) and on its own
+    motion, the segment to ``(hx, hy)`` (the loop passes a point ahead along its
+    heading, out to its braking distance and the look-ahead): it switches to the limit
+    cycle of the nearest obstacle within ``detect_range`` whose ellipse, enlarged by
+    the vehicle margin ``margin`` (and ``grow``, the drivable-cycle growth), hinders
+    either, with the direction and the obstacle→node frame frozen at activation; it
+    hands back once past the obstacle (``x' > 0``) with both clear of the cycle.  The
+    motion matters for a follower far from its node: the straight way to the node can
+    miss an obstacle that its turning path meets.  A perceived obstacle that grows is
+    followed as for the leader: the cycle is its latest ellipse enlarged by
+    ``margin + grow``, and with
     ``side_band >= 0`` (``safety.stable_side``) its side is judged again as for the
     leader (:func:`settle_side`).  The state is ``avoid``'s ``f_*`` fields at ``[b, i]``.
     """
@@ -510,11 +516,14 @@ def follower_member(
                     avoid.f_activation[b, i, 0], avoid.f_activation[b, i, 1], side_band,
                 )  # fmt: skip
         xp, _ = obstacle_frame(xi, yi, cyc[0], cyc[1], avoid.f_alpha[b, i])
-        blocked_now = way_blocked(xi, yi, gx, gy, (cyc[0], cyc[1], cyc[2], cyc[3], cyc[4]), 0.0)
+        ell = (cyc[0], cyc[1], cyc[2], cyc[3], cyc[4])
+        blocked_now = way_blocked(xi, yi, gx, gy, ell, 0.0) or way_blocked(xi, yi, hx, hy, ell, 0.0)
         if xp > 0.0 and not blocked_now:
             avoid.f_active[b, i] = False
         return bool(avoid.f_active[b, i])
     k = select_obstacle(xi, yi, gx, gy, obs, n_obs, detect_range, margin + grow, near, dist)
+    if k < 0:
+        k = select_obstacle(xi, yi, hx, hy, obs, n_obs, detect_range, margin + grow, near, dist)
     if k < 0:
         return False
     avoid.f_active[b, i] = True

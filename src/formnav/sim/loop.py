@@ -559,9 +559,11 @@ def _member_steps(
             f_on = False
             if following:  # its own limit cycle while its way to the node is blocked
                 look = safety.follower_lookahead
+                reach = look + v[b, i] * v[b, i] / (2.0 * lim.a_max)  # braking, then look
                 f_on = follower_member(
                     b, i, px[b, i], py[b, i], node.x + look * np.cos(node.theta),
-                    node.y + look * np.sin(node.theta), obs, obs_ids, n_obs, avoid,
+                    node.y + look * np.sin(node.theta), px[b, i] + reach * np.cos(pth[b, i]),
+                    py[b, i] + reach * np.sin(pth[b, i]), obs, obs_ids, n_obs, avoid,
                     aparams.margin, 0.0, aparams.detect_range, dist[0], dist[1],
                     side_band,
                 )  # fmt: skip
