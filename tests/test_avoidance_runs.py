@@ -44,7 +44,9 @@ MIRROR_SINGLE = [
 OFFSET_FORMATION = ["fleet.followers.offset=[-1.0, -0.5]"]
 #: The literal field only needs to penetrate the enclosing ellipse (first at 65.8 s;
 #: −0.80 m by 75 s; the deepest, −1.42 m, at 85.8 s): 75 s instead of 130 s.
-LITERAL = ["avoidance.field=literal", "time.duration=75"]
+#: The field as printed, with the vehicle as printed too: at v_min, the law's steering
+#: even where it was computed for a reversal (safety.reverse=clip).
+LITERAL = ["avoidance.field=literal", "safety.reverse=clip", "time.duration=75"]
 #: Shorter runs where nothing happens at the end (run time): the lone leader stops at
 #: 83.5 s (oracle) / 85.3 s (lidar), the lidar formation's leader at 116.4 s.  The oracle
 #: formation keeps its full 130 s for the final follower errors of C15.
@@ -372,6 +374,10 @@ def test_c16_literal_field_is_unsafe(formation_literal: Runs) -> None:
     assert clearance[:, 0].min() < -0.5  # the leader itself (measured −0.80 m by 75 s)
     k_on, _ = _avoid_interval(formation_literal, "nominal")
     assert formation_literal("nominal", "m")[k_on] == -1.0
+    # with safety.reverse=turn (both presets) the leader, on the field's heading far off
+    # its own, turns towards it instead: measured +0.18 m, every vehicle outside
+    turned = Runs("avoid-formation", {"turn": [LITERAL[0], LITERAL[2]]}, engine="numba")
+    assert _clearance(turned, "turn").min() > 0.0
 
 
 # --------------------------------------------------------------------------- batching

@@ -18,7 +18,13 @@ import pytest
 
 from formnav import ScenarioError, load_scenario, simulate
 from formnav.behaviour.ellipse import growth_room
-from formnav.behaviour.selection import SIDE_COMMIT, AvoidState, follower_member, settle_side
+from formnav.behaviour.selection import (
+    SIDE_COMMIT,
+    AvoidState,
+    follower_growth,
+    follower_member,
+    settle_side,
+)
 from formnav.config import PRESETS
 from formnav.model.control import forward_steering, tracking_errors
 from formnav.model.limitcycle import drivable_growth
@@ -73,6 +79,21 @@ def test_forward_steering_turns_towards_a_target_behind_and_latches() -> None:
     gamma, on = forward_steering(-0.3, 0.5, behind_left, 0.0, LIM, False, 1.0)
     assert not bool(on)
     assert float(gamma) == -0.3
+
+
+def test_forward_steering_turns_towards_a_heading_only_target_far_off_the_heading() -> None:
+    # the limit cycle's target sits at the vehicle and gives only a heading: 98 deg to the
+    # left asks the law for a reversal, and its steering for that turns right
+    for e_theta, side in ((math.radians(98.0), 1.0), (math.radians(-98.0), -1.0)):
+        at = tracking_errors(0.0, 0.0, 0.0, 0.0, 0.0, e_theta, 1e-3)
+        gamma, on = forward_steering(-side * LIM.gamma_max, -0.4, at, 0.75, LIM, False, 0.0)
+        assert float(gamma) == pytest.approx(side * LIM.gamma_max)
+        assert not bool(on)  # nothing latched
+    # within 90 deg, or the law's speed at least v_min: the law's steering stays
+    ahead = tracking_errors(0.0, 0.0, 0.0, 0.0, 0.0, math.radians(60.0), 1e-3)
+    assert float(forward_steering(0.2, -0.4, ahead, 0.75, LIM, False, 0.0)[0]) == 0.2
+    far = tracking_errors(0.0, 0.0, 0.0, 0.0, 0.0, math.radians(98.0), 1e-3)
+    assert float(forward_steering(-0.2, 0.3, far, 0.75, LIM, False, 0.0)[0]) == -0.2
 
 
 def test_forward_steering_keeps_the_law_when_the_target_catches_up_or_is_ahead() -> None:
@@ -794,6 +815,67 @@ def test_follower_cycle_starts_on_an_obstacle_its_own_motion_meets() -> None:
                            15.0, near, dist, -1.0)  # fmt: skip
     assert not follower_member(0, 1, 6.5, 4.5, 20.0, 0.0, 10.5, 4.5, obs, ids, 1, avoid, 0.8,
                                0.0, 15.0, near, dist, -1.0)  # fmt: skip
+
+
+def test_follower_goes_round_the_way_it_already_turns() -> None:
+    # west of the obstacle, heading east-south-east, its node north-east beyond it: the
+    # node's side says clockwise (round the north), a U-turn beside the obstacle; the
+    # heading says anticlockwise (round the south)
+    avoid = AvoidState.initial(1, 2)
+    obs = np.array([[80.0, -5.3, 2.1, 1.4, -0.35]])
+    ids, near, dist = np.array([1]), np.zeros(1), np.zeros(1)
+    x, y, heading = 73.7, -6.0, math.radians(-12.0)
+    probe = (x + 6.0 * math.cos(heading), y + 6.0 * math.sin(heading))
+    assert follower_member(0, 1, x, y, 81.2, 2.5, *probe, obs, ids, 1, avoid, 1.0, 0.0, 10.0,
+                           near, dist, -1.0)  # fmt: skip
+    assert avoid.f_m[0, 1] == -1.0
+    # heading 30 deg to the left instead: clockwise, as the node's side says
+    avoid = AvoidState.initial(1, 2)
+    probe = (x + 6.0 * math.cos(math.radians(30.0)), y + 6.0 * math.sin(math.radians(30.0)))
+    assert follower_member(0, 1, x, y, 81.2, 2.5, *probe, obs, ids, 1, avoid, 1.0, 0.0, 10.0,
+                           near, dist, -1.0)  # fmt: skip
+    assert avoid.f_m[0, 1] == 1.0
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_follower_cycle_grows_no_further_than_where_it_was_taken_up(compiled: bool) -> None:
+    run = follower_growth if compiled else follower_growth.py_func
+    avoid = AvoidState.initial(1, 2)
+    avoid.f_cycle[0, 1] = [0.0, 0.0, 3.0, 1.5, 0.0]  # a thin ellipse: 4.5 m turns need g > 2
+    avoid.f_id[0, 1] = 0
+    obs, ids = np.array([[0.0, 0.0, 2.0, 0.5, 0.0]]), np.array([0])
+    avoid.f_activation[0, 1] = [0.0, 20.0]  # far out: the drivable growth
+    full = run(0, 1, avoid, obs, ids, 1, 4.5, 1.0)
+    assert full == pytest.approx(float(drivable_growth(3.0, 1.5, 4.5)))
+    assert full > 2.0
+    avoid.f_activation[0, 1] = [0.0, 2.5]  # taken up 1 m off the enlarged ellipse
+    assert run(0, 1, avoid, obs, ids, 1, 4.5, 1.0) == pytest.approx(1.0)
+    avoid.f_activation[0, 1] = [0.0, 1.0]  # inside it already: no growth
+    assert run(0, 1, avoid, obs, ids, 1, 4.5, 1.0) == 0.0
+
+
+#: Draw 116 of level 7: the leader takes up the rectangle's cycle 7 m from its centre, its
+#: field 98 deg to the left; the law's steering for the reversal it asked for turned the
+#: leader right, into the obstacle, at v_min for 50 s.
+LEVEL_7_DRAW_116 = [
+    "preset=robust", "time.duration=260",
+    "fleet.followers={count: 8, r_int: [2.2, 2.0, 2.2, 2.0, 2.2, 2.0, 2.2, 2.0], "
+    "offset: [0.20772338887953, -0.9567509676978977]}",
+    "fleet.leader.start.y=-0.13860153023092892",
+    "fleet.leader.start.theta_deg=-20.797414587130234", "control.gains.kd=1.3191478240114236",
+    "control.gains.ko=11.349809603967373", "formation.sfr.k_r=0.20931443828708995",
+    "obstacles.0.center=[30.0,3.928013420329446]",
+    "obstacles.1.center=[80.0,-5.289934048033638]",
+]  # fmt: skip
+
+
+def test_the_leader_turns_towards_its_cycle_heading_instead_of_away() -> None:
+    log = simulate(load_scenario("wedge-5", LEVEL_7_DRAW_116))
+    o = classify(log)
+    assert o["vehicle_obstacle_contacts"] == 0
+    k = int(np.searchsorted(log.t, 86.0))  # on the cycle, turning left (towards 98 deg)
+    assert log["mode"][k, 0, 0] == 1
+    assert log["gamma"][k, 0, 0] > 0.0
 
 
 #: Draw 143 of level 2: F4, 32 m behind its node after the column switch, turns hard

@@ -16,7 +16,13 @@ import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import BoolArray, FloatArray, IntArray
-from formnav.behaviour.ellipse import growth_room, row5, select_obstacle, way_blocked
+from formnav.behaviour.ellipse import (
+    ellipse_signed_distance,
+    growth_room,
+    row5,
+    select_obstacle,
+    way_blocked,
+)
 from formnav.behaviour.rules import avoidance_direction, obstacle_frame
 from formnav.model.geometry import norm
 from formnav.model.limitcycle import cycle_target, drivable_growth
@@ -468,6 +474,43 @@ def cycle_setpoint(
 
 
 @jit(inline=True)
+def follower_growth(
+    b: int,
+    i: int,
+    avoid: AvoidState,
+    obs: FloatArray,
+    obs_ids: IntArray,
+    n_obs: int,
+    r_turn: float,
+    margin: float,
+) -> float:
+    """How far follower ``i``'s own cycle grows to be drivable (``safety.drivable_cycles``).
+
+    The least growth that brings the cycle's tightest bend to the turning radius
+    ``r_turn`` (:func:`~formnav.model.limitcycle.drivable_growth`), no further than the
+    other obstacles leave room (:func:`~formnav.behaviour.ellipse.growth_room`), and no
+    further than the point where the follower took the obstacle up: growing both
+    semi-axes by ``g`` moves no point of the ellipse by more than ``g``, so a follower
+    that was outside the enlarged ellipse at activation starts on or outside the grown
+    one, never deep inside it, where the field spirals round the obstacle tighter than
+    it can turn.
+    """
+    fc = avoid.f_cycle[b, i]
+    grow: float = min(
+        float(drivable_growth(fc[2], fc[3], r_turn)),
+        growth_room(
+            obs, n_obs, find_obstacle(obs_ids, n_obs, avoid.f_id[b, i]),
+            fc[0], fc[1], fc[2], fc[3], margin,
+        ),
+    )  # fmt: skip
+    outside = ellipse_signed_distance(
+        avoid.f_activation[b, i, 0], avoid.f_activation[b, i, 1],
+        (fc[0], fc[1], fc[2], fc[3], fc[4]), True,
+    )  # fmt: skip
+    return min(grow, max(float(outside), 0.0))
+
+
+@jit(inline=True)
 def follower_member(
     b: int,
     i: int,
@@ -532,6 +575,11 @@ def follower_member(
         avoid.f_alpha[b, i] = np.arctan2(gy - obs[k, 1], gx - obs[k, 0])
         _, yp = obstacle_frame(xi, yi, obs[k, 0], obs[k, 1], avoid.f_alpha[b, i])
         avoid.f_m[b, i] = avoidance_direction(yp)
+        # round the way it already turns: clockwise (m = +1) when its heading runs
+        # clockwise about the centre; no U-turn beside the obstacle
+        turn = (xi - obs[k, 0]) * (hy - yi) - (yi - obs[k, 1]) * (hx - xi)
+        if turn != 0.0:
+            avoid.f_m[b, i] = 1.0 if turn < 0.0 else -1.0
         avoid.f_activation[b, i, 0] = xi
         avoid.f_activation[b, i, 1] = yi
     avoid.f_id[b, i] = obs_ids[k]

@@ -28,7 +28,7 @@ import numpy as np
 
 from formnav._kern import asf, kernel, maximum, minimum, where
 from formnav._typing import ArrayOrFloat, BoolArray, FloatArray
-from formnav.model.geometry import norm, wrap_to_pi
+from formnav.model.geometry import HALF_PI, norm, wrap_to_pi
 from formnav.model.params import (
     COMMAND_DIRECT,
     COMMAND_NONE,
@@ -391,6 +391,12 @@ def forward_steering(
     target closer than ``d_near`` (the stop rule's ``d_pass``: a target just passed)
     is left to the law and the stop rule.
 
+    A heading-only target (at the vehicle itself, ``d = 0``: the limit cycle's) more
+    than 90° off the heading makes the law ask for a reversal too, and its steering,
+    computed for driving backwards, turns the forward-driving vehicle away from that
+    heading.  The vehicle then turns at full lock towards it (``sign eθ``) while
+    ``v_raw < v_min``; this needs no latch.
+
     Parameters
     ----------
     gamma, v_raw : (...) float arrays
@@ -429,4 +435,8 @@ def forward_steering(
         v_t * np.cos(errors.etheta) <= limits.v_min,
     )
     on = np.logical_and(out_of_reach, np.logical_or(turning, v_raw < limits.v_min))
-    return asf(where(on, turn, gamma)), on
+    spin = np.logical_and(
+        np.logical_and(errors.d <= 0.0, np.abs(errors.etheta) > HALF_PI), v_raw < limits.v_min
+    )
+    towards = where(errors.etheta < 0.0, -limits.gamma_max, limits.gamma_max)
+    return asf(where(on, turn, where(spin, towards, gamma))), on

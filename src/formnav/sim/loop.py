@@ -43,10 +43,10 @@ import numpy as np
 
 from formnav._jit import jit
 from formnav._typing import FloatArray, IntArray
-from formnav.behaviour.ellipse import far_from_obstacles, growth_room
+from formnav.behaviour.ellipse import far_from_obstacles
 from formnav.behaviour.selection import (
     corridor_member,
-    find_obstacle,
+    follower_growth,
     follower_member,
     select_member,
 )
@@ -72,7 +72,7 @@ from formnav.model.formation import (
     virtual_targets,
 )
 from formnav.model.geometry import norm, wrap_to_pi
-from formnav.model.limitcycle import cycle_target, drivable_growth
+from formnav.model.limitcycle import cycle_target
 from formnav.model.params import (
     COMMAND_DIRECT,
     COMMAND_NONE,
@@ -570,14 +570,10 @@ def _member_steps(
                 if f_on:
                     fc = avoid.f_cycle[b, i]
                     grow = 0.0
-                    if r_turn[i] > 0.0:  # as far as the other obstacles leave room
-                        grow = min(
-                            drivable_growth(fc[2], fc[3], r_turn[i]),
-                            growth_room(
-                                obs, n_obs, find_obstacle(obs_ids, n_obs, avoid.f_id[b, i]),
-                                fc[0], fc[1], fc[2], fc[3], aparams.margin,
-                            ),
-                        )  # fmt: skip
+                    if r_turn[i] > 0.0:
+                        grow = follower_growth(
+                            b, i, avoid, obs, obs_ids, n_obs, r_turn[i], aparams.margin
+                        )
                     ftx, fty = px[b, i], py[b, i]
                     ftth, ftc = cycle_target(
                         ftx, fty, fc[0], fc[1], fc[2] + grow, fc[3] + grow, fc[4],

@@ -1,7 +1,7 @@
 # Safety suite, level 2: five vehicles in a staggered v past three obstacles (wedge-5),
 # each switching to a column and back, from perturbed starts, offsets, gains and obstacle
 # positions.  The paper's method and the robust preset on the same draws and seeds.
-# 500 draws × 2 presets = 1,000 runs.
+# 1,000 draws × 2 presets = 2,000 runs.
 name: suite-2
 scenario: wedge-5
 seed: 1302
@@ -11,7 +11,7 @@ space:
   variants:
     paper: {}
     robust: {preset: robust}
-  samples: 500
+  samples: 1000
   random:
     fleet.leader.start.y: {uniform: [-2.0, 2.0]}
     fleet.leader.start.theta_deg: {uniform: [-30.0, 30.0]}

@@ -1,7 +1,7 @@
 # Safety suite, level 7: nine vehicles (a leader and eight followers in a staggered v) past
 # the three obstacles of `wedge-5`, switching to a column and back at each, from perturbed
 # starts, offsets, gains and obstacle positions.  The paper's method and the robust preset
-# on the same draws and seeds.  300 draws × 2 presets = 600 runs.
+# on the same draws and seeds.  600 draws × 2 presets = 1,200 runs.
 name: suite-7
 scenario: wedge-5
 set:
@@ -17,7 +17,7 @@ space:
   variants:
     paper: {}
     robust: {preset: robust}
-  samples: 300
+  samples: 600
   random:
     fleet.leader.start.y: {uniform: [-2.0, 2.0]}
     fleet.leader.start.theta_deg: {uniform: [-30.0, 30.0]}
