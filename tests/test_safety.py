@@ -449,6 +449,39 @@ def test_back_off_resolves_the_converging_wait_at_a_column_switch(engine: str) -
     assert log.data["v"].min() >= -0.3 - 1e-12  # safety.back_off_speed
 
 
+#: Draw 350 of level 1: F2 overshoots its node, which ends 2.5 m behind and to the left of
+#: it, inside its turning circle, and stands 2 m from the leader at rest on its goal; F1,
+#: at rest on its own node, is within F2's rear reach, so F2 may not back off.
+LEVEL_1_DRAW_350 = [
+    "preset=robust", "time.duration=200", "fleet.leader.start.x=-0.454158539400789",
+    "fleet.leader.start.y=-0.8818377212021544",
+    "fleet.leader.start.theta_deg=29.542345875463617",
+    "fleet.followers.offset=[-0.2548924733675153,-0.2372869512989464]",
+    "control.gains.kd=1.1728814268290124", "control.gains.kl=3.145160250929805",
+    "control.gains.ko=6.709082256101265", "control.gains.kx=0.09890373772327549",
+    "formation.sfr.k_r=0.29136471657728114",
+    "obstacles=[{kind: ellipse, center: [45.0, -1.0], a: 4.0, b: 1.0, omega_deg: -60}]",
+]  # fmt: skip
+
+
+def test_reverse_back_reverses_onto_a_node_just_behind(engine: str) -> None:
+    held = classify(simulate(load_scenario("avoid-formation", LEVEL_1_DRAW_350)))
+    assert held["outcome"] == "deadlock"
+    log = simulate(
+        load_scenario("avoid-formation", [*LEVEL_1_DRAW_350, "safety.reverse=back"]),
+        engine=engine,
+    )
+    o = classify(log)
+    assert o["outcome"] == "success"
+    assert o["time_below_r_int_s"] == 0.0
+    assert o["vehicle_vehicle_contacts"] == 0
+    # the run goes otherwise from 59.6 s, when F1 reverses onto its node (0.17 m/s at
+    # most) instead of looping round at v_min, and F2 never overshoots
+    assert (log["v"][:, 0, 1] < 0.0).any()
+    assert log["v"].min() >= -0.3 - 1e-12  # at most back_off_speed
+    assert (log["v"][:, 0, 0] >= 0.0).all()  # the leader never reverses
+
+
 FREE3 = np.ones(3, dtype=bool)  # the loop lets every vehicle back off
 
 

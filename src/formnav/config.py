@@ -763,10 +763,14 @@ class SafetyConfig(_Model):
     forward at ``v_min`` takes the vehicle away from its target for good.
     """
 
-    reverse: Literal["turn", "clip"] = Field(
+    reverse: Literal["turn", "clip", "back"] = Field(
         "turn",
         description="when the law asks to reverse and the target cannot catch up at v_min: "
-        "turn towards the target (turn) or keep the law's steering at v_min (clip, literal)",
+        "turn towards the target, or towards the limit cycle's heading when that is over "
+        "90 deg off (turn), or keep the law's steering at v_min (clip, literal); back: as "
+        "turn, but a follower whose node lies just behind it (within its turning diameter) "
+        "reverses onto it on the law's steering, at most back_off_speed, when nothing is "
+        "behind it (vehicles that can reverse; not in robust)",
     )
     braking: bool = Field(
         False,
@@ -794,14 +798,16 @@ class SafetyConfig(_Model):
     follower_avoidance: bool = Field(
         False,
         description="each follower runs its own limit cycle around an obstacle that its "
-        "way to its node would cross (the leader's mechanism, per follower)",
+        "way to its node or its own motion would cross (the leader's mechanism, per "
+        "follower, going round the way its heading already turns)",
     )
     follower_lookahead: float = Field(
         3.0,
         ge=0.0,
         le=100.0,
         description="with follower_avoidance: how far ahead of its node, along the node's "
-        "heading, a follower looks for an obstacle on its way [m]",
+        "heading, and beyond its braking distance along its own heading, a follower looks "
+        "for an obstacle on its way [m]",
     )
     drivable_cycles: bool = Field(
         False,
@@ -1140,7 +1146,7 @@ def safety_params(cfg: SafetyConfig, faults: FaultsConfig) -> SafetyParams:
     ``faults``: the pose error the spacing margin is sized to (``safety.pose_margin``).
     """
     return SafetyParams(
-        cfg.reverse == "turn",
+        cfg.reverse in ("turn", "back"),
         cfg.braking,
         DEADLOCK_CODES[cfg.deadlock],
         cfg.follower_avoidance,
@@ -1150,4 +1156,5 @@ def safety_params(cfg: SafetyConfig, faults: FaultsConfig) -> SafetyParams:
         float(cfg.side_band),
         float(cfg.back_off_speed),
         float(cfg.pose_margin * math.sqrt(2.0) * faults.localization.sigma_xy),
+        cfg.reverse == "back",
     )

@@ -157,6 +157,10 @@ class SafetyParams(NamedTuple):
         rule, the side-step and the braking cap), which act on estimated positions:
         ``safety.pose_margin`` standard deviations of a pair's estimated distance
         under ``faults.localization``; the run monitor keeps the true ``R_int``.
+    reverse_back : bool
+        ``safety.reverse: back``: a follower whose node lies just behind it (within its
+        turning diameter) reverses onto it on the law's own steering, at most
+        ``back_off_speed``, when nothing is behind it; otherwise as ``reverse_turn``.
     """
 
     reverse_turn: bool
@@ -169,6 +173,7 @@ class SafetyParams(NamedTuple):
     side_band: float
     back_off_speed: float
     spacing_margin: float
+    reverse_back: bool
 
 
 class FaultParams(NamedTuple):

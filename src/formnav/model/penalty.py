@@ -487,17 +487,31 @@ BACK_OFF_STANDING = 0.01
 
 
 @jit(inline=True)
-def rear_clear(x: np.ndarray, y: np.ndarray, theta: np.ndarray, reach: float, i: int) -> bool:
+def rear_clear(
+    x: np.ndarray,
+    y: np.ndarray,
+    theta: np.ndarray,
+    v: np.ndarray,
+    stopped: np.ndarray,
+    reach: float,
+    reach_rest: float,
+    i: int,
+) -> bool:
     """Whether no other vehicle lies within ``reach`` in vehicle ``i``'s rear half-plane.
 
-    Those are the only vehicles a reversing ``i`` can close on (to first order).
+    Those are the only vehicles a reversing ``i`` can close on (to first order).  A
+    vehicle at rest by its own stop rule (``stopped``, standing) does not come towards
+    it: for those, ``reach_rest``.  The back-off passes ``reach`` for both; a vehicle
+    reversing onto its node (``safety.reverse: back``) passes ``R_ext`` here, beyond
+    ``R_int`` plus its own braking distance at ``back_off_speed``.
     """
     ci, si = np.cos(theta[i]), np.sin(theta[i])
     for j in range(x.shape[0]):
         if j == i:
             continue
         dx, dy = x[j] - x[i], y[j] - y[i]
-        if dx * dx + dy * dy < reach * reach and dx * ci + dy * si <= 0.0:
+        r = reach_rest if stopped[j] and abs(v[j]) < BACK_OFF_STANDING else reach
+        if dx * dx + dy * dy < r * r and dx * ci + dy * si <= 0.0:
             return False
     return True
 
@@ -507,6 +521,8 @@ def ahead_backs(
     x: np.ndarray,
     y: np.ndarray,
     theta: np.ndarray,
+    v: np.ndarray,
+    stopped: np.ndarray,
     want: np.ndarray,
     r_ext: float,
     rear: float,
@@ -519,7 +535,7 @@ def ahead_backs(
             continue
         dx, dy = x[k] - x[j], y[k] - y[j]
         ahead = dx * dx + dy * dy < r_ext * r_ext and dx * cj + dy * sj > 0.0
-        if ahead and rear_clear(x, y, theta, rear, k):
+        if ahead and rear_clear(x, y, theta, v, stopped, rear, rear, k):
             return True
     return False
 
@@ -599,7 +615,12 @@ def fleet_back_offs_into(
             # j will not move first: it rests for good, or the two hold each other and
             # j is the leader, comes first in the fleet's order, or cannot back off
             mutual = is_ahead(-dx, -dy, theta[j])
-            first = j == 0 or i > j or not free[j] or not rear_clear(x, y, theta, rear, j)
+            first = (
+                j == 0
+                or i > j
+                or not free[j]
+                or not rear_clear(x, y, theta, v, stopped, rear, rear, j)
+            )
             gives_way = gives_way or stopped[j] or (mutual and first)
         want[i] = held_ahead and (backing[i] or gives_way)
     # who stands in the way of one that wants to back off makes room, down the queue
@@ -625,10 +646,10 @@ def fleet_back_offs_into(
                     and dx * np.cos(theta[j]) + dy * np.sin(theta[j]) >= 0.0
                 ):
                     continue
-                if not backing[j] and ahead_backs(x, y, theta, want, r_ext, rear, j):
+                if not backing[j] and ahead_backs(x, y, theta, v, stopped, want, r_ext, rear, j):
                     continue  # j need not: one it holds backs off
                 want[i] = True
                 changed = True
                 break
     for i in range(1, n):
-        backing[i] = want[i] and rear_clear(x, y, theta, rear, i)
+        backing[i] = want[i] and rear_clear(x, y, theta, v, stopped, rear, rear, i)

@@ -91,6 +91,7 @@ from formnav.model.penalty import (
     fleet_gaps_into,
     fleet_penalty_into,
     fleet_side_steps_into,
+    rear_clear,
     side_step_steering,
 )
 from formnav.model.targets import TargetState, TargetTrack, motion_state
@@ -528,7 +529,7 @@ def _member_steps(
                     last[1], last[2], last[3], last[4], np.arctan(last[5]), 1.0, age
                 )
                 vl, cl, cl_rate = last[4], last[5], 0.0
-        if backing_off:  # who may back off, then who does (poses and speeds at t)
+        if backing_off or safety.reverse_back:  # who may reverse at all
             free = free_all[b]
             free[0] = False  # the leader never does
             for i in range(1, n):
@@ -542,8 +543,9 @@ def _member_steps(
                         px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead
                     )
                 )
+        if backing_off:  # who backs off (poses and speeds at t)
             fleet_back_offs_into(
-                pxb, pyb, pthb, v[b], stopped[b], free, r_ext_space,
+                pxb, pyb, pthb, v[b], stopped[b], free_all[b], r_ext_space,
                 params.braking_reach + params.safety.spacing_margin, avoid.backing[b], want_all[b],
             )  # fmt: skip
         for i in range(1, n):
@@ -593,7 +595,22 @@ def _member_steps(
                 law = external_command(law, command[i, 0], command[i, 1], params.command_mode, lim)
                 own = not direct_mode
             gamma_i = law.gamma
-            if own and safety.reverse_turn and (avoid.turning[b, i] or law.v_raw < lim.v_min):
+            # safety.reverse: back: onto a node just behind it, on the law's own steering
+            # for that motion, when nothing is behind it (R_ext for vehicles at rest)
+            reverses = (
+                safety.reverse_back
+                and free_all[b, i]
+                and not f_on
+                and law.v_raw < 0.0
+                and err.ex < 0.0
+                and err.d < 2.0 * lim.wheelbase / np.tan(lim.gamma_max)
+                and rear_clear(pxb, pyb, pthb, v[b], stopped[b],
+                               params.braking_reach + params.safety.spacing_margin,
+                               r_ext_space, i)
+            )  # fmt: skip
+            if reverses:
+                avoid.turning[b, i] = False
+            elif own and safety.reverse_turn and (avoid.turning[b, i] or law.v_raw < lim.v_min):
                 gamma_i, avoid.turning[b, i] = forward_steering(
                     gamma_i,
                     law.v_raw,
@@ -615,6 +632,7 @@ def _member_steps(
                 and not f_on
                 and side[i] != 0.0
                 and not backs
+                and not reverses
                 and far_from_obstacles(
                     px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead
                 )
@@ -648,6 +666,8 @@ def _member_steps(
                 v_i = brake_to_stop(u_prev, lim.a_max * dt)
             if backs:
                 v_i = max(u_prev - lim.a_max * dt, -safety.back_off_speed)
+            elif reverses and not stop_i:
+                v_i = max(law.v_raw, -safety.back_off_speed, u_prev - lim.a_max * dt)
             cmd[b, i, 0] = v_i
             v_i = actuator_response(v[b, i], v_i, faults.lag_v, lag_v)
             if monitoring:
