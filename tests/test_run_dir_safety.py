@@ -66,8 +66,12 @@ def test_signal_during_the_simulation_leaves_the_folder_as_it_was(
     finished: tuple[Path, dict[str, bytes]], sig: int, status: int, name: str
 ) -> None:
     out, before = finished
+    # a LIDAR scan every step keeps the simulation itself busy for about a minute: the
+    # oracle run simulates 10,000 s in about a second, and on a loaded machine the signal
+    # could come after it (CI, once)
     cmd = [sys.executable, "-m", "formnav.cli", "run", "paper", "-o", str(out), "--no-figures",
-           "--set", "time.duration=10000"]  # fmt: skip
+           "--set", "time.duration=10000", "--set", "perception.mode=lidar",
+           "--set", "lidar.scan_every=1"]  # fmt: skip
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=False,
                             preexec_fn=default_sigint)  # fmt: skip
     assert proc.stderr is not None
