@@ -25,6 +25,7 @@ from formnav.behaviour.selection import (
     follower_member,
     settle_side,
 )
+from formnav.behaviour.switching import FormationState, swap_member, swap_pair
 from formnav.config import PRESETS
 from formnav.model.control import forward_steering, tracking_errors
 from formnav.model.limitcycle import drivable_growth
@@ -43,6 +44,7 @@ from formnav.results.log import RunLog
 from formnav.results.metrics import compute_metrics
 from formnav.results.outcomes import classify
 from formnav.scenario import apply_preset
+from formnav.sensing.contact import backs_away
 
 CASES = Path(__file__).parent / "cases"
 LIM = VehicleLimits(2.6, 0.1, 1.5, math.radians(30.0), 1.0, math.inf)
@@ -1001,3 +1003,116 @@ def test_follower_side_is_judged_again_with_stable_side(band: float) -> None:
     assert follower_member(0, 1, 1.0, 0.0, 20.0, 0.0, 1.0, 0.0, grown, ids, 1, avoid, 0.8, 0.0,
                            15.0, near, dist, band)  # fmt: skip
     assert avoid.f_m[0, 1] == (-1.0 if band < 0 else 1.0)
+
+
+# --------------------------------------------------------------------------- node swaps
+
+
+def _column_state(h: list[float]) -> FormationState:
+    n = len(h) + 1
+    hs = np.array([[0.0, *h]])
+    zeros = np.zeros((1, n))
+    return FormationState(
+        hs, zeros.copy(), zeros.copy(), zeros.copy(), np.zeros((1, 1)),
+        np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(1, np.int64),
+    )  # fmt: skip
+
+
+def test_swap_pair_trades_the_nodes_of_a_follower_stuck_behind_one_at_rest() -> None:
+    # leader at 0 heading +x; column nodes at -3.5, -7, -10.5: F1's node is the first,
+    # but F1 stands at -12.5, behind F3 at rest on its node at -10.5
+    fs = _column_state([-3.5, -7.0, -10.5])
+    x = np.array([0.0, -12.5, -7.0, -10.5])
+    y, th, v = np.zeros(4), np.zeros(4), np.zeros(4)
+    stopped = np.array([True, False, True, True])
+    cycling = np.zeros(4, dtype=bool)
+    args = (0, 5.0, 0.3, fs, x, y, th, v, stopped, cycling, 2.7, 0.0, 0.0, 0.0)
+    assert swap_pair(*args) == (1, 3)
+    swap_member(0, 1, 3, fs)
+    assert fs.h_new[0].tolist() == [0.0, -10.5, -7.0, -3.5]
+    assert fs.e_h[0, 1] == fs.e_h[0, 3] == 0.0  # at once: no moving node for the stop rule
+    # the trade undone would bring them no nearer: no swap back
+    stopped[3] = False
+    assert swap_pair(*args) == (-1, -1)
+    # F1 still moving, F3 not at rest, F3 beyond R_ext, F3 on its own cycle: no trade
+    fs = _column_state([-3.5, -7.0, -10.5])
+    stopped = np.array([True, False, True, True])
+    for change in ("moving", "far", "cycling"):
+        v2, x2, cyc = v.copy(), x.copy(), cycling.copy()
+        if change == "moving":
+            v2[1] = 0.2
+        if change == "far":
+            x2[1] = -13.5
+        if change == "cycling":
+            cyc[3] = True
+        assert swap_pair(0, 5.0, 0.3, fs, x2, y, th, v2, stopped, cyc, 2.7, 0.0, 0.0, 0.0) == (
+            -1,
+            -1,
+        ), change
+    # a follower beside its node (the trade gains less than SWAP_GAIN): no trade
+    x3 = np.array([0.0, -8.9, -7.0, -10.5])
+    fs = _column_state([-10.0, -7.0, -10.5])
+    assert swap_pair(0, 5.0, 0.3, fs, x3, y, th, v, stopped, cycling, 2.7, 0.0, 0.0, 0.0) == (
+        -1,
+        -1,
+    )
+
+
+def test_swap_nodes_sorts_a_column_out_of_order(engine: str) -> None:
+    over = ["preset=robust"]
+    log = simulate(load_scenario(CASES / "out-of-order.yaml", over), engine=engine)
+    o = classify(log)
+    assert o["outcome"] == "success"
+    assert o["time_below_r_int_s"] == 0.0
+    assert o["vehicle_vehicle_contacts"] == 0
+    # the column ends sorted: F2, F3, F1 from the front; nobody reversed
+    x = log["x"][-1, 0]
+    assert x[0] > x[2] > x[3] > x[1]
+    assert log["v"].min() >= 0.0
+    # without the trade F1 backs off and comes again until the run ends
+    held = simulate(load_scenario(CASES / "out-of-order.yaml", [*over, "safety.swap_nodes=false"]))
+    assert classify(held)["outcome"] != "success"
+    assert held["v"].min() < 0.0
+
+
+#: Draw 0 of level 7 (nine vehicles): F4 ends the run squeezed between F6 and F7 in the
+#: final column, 9 m behind its node, with F6 at rest on its own node 2 m ahead of it.
+LEVEL_7_DRAW_0 = [
+    "preset=robust", "time.duration=260",
+    "fleet.followers={count: 8, r_int: [2.2, 2.0, 2.2, 2.0, 2.2, 2.0, 2.2, 2.0], "
+    "offset: [0.45440599401261883, 1.28486625122224]}",
+    "fleet.leader.start.y=0.9378592794161729", "fleet.leader.start.theta_deg=4.387552590611399",
+    "control.gains.kd=1.3196504382122627", "control.gains.ko=10.43249498344882",
+    "formation.sfr.k_r=0.11755903484819163", "obstacles.0.center=[30.0,4.57356262743197]",
+    "obstacles.1.center=[80.0,-3.7830520544892416]",
+]  # fmt: skip
+
+
+def test_swap_nodes_frees_the_nine_vehicle_column() -> None:
+    held = classify(
+        simulate(load_scenario("wedge-5", [*LEVEL_7_DRAW_0, "safety.swap_nodes=false"]))
+    )
+    assert held["outcome"] == "deadlock"
+    o = classify(simulate(load_scenario("wedge-5", LEVEL_7_DRAW_0)))
+    assert o["outcome"] == "success"
+    assert o["time_below_r_int_s"] == 0.0
+    assert o["vehicle_obstacle_contacts"] == 0
+
+
+# ------------------------------------------------------------- back-off near obstacles
+
+
+def test_backs_away_only_from_obstacles_its_reverse_leaves() -> None:
+    quad = np.zeros((4, 2))
+
+    def away(cx: float, cy: float, theta: float = 0.0) -> bool:
+        obs = np.array([[cx, cy, 1.5, 1.0, 0.3]])
+        return bool(backs_away(quad, 0.0, 0.0, theta, 4.0, 1.8, 0.8, obs, 1, 4.0))
+
+    assert away(6.0, 0.0)  # ahead: reversing leaves it
+    assert not away(-5.0, 0.0)  # behind: reversing closes on it
+    assert away(1.0, 3.0)  # beside the front half: the footprint slides along or away
+    assert not away(-2.5, 2.8)  # beside the rear: the rear corner closes on it
+    assert away(-30.0, 0.0)  # beyond the reach: not looked at
+    assert not away(0.5, 0.0)  # in contact
+    assert away(-5.0, 0.0, math.pi)  # turned round, the same obstacle lies ahead

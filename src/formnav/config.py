@@ -787,7 +787,15 @@ class SafetyConfig(_Model):
         "(not within M_v + follower_lookahead of an obstacle); back_off: side_step, and a "
         "follower that stands held by a stopped vehicle ahead reverses at back_off_speed "
         "until that vehicle is beyond R_ext, if nothing is within braking reach behind it (of a "
-        "pair that hold each other, the one later in the fleet's order)",
+        "pair that hold each other, the one later in the fleet's order; near an obstacle or "
+        "on its own limit cycle only where reversing moves its footprint away from every "
+        "obstacle near)",
+    )
+    swap_nodes: bool = Field(
+        False,
+        description="a follower that stands behind another at rest on its node trades nodes "
+        "with it when that brings both nearer their nodes (summed squares, by more than 1 m²), "
+        "so followers out of order in a column sort themselves instead of waiting for good",
     )
     back_off_speed: float = Field(
         0.3,
@@ -1080,6 +1088,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "safety.follower_avoidance": True,
         "safety.drivable_cycles": True,
         "safety.pose_margin": 4.0,
+        "safety.swap_nodes": True,
     },
 }
 
@@ -1157,4 +1166,5 @@ def safety_params(cfg: SafetyConfig, faults: FaultsConfig) -> SafetyParams:
         float(cfg.back_off_speed),
         float(cfg.pose_margin * math.sqrt(2.0) * faults.localization.sigma_xy),
         cfg.reverse == "back",
+        cfg.swap_nodes,
     )

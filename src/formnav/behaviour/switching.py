@@ -17,8 +17,9 @@ import numba
 import numpy as np
 
 from formnav._jit import jit
-from formnav._typing import FloatArray, IntArray
-from formnav.model.formation import sfr_lateral, sfr_longitudinal
+from formnav._typing import BoolArray, FloatArray, IntArray
+from formnav.model.formation import node_position, sfr_lateral, sfr_longitudinal
+from formnav.model.penalty import BACK_OFF_STANDING
 from formnav.model.shapes import optimal_assignment
 
 
@@ -94,6 +95,79 @@ def apply_switch(
     """Switch member ``b`` to shape ``to`` (nodes in their label order) at ``t``."""
     switch_member(b, shape_nodes[b, to], t, k_r, smooth_l, fs)
     fs.shape[b] = to
+
+
+#: ``safety.swap_nodes``: the least fall of the pair's summed squared distances to their
+#: nodes for which two followers trade nodes [m²].
+SWAP_GAIN = 1.0
+
+
+@jit(inline=True)
+def sfr_node(
+    b: int, q: int, t: float, k_r: float, fs: FormationState, xl: float, yl: float, thl: float
+) -> tuple[float, float]:
+    """Position of follower ``q``'s node at ``t`` (its SFR coordinates, Eqs. (15), (20)-(21))."""
+    elapsed = t - fs.t_switch[b, 0]
+    h, _ = sfr_longitudinal(fs.h_new[b, q], fs.e_h[b, q], k_r, elapsed)
+    l, _ = sfr_lateral(fs.l[b, q], fs.e_l[b, q], k_r, elapsed)
+    nx, ny = node_position(xl, yl, thl, h, l)
+    return float(nx), float(ny)
+
+
+@jit(inline=True)
+def swap_pair(
+    b: int, t: float, k_r: float, fs: FormationState, x: FloatArray, y: FloatArray,
+    theta: FloatArray, v: FloatArray, stopped: BoolArray, cycling: BoolArray, r_ext: float,
+    xl: float, yl: float, thl: float,
+) -> tuple[int, int]:  # fmt: skip
+    """Two followers of member ``b`` that trade nodes (``safety.swap_nodes``), or ``(-1, -1)``.
+
+    A follower ``i`` that stands (not at rest by its own stop rule) behind a follower
+    ``j`` at rest on its node (``stopped``, standing, within ``R_ext`` in ``i``'s forward
+    half-plane) waits for good when its node lies beyond ``j``: ``j`` never moves, and
+    backing off only brings ``i`` back to the same place.  When trading nodes lowers the
+    pair's summed squared distance to their nodes by more than :data:`SWAP_GAIN`, they
+    trade: ``j`` (now bound for the far node) drives on and ``i`` takes ``j``'s.  So a
+    column whose order the followers do not keep sorts itself, one trade at a time.
+    ``x, y, theta, v, stopped`` ``(N,)`` (the poses the controllers see); ``cycling``
+    ``(N,)``: followers on their own limit cycle take no part.  The first pair in the
+    fleet's order; one per step.
+    """
+    n = x.shape[0]
+    for i in range(1, n):
+        if stopped[i] or cycling[i] or abs(v[i]) >= BACK_OFF_STANDING:
+            continue
+        ci, si = np.cos(theta[i]), np.sin(theta[i])
+        for j in range(1, n):
+            if j == i or not stopped[j] or cycling[j] or abs(v[j]) >= BACK_OFF_STANDING:
+                continue
+            dx, dy = x[j] - x[i], y[j] - y[i]
+            if dx * dx + dy * dy >= r_ext * r_ext or dx * ci + dy * si <= 0.0:
+                continue
+            nix, niy = sfr_node(b, i, t, k_r, fs, xl, yl, thl)
+            njx, njy = sfr_node(b, j, t, k_r, fs, xl, yl, thl)
+            now = (nix - x[i]) ** 2 + (niy - y[i]) ** 2 + (njx - x[j]) ** 2 + (njy - y[j]) ** 2
+            traded = (njx - x[i]) ** 2 + (njy - y[i]) ** 2 + (nix - x[j]) ** 2 + (niy - y[j]) ** 2
+            if traded < now - SWAP_GAIN:
+                return i, j
+    return -1, -1
+
+
+@jit(inline=True)
+def swap_member(b: int, i: int, j: int, fs: FormationState) -> None:
+    """Followers ``i`` and ``j`` of member ``b`` trade nodes (``safety.swap_nodes``).
+
+    Each takes the other's nominal coordinates at once, without the SFR transition
+    (Eqs. (20)-(21)) that smooths a change of shape: the trade happens while the fleet
+    stands, and a node still moving after it would let the stop rule (which holds while
+    the target's speed is 0) latch a vehicle short of its node.  The other nodes, the
+    shape index and the count of reconfigurations (``fs.switches``) do not change.
+    """
+    hi, li = fs.h_new[b, i], fs.l[b, i]
+    fs.h_new[b, i], fs.l[b, i] = fs.h_new[b, j], fs.l[b, j]
+    fs.h_new[b, j], fs.l[b, j] = hi, li
+    fs.e_h[b, i] = fs.e_h[b, j] = 0.0
+    fs.e_l[b, i] = fs.e_l[b, j] = 0.0
 
 
 @jit(inline=True)

@@ -161,6 +161,10 @@ class SafetyParams(NamedTuple):
         ``safety.reverse: back``: a follower whose node lies just behind it (within its
         turning diameter) reverses onto it on the law's own steering, at most
         ``back_off_speed``, when nothing is behind it; otherwise as ``reverse_turn``.
+    swap_nodes : bool
+        Two followers trade nodes when one stands behind the other at rest on its node
+        and the trade brings both nearer their nodes
+        (:func:`formnav.behaviour.switching.swap_pair`).
     """
 
     reverse_turn: bool
@@ -174,6 +178,7 @@ class SafetyParams(NamedTuple):
     back_off_speed: float
     spacing_margin: float
     reverse_back: bool
+    swap_nodes: bool
 
 
 class FaultParams(NamedTuple):

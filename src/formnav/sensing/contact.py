@@ -12,7 +12,9 @@ edges ``(x1, y1, x2, y2)`` of rectangles and polygons.  Closed sets: touching co
   the other (crossing-number test), for simple polygons, convex or not;
 * :func:`quads_touch` — two footprints, the same test;
 * :func:`quad_ellipse_nearest`, :func:`quad_polygon_nearest` — the distance between a
-  footprint and an obstacle (0 on contact), for the footprint clearance.
+  footprint and an obstacle (0 on contact), for the footprint clearance;
+* :func:`backs_away` — whether reversing straight back moves a footprint away from
+  every nearby ellipse (the back-off near obstacles, ``safety.deadlock: back_off``).
 
 They are compiled and called by the run monitor (:mod:`formnav.sim.monitor`) inside the
 time loop; the metrics' shapely tests (:func:`formnav.results.metrics.obstacle_metrics`)
@@ -273,6 +275,41 @@ def quad_ellipse_nearest(
         cx + c * ou - s * ow,
         cy + s * ou + c * ow,
     )
+
+
+#: :func:`backs_away`: the rounding allowed in the sign of the distance's derivative,
+#: relative to the gap (beside an edge the closest pair is square to it: exactly 0).
+BACKS_AWAY_TOL = 1e-9
+
+
+@jit(nrt=False)
+def backs_away(
+    quad: FloatArray, x: float, y: float, theta: float, length: float, width: float,
+    rear: float, obs: FloatArray, n_obs: int, reach: float,
+) -> bool:  # fmt: skip
+    """Whether reversing straight back from the pose moves the footprint away from every ellipse.
+
+    Only the ellipses ``obs[:n_obs]`` ``(cx, cy, a, b, Ω)`` whose bounding circle lies
+    within ``reach`` of ``(x, y)`` are looked at (the others are far); ``quad`` ``(4, 2)``
+    is scratch.  Straight back the footprint translates along ``−h`` (``h`` the heading).
+    The distance between two convex sets, one of them translated along a line, is a
+    convex function of the translation, so it never decreases once its derivative is
+    ``≥ 0``: at the closest pair (footprint point ``f``, ellipse point ``o``) that is
+    ``(o − f)·h ≥ 0``, the ellipse's closest point no further back than the footprint's.
+    A contact is not backing away (False).
+    """
+    footprint_into(quad, x, y, theta, length, width, rear)
+    c, s = np.cos(theta), np.sin(theta)
+    for k in range(n_obs):
+        dx, dy = x - obs[k, 0], y - obs[k, 1]
+        r = reach + max(obs[k, 2], obs[k, 3])
+        if dx * dx + dy * dy > r * r:
+            continue
+        gap, fx, fy, ox, oy = quad_ellipse_nearest(quad, obs[k])
+        # ≥ 0 up to rounding: beside an edge the pair is square to it (derivative 0)
+        if not (gap > 0.0 and (ox - fx) * c + (oy - fy) * s >= -BACKS_AWAY_TOL * gap):
+            return False
+    return True
 
 
 @jit(inline=True)

@@ -56,6 +56,8 @@ from formnav.behaviour.switching import (
     assigned_nodes,
     next_switch_time,
     scheduled_member,
+    swap_member,
+    swap_pair,
 )
 from formnav.model.control import (
     external_command,
@@ -102,6 +104,7 @@ from formnav.model.vehicle import (
     postprocess_speed,
     rate_limit_steering,
 )
+from formnav.sensing.contact import backs_away
 from formnav.sensing.stage import fleet_scan_member, sense_member
 from formnav.sim.monitor import (
     RunStats,
@@ -529,20 +532,41 @@ def _member_steps(
                     last[1], last[2], last[3], last[4], np.arctan(last[5]), 1.0, age
                 )
                 vl, cl, cl_rate = last[4], last[5], 0.0
+        if safety.swap_nodes and not stale and not commanding:  # out of order: trade nodes
+            swap_i, swap_j = swap_pair(
+                b, t, k_r, fs, pxb, pyb, pthb, v[b], stopped[b], avoid.f_active[b],
+                r_ext_space, xl, yl, thl,
+            )  # fmt: skip
+            if swap_i > 0:
+                swap_member(b, swap_i, swap_j, fs)
+                stopped[b, swap_i] = False  # both drive to their new nodes
+                stopped[b, swap_j] = False
         if backing_off or safety.reverse_back:  # who may reverse at all
             free = free_all[b]
             free[0] = False  # the leader never does
+            near_reach = aparams.margin + safety.follower_lookahead
             for i in range(1, n):
                 free[i] = (
                     not stale
-                    and not avoid.f_active[b, i]
                     and not (
                         direct_mode and not (np.isnan(command[i, 0]) or np.isnan(command[i, 1]))
                     )
-                    and far_from_obstacles(
-                        px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead
+                    and (
+                        (
+                            not avoid.f_active[b, i]
+                            and far_from_obstacles(px[b, i], py[b, i], obs, n_obs, near_reach)
+                        )
+                        # near one or on its own cycle: straight back only (safety.deadlock:
+                        # back_off), where that moves the footprint away from every one near
+                        or (
+                            backing_off
+                            and backs_away(
+                                spare, px[b, i], py[b, i], pth[b, i], mparams.length,
+                                mparams.width, mparams.rear_overhang, obs, n_obs, near_reach,
+                            )
+                        )
                     )
-                )
+                )  # fmt: skip
         if backing_off:  # who backs off (poses and speeds at t)
             fleet_back_offs_into(
                 pxb, pyb, pthb, v[b], stopped[b], free_all[b], r_ext_space,
@@ -603,6 +627,9 @@ def _member_steps(
                 and not f_on
                 and law.v_raw < 0.0
                 and err.ex < 0.0
+                and far_from_obstacles(
+                    px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead
+                )
                 and err.d < 2.0 * lim.wheelbase / np.tan(lim.gamma_max)
                 and rear_clear(pxb, pyb, pthb, v[b], stopped[b],
                                params.braking_reach + params.safety.spacing_margin,
@@ -623,7 +650,7 @@ def _member_steps(
             # out of a mutual wait: a side-step while both move, a back-off once they
             # stand (straight back); an obstacle either could reach comes first (for the
             # back-off, `free` above checked it, the vehicle's own law and the link)
-            backs = backing_off and avoid.backing[b, i] and not f_on
+            backs = backing_off and avoid.backing[b, i]
             if backing_off:
                 avoid.backing[b, i] = backs
             steps_aside = (
