@@ -108,3 +108,26 @@ def test_07_learning_envs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert "timeout 8" in text
     assert _number(r"B = 4: ([\d,]+) env steps/s", text.replace(",", "")) > 0
     assert (out / "summary.txt").read_text().count("\n") == 4
+
+
+def test_safety_suite_names_who_is_short_of_goal_or_node() -> None:
+    pd = pytest.importorskip("pandas", reason="the sweep extra (pandas) is not installed")
+    spec = importlib.util.spec_from_file_location(
+        "safety_suite", EXAMPLES / "studies" / "safety_suite.py"
+    )
+    assert spec is not None
+    assert spec.loader is not None
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    fleet = pd.DataFrame({
+        "vehicle": ["L", "F1", "F2"], "vehicle_index": [0, 1, 2],
+        "settled": [True, True, False], "final_goal_distance_m": [0.5, 0.4, 2.54],
+        "stalled_time_s": [0.0, 0.0, 49.2],
+    })  # fmt: skip
+    assert study.reason("deadlock", fleet) == "F2 2.5 m from its node, stalled 49 s"
+    fleet.loc[0, "settled"] = False
+    fleet.loc[0, "final_goal_distance_m"] = 12.0
+    fleet.loc[2, "stalled_time_s"] = 0.0
+    assert study.reason("timeout", fleet) == "L 12.0 m from its goal; F2 2.5 m from its node"
+    fleet["settled"] = True
+    assert study.reason("timeout", fleet) == "timeout"

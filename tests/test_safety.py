@@ -4,8 +4,8 @@ The kernels on hand-made states, the preset's key filling, and each option on th
 constructed case that makes the paper's method fail (``tests/cases``): a static goal
 behind or beside the start, a follower entering the penalty band at ``v_max``, a node
 that sweeps through an obstacle, a limit cycle tighter than the turning radius,
-five and seven vehicles whose nodes swap sides and freeze, and two followers that cross
-at a column switch and stop face to face.
+five and seven vehicles whose nodes swap sides and freeze, two followers that cross
+at a column switch and stop face to face, and a column whose followers are out of order.
 """
 
 from __future__ import annotations

@@ -16,6 +16,7 @@ from __future__ import annotations
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -59,10 +60,31 @@ def summarise(folder: Path) -> tuple[list[dict], list[dict]]:
             "min_clearance": float(runs.min_clearance_to_ellipse_m.min()),
         })  # fmt: skip
         if preset == "robust":
+            fleets = table[table.variant == preset]
             for _, r in runs[runs.outcome != "success"].iterrows():
+                fleet = fleets[fleets.seed == r.seed].sort_values("vehicle_index")
+                why = reason(r.outcome, fleet)
                 failed.append({"seed": int(r.seed), "sample": int(r["sample"]),
-                               "outcome": r.outcome})  # fmt: skip
+                               "outcome": r.outcome, "reason": why})  # fmt: skip
     return rows, failed
+
+
+def reason(outcome: str, fleet: Any) -> str:
+    """What the run's end says about why it did not succeed: who is short of goal or node.
+
+    ``fleet``: the run's rows of ``runs.parquet`` (a pandas frame, one per vehicle).
+    """
+    off = fleet[~fleet.settled.astype(bool)]
+    parts = []
+    for _, v in off.iterrows():
+        where = "its goal" if v.vehicle_index == 0 else "its node"
+        stalled = f", stalled {v.stalled_time_s:.0f} s" if v.stalled_time_s > 0 else ""
+        parts.append(f"{v.vehicle} {v.final_goal_distance_m:.1f} m from {where}{stalled}")
+    if not parts:
+        return outcome
+    if len(parts) > 4:
+        parts = [*parts[:4], f"{len(parts) - 4} more"]
+    return "; ".join(parts)
 
 
 def main(argv: list[str]) -> int:
@@ -98,17 +120,30 @@ def main(argv: list[str]) -> int:
             )
     lines += ["", "Levels:", ""]
     lines += [f"- `{level}`: {text}." for level, text in LEVELS.items()]
-    lines += ["", "## Runs `robust` did not finish", ""]
+    lines += ["", "## Runs `robust` did not finish", "",
+              "Every deadlock with its seed and, from the run's end, the vehicles short of",
+              "their goal or node (distance, and time stalled); timeouts counted.",
+              "docs/safety.md explains each kind.", ""]  # fmt: skip
     for level, (_, failed) in results.items():
         counts: dict[str, int] = {}
         for f in failed:
             counts[f["outcome"]] = counts.get(f["outcome"], 0) + 1
         summary = ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "none"
         lines.append(f"- `{level}`: {summary}.")
-        if failed:
-            seeds = ", ".join(str(f["seed"]) for f in failed[:40])
-            more = f" and {len(failed) - 40} more" if len(failed) > 40 else ""
-            lines.append(f"  Seeds: {seeds}{more} (`runs.parquet` has every one).")
+        stuck = [f for f in failed if f["outcome"] != "timeout"]
+        for f in stuck:  # every run that deadlocked (or worse), with what its end shows
+            lines.append(
+                f"  - {f['outcome']}, seed {f['seed']} (draw {f['sample']}): {f['reason']}"
+            )
+        late = [f for f in failed if f["outcome"] == "timeout"]
+        if late:
+            short = sum("from its goal" in f["reason"] for f in late)
+            seeds = ", ".join(str(f["seed"]) for f in late[:20])
+            more = f" and {len(late) - 20} more" if len(late) > 20 else ""
+            lines.append(
+                f"  - timeouts: {len(late)}, {short} with the leader short of its goal; "
+                f"seeds {seeds}{more} (`runs.parquet` has every one)."
+            )
     (ROOT / "docs" / "safety-results.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.2), sharey=True, layout="constrained")
     for ax, key in zip(axes, ("safety", "goal", "success", "deadlock"), strict=True):
