@@ -112,6 +112,7 @@ def test_07_learning_envs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
 
 def test_safety_suite_names_who_is_short_of_goal_or_node() -> None:
     pd = pytest.importorskip("pandas", reason="the sweep extra (pandas) is not installed")
+    pytest.importorskip("pyarrow", reason="the sweep extra (pyarrow) is not installed")
     spec = importlib.util.spec_from_file_location(
         "safety_suite", EXAMPLES / "studies" / "safety_suite.py"
     )

@@ -25,7 +25,7 @@ from formnav.behaviour.selection import (
     follower_member,
     settle_side,
 )
-from formnav.behaviour.switching import FormationState, swap_member, swap_pair
+from formnav.behaviour.switching import SWAP_GAIN, FormationState, swap_member, swap_pair
 from formnav.config import PRESETS
 from formnav.model.control import forward_steering, tracking_errors
 from formnav.model.limitcycle import drivable_growth
@@ -1026,36 +1026,34 @@ def test_swap_pair_trades_the_nodes_of_a_follower_stuck_behind_one_at_rest() -> 
     y, th, v = np.zeros(4), np.zeros(4), np.zeros(4)
     stopped = np.array([True, False, True, True])
     cycling = np.zeros(4, dtype=bool)
-    args = (0, 5.0, 0.3, fs, x, y, th, v, stopped, cycling, 2.7, 0.0, 0.0, 0.0)
-    assert swap_pair(*args) == (1, 3)
+
+    def pair(fs: FormationState, **change: np.ndarray) -> tuple[int, int]:
+        a = {"x": x, "v": v, "stopped": stopped, "cycling": cycling, **change}
+        return swap_pair(
+            0, 5.0, 0.3, fs, a["x"], y, th, a["v"], a["stopped"], a["cycling"], 2.7, 0.0,
+            0.0, 0.0,
+        )  # fmt: skip
+
+    assert pair(fs) == (1, 3)
     swap_member(0, 1, 3, fs)
     assert fs.h_new[0].tolist() == [0.0, -10.5, -7.0, -3.5]
     assert fs.e_h[0, 1] == fs.e_h[0, 3] == 0.0  # at once: no moving node for the stop rule
-    # the trade undone would bring them no nearer: no swap back
-    stopped[3] = False
-    assert swap_pair(*args) == (-1, -1)
-    # F1 still moving, F3 not at rest, F3 beyond R_ext, F3 on its own cycle: no trade
-    fs = _column_state([-3.5, -7.0, -10.5])
-    stopped = np.array([True, False, True, True])
-    for change in ("moving", "far", "cycling"):
-        v2, x2, cyc = v.copy(), x.copy(), cycling.copy()
-        if change == "moving":
-            v2[1] = 0.2
-        if change == "far":
-            x2[1] = -13.5
-        if change == "cycling":
-            cyc[3] = True
-        assert swap_pair(0, 5.0, 0.3, fs, x2, y, th, v2, stopped, cyc, 2.7, 0.0, 0.0, 0.0) == (
-            -1,
-            -1,
-        ), change
-    # a follower beside its node (the trade gains less than SWAP_GAIN): no trade
-    x3 = np.array([0.0, -8.9, -7.0, -10.5])
-    fs = _column_state([-10.0, -7.0, -10.5])
-    assert swap_pair(0, 5.0, 0.3, fs, x3, y, th, v, stopped, cycling, 2.7, 0.0, 0.0, 0.0) == (
-        -1,
-        -1,
-    )
+    # undone, the trade would raise the pair's sum (53 -> 81 m²): F3 still at rest, no swap back
+    assert pair(fs) == (-1, -1)
+    # F1 still moving, F3 not latched or not standing, beyond R_ext, on its own cycle
+    fresh = _column_state([-3.5, -7.0, -10.5])
+    v_f1, v_f3 = np.array([0.0, 0.2, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 0.2])
+    unlatched = np.array([True, False, True, False])
+    far, cyc = np.array([0.0, -13.5, -7.0, -10.5]), np.array([False, False, False, True])
+    assert pair(fresh, v=v_f1) == (-1, -1)
+    assert pair(fresh, v=v_f3) == (-1, -1)
+    assert pair(fresh, stopped=unlatched) == (-1, -1)
+    assert pair(fresh, x=far) == (-1, -1)
+    assert pair(fresh, cycling=cyc) == (-1, -1)
+    # the gain threshold: F1's node at h, F3 on its own: the trade gains 4 h + 42 m²
+    assert SWAP_GAIN == 1.0
+    assert pair(_column_state([-10.375, -7.0, -10.5])) == (-1, -1)  # gains 0.5 m²
+    assert pair(_column_state([-10.125, -7.0, -10.5])) == (1, 3)  # gains 1.5 m²
 
 
 def test_swap_nodes_sorts_a_column_out_of_order(engine: str) -> None:
