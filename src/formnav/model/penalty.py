@@ -564,9 +564,11 @@ def fleet_back_offs_into(
     each of them, to first order.
 
     ``free`` ``(N,)``: the vehicles the loop lets back off at all (followers driven by
-    their own law, not on their own limit cycle, away from obstacles, with a recent
-    leader state).  A free follower i that is not held by its own stop rule
-    (``stopped``: it is not at rest on a static target) *wants* to back off when it
+    their own law, with a recent leader state, and either away from obstacles and off
+    their own limit cycle or where reversing straight back moves the footprint away
+    from every obstacle near, :func:`formnav.sensing.contact.backs_away`).  A free
+    follower i that is not held by its own stop rule (``stopped``: it is not at rest on
+    a static target) *wants* to back off when it
     stands (speed below :data:`BACK_OFF_STANDING`) and a standing vehicle j lies within
     ``R_ext`` in its forward half-plane that will not move first:
 

@@ -583,6 +583,7 @@ def _member_steps(
             ctrl, lim = _vehicle(ctrl_all, lim_all, b, i)
             ftx, fty, ftth, ftv, ftc = node.x, node.y, node.theta, node_v, node.c
             f_on = False
+            was_cycling = avoid.f_active[b, i]  # on its own cycle at the start of the step
             if following:  # its own limit cycle while its way to the node is blocked
                 look = safety.follower_lookahead
                 reach = look + v[b, i] * v[b, i] / (2.0 * lim.a_max)  # braking, then look
@@ -625,6 +626,7 @@ def _member_steps(
                 safety.reverse_back
                 and free_all[b, i]
                 and not f_on
+                and not was_cycling
                 and law.v_raw < 0.0
                 and err.ex < 0.0
                 and far_from_obstacles(
