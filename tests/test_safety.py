@@ -1030,8 +1030,7 @@ def test_swap_pair_trades_the_nodes_of_a_follower_stuck_behind_one_at_rest() -> 
     def pair(fs: FormationState, **change: np.ndarray) -> tuple[int, int]:
         a = {"x": x, "v": v, "stopped": stopped, "cycling": cycling, **change}
         return swap_pair(
-            0, 5.0, 0.3, fs, a["x"], y, th, a["v"], a["stopped"], a["cycling"], 2.7, 0.0,
-            0.0, 0.0,
+            0, fs, a["x"], y, th, a["v"], a["stopped"], a["cycling"], 2.7, 0.0, 0.0, 0.0
         )  # fmt: skip
 
     assert pair(fs) == (1, 3)
@@ -1054,6 +1053,12 @@ def test_swap_pair_trades_the_nodes_of_a_follower_stuck_behind_one_at_rest() -> 
     assert SWAP_GAIN == 1.0
     assert pair(_column_state([-10.375, -7.0, -10.5])) == (-1, -1)  # gains 0.5 m²
     assert pair(_column_state([-10.125, -7.0, -10.5])) == (1, 3)  # gains 1.5 m²
+    # the gain is that of the nodes handed over (the nominal ones), not of where a switch
+    # still settling has them now: with e_h = 31 m, k_r = 0.3 and 5 s since the switch,
+    # F1's node lies at -3.5 - 31 e^-1.5 = -10.42 m, where trading would gain under 1 m²
+    settling = _column_state([-3.5, -7.0, -10.5])
+    settling.e_h[0, 1] = 31.0
+    assert pair(settling) == (1, 3)
 
 
 def test_swap_nodes_sorts_a_column_out_of_order(engine: str) -> None:

@@ -103,20 +103,21 @@ SWAP_GAIN = 1.0
 
 
 @jit(inline=True)
-def sfr_node(
-    b: int, q: int, t: float, k_r: float, fs: FormationState, xl: float, yl: float, thl: float
+def nominal_node(
+    b: int, q: int, fs: FormationState, xl: float, yl: float, thl: float
 ) -> tuple[float, float]:
-    """Position of follower ``q``'s node at ``t`` (its SFR coordinates, Eqs. (15), (20)-(21))."""
-    elapsed = t - fs.t_switch[b, 0]
-    h, _ = sfr_longitudinal(fs.h_new[b, q], fs.e_h[b, q], k_r, elapsed)
-    l, _ = sfr_lateral(fs.l[b, q], fs.e_l[b, q], k_r, elapsed)
-    nx, ny = node_position(xl, yl, thl, h, l)
+    """Position of follower ``q``'s nominal node in the shape in force (Eq. (15)).
+
+    Where its node ends once the SFR transition of the last switch (Eqs. (20)-(21))
+    has settled: ``(h_new, l)``.
+    """
+    nx, ny = node_position(xl, yl, thl, fs.h_new[b, q], fs.l[b, q])
     return float(nx), float(ny)
 
 
 @jit(inline=True)
 def swap_pair(
-    b: int, t: float, k_r: float, fs: FormationState, x: FloatArray, y: FloatArray,
+    b: int, fs: FormationState, x: FloatArray, y: FloatArray,
     theta: FloatArray, v: FloatArray, stopped: BoolArray, cycling: BoolArray, r_ext: float,
     xl: float, yl: float, thl: float,
 ) -> tuple[int, int]:  # fmt: skip
@@ -126,9 +127,10 @@ def swap_pair(
     ``j`` at rest on its node (``stopped``, standing, within ``R_ext`` in ``i``'s forward
     half-plane) waits for good when its node lies beyond ``j``: ``j`` never moves, and
     backing off only brings ``i`` back to the same place.  When trading nodes lowers the
-    pair's summed squared distance to their nodes by more than :data:`SWAP_GAIN`, they
-    trade: ``j`` (now bound for the far node) drives on and ``i`` takes ``j``'s.  So a
-    column whose order the followers do not keep sorts itself, one trade at a time.
+    pair's summed squared distance to their nominal nodes (:func:`nominal_node`, those
+    :func:`swap_member` hands over) by more than :data:`SWAP_GAIN`, they trade: ``j``
+    (now bound for the far node) drives on and ``i`` takes ``j``'s.  So a column whose
+    order the followers do not keep sorts itself, one trade at a time.
     ``x, y, theta, v, stopped`` ``(N,)`` (the poses the controllers see); ``cycling``
     ``(N,)``: followers on their own limit cycle take no part.  The first pair in the
     fleet's order; one per step.
@@ -144,8 +146,8 @@ def swap_pair(
             dx, dy = x[j] - x[i], y[j] - y[i]
             if dx * dx + dy * dy >= r_ext * r_ext or dx * ci + dy * si <= 0.0:
                 continue
-            nix, niy = sfr_node(b, i, t, k_r, fs, xl, yl, thl)
-            njx, njy = sfr_node(b, j, t, k_r, fs, xl, yl, thl)
+            nix, niy = nominal_node(b, i, fs, xl, yl, thl)
+            njx, njy = nominal_node(b, j, fs, xl, yl, thl)
             now = (nix - x[i]) ** 2 + (niy - y[i]) ** 2 + (njx - x[j]) ** 2 + (njy - y[j]) ** 2
             traded = (njx - x[i]) ** 2 + (njy - y[i]) ** 2 + (nix - x[j]) ** 2 + (niy - y[j]) ** 2
             if traded < now - SWAP_GAIN:

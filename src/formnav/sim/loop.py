@@ -534,7 +534,7 @@ def _member_steps(
                 vl, cl, cl_rate = last[4], last[5], 0.0
         if safety.swap_nodes and not stale and not commanding:  # out of order: trade nodes
             swap_i, swap_j = swap_pair(
-                b, t, k_r, fs, pxb, pyb, pthb, v[b], stopped[b], avoid.f_active[b],
+                b, fs, pxb, pyb, pthb, v[b], stopped[b], avoid.f_active[b],
                 r_ext_space, xl, yl, thl,
             )  # fmt: skip
             if swap_i > 0:
