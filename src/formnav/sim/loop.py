@@ -313,6 +313,7 @@ def _member_steps(
     following = safety.follower_avoidance and aparams.enabled
     side_band = safety.side_band if safety.stable_side else -1.0  # < 0: the side stays
     r_turn = params.r_turn[b]
+    near_reach = aparams.margin + safety.follower_lookahead  # obstacles near a follower
     near_pass = stop_rule.enabled  # targets within d_pass are left to the stop rule
     faults = params.faults
     # the poses the controllers see: the true ones, or each vehicle's own estimate
@@ -544,7 +545,6 @@ def _member_steps(
         if backing_off or safety.reverse_back:  # who may reverse at all
             free = free_all[b]
             free[0] = False  # the leader never does
-            near_reach = aparams.margin + safety.follower_lookahead
             for i in range(1, n):
                 free[i] = (
                     not stale
@@ -629,9 +629,7 @@ def _member_steps(
                 and not was_cycling
                 and law.v_raw < 0.0
                 and err.ex < 0.0
-                and far_from_obstacles(
-                    px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead
-                )
+                and far_from_obstacles(px[b, i], py[b, i], obs, n_obs, near_reach)
                 and err.d < 2.0 * lim.wheelbase / np.tan(lim.gamma_max)
                 and rear_clear(pxb, pyb, pthb, v[b], stopped[b],
                                params.braking_reach + params.safety.spacing_margin,
@@ -653,8 +651,6 @@ def _member_steps(
             # stand (straight back); an obstacle either could reach comes first (for the
             # back-off, `free` above checked it, the vehicle's own law and the link)
             backs = backing_off and avoid.backing[b, i]
-            if backing_off:
-                avoid.backing[b, i] = backs
             steps_aside = (
                 side_stepping
                 and own
@@ -662,9 +658,7 @@ def _member_steps(
                 and side[i] != 0.0
                 and not backs
                 and not reverses
-                and far_from_obstacles(
-                    px[b, i], py[b, i], obs, n_obs, aparams.margin + safety.follower_lookahead
-                )
+                and far_from_obstacles(px[b, i], py[b, i], obs, n_obs, near_reach)
             )
             if backs:
                 gamma_i = 0.0
