@@ -306,6 +306,18 @@ def _every_step_minima(log: RunLog) -> tuple[np.ndarray, np.ndarray]:
         ("avoid-formation", ["time.duration=47.13"]),  # not a whole number of blocks
         ("cluttered", ["time.duration=30"]),
         ("paper", ["time.duration=25"]),  # follower 1 waits: blocks of one pose
+        # every vehicle starts beside a small square and drives away from it: the first
+        # block's walk back from its last pose meets a new minimum at every step, and
+        # takes the steps left best first (point and footprint, circle and polygons)
+        (
+            "avoid-formation",
+            [
+                "time.duration=20",
+                "obstacles=[{kind: circle, center: [-8.0, -1.5], radius: 1.5}, {kind: "
+                "rectangle, center: [-2.0, 0.5], length: 0.8, width: 0.8}, {kind: polygon, "
+                "vertices: [[-9, 2], [-7, 2], [-8, 4]]}]",
+            ],
+        ),
     ],
 )
 def test_block_minima_equal_every_step_evaluated(scenario: str, overrides: list[str]) -> None:

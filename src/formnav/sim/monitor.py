@@ -75,6 +75,9 @@ BLOCK_STEPS = 128
 #: the obstacle's keeps one clearance for many steps, which no bound can tell from a lower
 #: one by less than a rounding error).
 TIE_M = 1e-12
+#: Exact evaluations in a row after which :func:`monitor_block` takes a block's steps
+#: left best first instead of walking back.
+BEST_FIRST_AFTER = 8
 #: Entries of :attr:`RunStats.blk_work`: a flag and two exact answers' records.
 WORK_SLOTS = 15
 
@@ -977,8 +980,12 @@ def monitor_block(
     the last one, against the bounds of the nearest exact answer after them: a step not
     ruled out gets a second bound (its own corners on the line; for the reference point,
     :func:`ellipse_lower_bound`), then an exact answer, which bounds the steps before it.
-    Two passes, so that every step is held against the smallest value of the block's last
-    poses over all obstacles.
+    A walk back towards a minimum inside the block meets a new minimum at every step,
+    and evaluates each (a block in which the vehicle moves away from where it came
+    closest, such as a run's first): after :data:`BEST_FIRST_AFTER` exact answers in a
+    row the steps left go best first (``_best_first_point``,
+    ``_best_first_footprint``).  Two passes, so that every step is held against the
+    smallest value of the block's last poses over all obstacles.
 
     Called when the block is full, and at the end of a call of the loop
     (``flush_each_call``) or by :func:`formnav.sim.engine.flush`.  Compiled on its own,
@@ -1035,20 +1042,29 @@ def monitor_block(
             work[i, o, 0] = flags
         # pass 2: the block's other steps, from the last one back: each ruled out by the
         # bounds of the nearest exact answer after it, or evaluated exactly (its answer
-        # then bounds the steps before it)
+        # then bounds the steps before it).  Walking back towards a minimum inside the
+        # block, every step is lower than the last and evaluated: after
+        # BEST_FIRST_AFTER evaluations in a row, the steps left go best first
+        # (``_best_first_point``, ``_best_first_footprint``)
+        poses = blk_pose[i]
         for o in range(n_obs):
             flags = work[i, o, 0]
             if flags == 0.0:
                 continue
             c, s = rot[o, 0], rot[o, 1]
-            pca, fpa = pc_dir[i, o], fp_dir[i, o]
             pc_own, fp_own = work[i, o, 1:6], work[i, o, 6:15]  # this pass's exact answers
+            pca, fpa = pc_dir[i, o], fp_dir[i, o]
+            point, foot = flags != 2.0, flags != 1.0  # what is still looked at
+            streak_p, streak_f = 0, 0
             for j in range(m - 2, -1, -1):
-                xj, yj, tj = blk_pose[i, j, 0], blk_pose[i, j, 1], blk_pose[i, j, 2]
+                if not (point or foot):
+                    break
+                xj, yj, tj = poses[j, 0], poses[j, 1], poses[j, 2]
                 if xj == xe and yj == ye and tj == te:
                     continue  # the last pose's own answer
                 low = min_clearance[i] - TIE_M
-                if flags != 2.0 and (pca[0] != pca[0] or pca[0] * xj + pca[1] * yj - pca[2] < low):
+                # -- the reference point's clearance to the enclosing ellipse
+                if point and not (pca[0] == pca[0] and pca[0] * xj + pca[1] * yj - pca[2] >= low):
                     crude = ellipse_lower_bound(xj, yj, enclosing[o], c, s)
                     if not (crude >= low and crude > 0.0):  # (a bound only outside; exact
                         # for a circle)
@@ -1057,13 +1073,21 @@ def monitor_block(
                         min_clearance[i] = min(min_clearance[i], dist)
                         if pc_own[0] == pc_own[0]:
                             pca = pc_own
-                if flags == 1.0:
+                        streak_p += 1
+                        if streak_p == BEST_FIRST_AFTER:
+                            _best_first_point(poses, j, xe, ye, te, enclosing[o], c, s, o, pca,
+                                              pc_own, min_clearance, i, near_t[i], near_k[i],
+                                              blk_trav[i])  # fmt: skip
+                            point = False
+                if not foot:
                     continue
-                anchored = fpa[0] == fpa[0]
+                # -- the footprint's clearance to the obstacle: the answer's line moved with
+                # the vehicle less the turn's allowance, the step's own corners on the
+                # line, then the exact distance
                 low = min_fp[i] - TIE_M
+                anchored = fpa[0] == fpa[0]
                 if anchored and corner_shift(fpa, xj, yj, tj, mp.fp_radius) >= low:
                     continue
-                # the turn's allowance was too coarse: the corners of this pose, on the line
                 footprint_into(spare, xj, yj, tj, mp.length, mp.width, mp.rear_overhang)
                 if anchored and corner_bound(spare, fpa) >= low:
                     continue
@@ -1072,3 +1096,157 @@ def monitor_block(
                 min_fp[i] = min(min_fp[i], gap)
                 if fp_own[0] == fp_own[0]:
                     fpa = fp_own
+                streak_f += 1
+                if streak_f == BEST_FIRST_AFTER:
+                    _best_first_footprint(poses, j, xe, ye, te, o, prim, ellipses, edges, fpa,
+                                          fp_own, min_fp, i, spare, blk_trav[i], mp)  # fmt: skip
+                    foot = False
+
+
+@jit(inline=True)
+def _best_first_point(
+    poses: FloatArray, m: int, xe: float, ye: float, te: float, e: FloatArray, c: float,
+    s: float, o: int, pca: FloatArray, pc_own: FloatArray, min_clearance: FloatArray,
+    i: int, near_t: FloatArray, near_k: IntArray, sc: FloatArray,
+) -> None:  # fmt: skip
+    """The reference point's smallest clearance over the block's steps ``[0, m)``, best first.
+
+    Each open step's lower bound in ``sc`` (``blk_trav[i]``: the path lengths are read in
+    pass 1 only, and the next block writes them again; ``inf``: done) is the largest of
+    the supporting lines of the exact answers so far (``pca`` the latest, ``pc_own``
+    this pass's scratch).  The step with the smallest bound is ruled out by the crude
+    bound or evaluated exactly, its line raising every open bound; until no open bound
+    is below the smallest clearance.  Along a path the clearance is convex between
+    passes, so a few tangents at the lowest bounds reach its minimum (cutting planes).
+    """
+    n_open, jb = _open_line(sc, poses, m, xe, ye, te, pca)
+    while n_open > 0 and not sc[jb] >= min_clearance[i] - TIE_M:
+        xj, yj = poses[jb, 0], poses[jb, 1]
+        sc[jb] = np.inf
+        n_open -= 1
+        crude = ellipse_lower_bound(xj, yj, e, c, s)
+        if crude >= min_clearance[i] - TIE_M and crude > 0.0:
+            jb = _smallest(sc, m)
+            continue
+        dist = point_clearance(xj, yj, e, c, s, near_t, near_k, o, np.int64(-2), pc_own)
+        min_clearance[i] = min(min_clearance[i], dist)
+        jb = _raise_line(sc, poses, m, pc_own)
+
+
+@jit(inline=True)
+def _best_first_footprint(
+    poses: FloatArray, m: int, xe: float, ye: float, te: float, o: int, prim: IntArray,
+    ellipses: FloatArray, edges: FloatArray, fpa: FloatArray, fp_own: FloatArray,
+    min_fp: FloatArray, i: int, spare: FloatArray, sc: FloatArray, mp: MonitorParams,
+) -> None:  # fmt: skip
+    """``_best_first_point`` for the footprint's smallest clearance to obstacle ``o``.
+
+    Bounds: the answers' lines moved to each step's pose (:func:`corner_shift`), then the
+    step's own corners on the latest line (:func:`corner_bound`), then the exact distance.
+    """
+    n_open, jb = _open_shift(sc, poses, m, xe, ye, te, fpa, mp.fp_radius)
+    while n_open > 0 and not sc[jb] >= min_fp[i] - TIE_M:
+        xj, yj, tj = poses[jb, 0], poses[jb, 1], poses[jb, 2]
+        sc[jb] = np.inf
+        n_open -= 1
+        footprint_into(spare, xj, yj, tj, mp.length, mp.width, mp.rear_overhang)
+        if fpa[0] == fpa[0] and corner_bound(spare, fpa) >= min_fp[i] - TIE_M:
+            jb = _smallest(sc, m)
+            continue
+        gap = footprint_clearance(spare, o, prim, ellipses, edges, fp_own)
+        anchor_pose(fp_own, spare, xj, yj, tj)
+        min_fp[i] = min(min_fp[i], gap)
+        if fp_own[0] == fp_own[0]:
+            fpa = fp_own
+        jb = _raise_shift(sc, poses, m, fp_own, mp.fp_radius)
+
+
+@jit(inline=True)
+def _open_line(
+    sc: FloatArray, poses: FloatArray, m: int, xe: float, ye: float, te: float,
+    pcd: FloatArray,
+) -> tuple[int, int]:  # fmt: skip
+    """Open the block's steps in ``sc``, each bounded by the line of the answer ``pcd``.
+
+    Every step but the last pose (and repeats of it) opens, at the supporting line of
+    the point's answer ``pcd`` (NaN: ``-inf``).  Returns how many are open, and the step
+    of the smallest bound.
+    """
+    n_open, jb = 0, 0
+    for j in range(m):
+        if poses[j, 0] == xe and poses[j, 1] == ye and poses[j, 2] == te:
+            sc[j] = np.inf  # the last pose's own answer
+        else:
+            n_open += 1
+            sc[j] = -np.inf
+            if pcd[0] == pcd[0]:
+                sc[j] = pcd[0] * poses[j, 0] + pcd[1] * poses[j, 1] - pcd[2]
+        if sc[j] < sc[jb]:
+            jb = j
+    return n_open, jb
+
+
+@jit(inline=True)
+def _open_shift(
+    sc: FloatArray, poses: FloatArray, m: int, xe: float, ye: float, te: float,
+    fpd: FloatArray, fp_radius: float,
+) -> tuple[int, int]:  # fmt: skip
+    """``_open_line`` for the footprint: the answer ``fpd`` moved to each step's pose.
+
+    (:func:`corner_shift`.)
+    """
+    n_open, jb = 0, 0
+    for j in range(m):
+        if poses[j, 0] == xe and poses[j, 1] == ye and poses[j, 2] == te:
+            sc[j] = np.inf
+        else:
+            n_open += 1
+            sc[j] = -np.inf
+            if fpd[0] == fpd[0]:
+                sc[j] = corner_shift(fpd, poses[j, 0], poses[j, 1], poses[j, 2], fp_radius)
+        if sc[j] < sc[jb]:
+            jb = j
+    return n_open, jb
+
+
+@jit(inline=True)
+def _raise_line(sc: FloatArray, poses: FloatArray, m: int, pcd: FloatArray) -> int:
+    """Raise each open step's bound to the line of a fresh answer ``pcd`` (NaN: none).
+
+    Returns the step of the smallest bound.
+    """
+    if pcd[0] != pcd[0]:
+        return _smallest(sc, m)
+    jb = 0
+    for j in range(m):
+        if sc[j] < np.inf:
+            sc[j] = max(sc[j], pcd[0] * poses[j, 0] + pcd[1] * poses[j, 1] - pcd[2])
+        if sc[j] < sc[jb]:
+            jb = j
+    return jb
+
+
+@jit(inline=True)
+def _raise_shift(
+    sc: FloatArray, poses: FloatArray, m: int, fpd: FloatArray, fp_radius: float
+) -> int:
+    """``_raise_line`` for the footprint's answer ``fpd`` (:func:`corner_shift`)."""
+    if fpd[0] != fpd[0]:
+        return _smallest(sc, m)
+    jb = 0
+    for j in range(m):
+        if sc[j] < np.inf:
+            sc[j] = max(sc[j], corner_shift(fpd, poses[j, 0], poses[j, 1], poses[j, 2], fp_radius))
+        if sc[j] < sc[jb]:
+            jb = j
+    return jb
+
+
+@jit(inline=True)
+def _smallest(sc: FloatArray, m: int) -> int:
+    """The step of the smallest bound in ``sc[:m]``."""
+    jb = 0
+    for j in range(1, m):
+        if sc[j] < sc[jb]:
+            jb = j
+    return jb
