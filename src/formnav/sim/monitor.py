@@ -75,8 +75,8 @@ BLOCK_STEPS = 128
 #: the obstacle's keeps one clearance for many steps, which no bound can tell from a lower
 #: one by less than a rounding error).
 TIE_M = 1e-12
-#: Exact evaluations in a row after which :func:`monitor_block` takes a block's steps
-#: left best first instead of walking back.
+#: Exact evaluations of one clearance in a block's walk back after which
+#: :func:`monitor_block` takes the block's steps left best first.
 BEST_FIRST_AFTER = 8
 #: Entries of :attr:`RunStats.blk_work`: a flag and two exact answers' records.
 WORK_SLOTS = 15
@@ -982,8 +982,8 @@ def monitor_block(
     :func:`ellipse_lower_bound`), then an exact answer, which bounds the steps before it.
     A walk back towards a minimum inside the block meets a new minimum at every step,
     and evaluates each (a block in which the vehicle moves away from where it came
-    closest, such as a run's first): after :data:`BEST_FIRST_AFTER` exact answers in a
-    row the steps left go best first (``_best_first_point``,
+    closest, such as a run's first): after :data:`BEST_FIRST_AFTER` exact answers of
+    one clearance its steps left go best first (``_best_first_point``,
     ``_best_first_footprint``).  Two passes, so that every step is held against the
     smallest value of the block's last poses over all obstacles.
 
@@ -1044,7 +1044,7 @@ def monitor_block(
         # bounds of the nearest exact answer after it, or evaluated exactly (its answer
         # then bounds the steps before it).  Walking back towards a minimum inside the
         # block, every step is lower than the last and evaluated: after
-        # BEST_FIRST_AFTER evaluations in a row, the steps left go best first
+        # BEST_FIRST_AFTER evaluations of a clearance, its steps left go best first
         # (``_best_first_point``, ``_best_first_footprint``)
         poses = blk_pose[i]
         for o in range(n_obs):
@@ -1064,36 +1064,31 @@ def monitor_block(
                     continue  # the last pose's own answer
                 low = min_clearance[i] - TIE_M
                 # -- the reference point's clearance to the enclosing ellipse
-                if point and not (pca[0] == pca[0] and pca[0] * xj + pca[1] * yj - pca[2] >= low):
-                    crude = ellipse_lower_bound(xj, yj, enclosing[o], c, s)
-                    if not (crude >= low and crude > 0.0):  # (a bound only outside; exact
-                        # for a circle)
-                        dist = point_clearance(xj, yj, enclosing[o], c, s, near_t[i], near_k[i],
-                                               o, np.int64(-2), pc_own)  # fmt: skip
-                        min_clearance[i] = min(min_clearance[i], dist)
-                        if pc_own[0] == pc_own[0]:
-                            pca = pc_own
-                        streak_p += 1
-                        if streak_p == BEST_FIRST_AFTER:
-                            _best_first_point(poses, j, xe, ye, te, enclosing[o], c, s, o, pca,
-                                              pc_own, min_clearance, i, near_t[i], near_k[i],
-                                              blk_trav[i])  # fmt: skip
-                            point = False
+                looked = point and not (
+                    pca[0] == pca[0] and pca[0] * xj + pca[1] * yj - pca[2] >= low
+                )
+                if looked and _point_look(xj, yj, enclosing[o], c, s, o, pc_own, min_clearance,
+                                          i, near_t[i], near_k[i]):  # fmt: skip
+                    if pc_own[0] == pc_own[0]:
+                        pca = pc_own
+                    streak_p += 1
+                    if streak_p == BEST_FIRST_AFTER:
+                        _best_first_point(poses, j, xe, ye, te, enclosing[o], c, s, o, pca,
+                                          pc_own, min_clearance, i, near_t[i], near_k[i],
+                                          blk_trav[i])  # fmt: skip
+                        point = False
                 if not foot:
                     continue
                 # -- the footprint's clearance to the obstacle: the answer's line moved with
                 # the vehicle less the turn's allowance, the step's own corners on the
                 # line, then the exact distance
-                low = min_fp[i] - TIE_M
-                anchored = fpa[0] == fpa[0]
-                if anchored and corner_shift(fpa, xj, yj, tj, mp.fp_radius) >= low:
+                if fpa[0] == fpa[0] and corner_shift(fpa, xj, yj, tj, mp.fp_radius) >= (
+                    min_fp[i] - TIE_M
+                ):
                     continue
-                footprint_into(spare, xj, yj, tj, mp.length, mp.width, mp.rear_overhang)
-                if anchored and corner_bound(spare, fpa) >= low:
+                if not _footprint_look(xj, yj, tj, o, prim, ellipses, edges, fpa, fp_own, min_fp,
+                                       i, spare, mp):  # fmt: skip
                     continue
-                gap = footprint_clearance(spare, o, prim, ellipses, edges, fp_own)
-                anchor_pose(fp_own, spare, xj, yj, tj)
-                min_fp[i] = min(min_fp[i], gap)
                 if fp_own[0] == fp_own[0]:
                     fpa = fp_own
                 streak_f += 1
@@ -1101,6 +1096,46 @@ def monitor_block(
                     _best_first_footprint(poses, j, xe, ye, te, o, prim, ellipses, edges, fpa,
                                           fp_own, min_fp, i, spare, blk_trav[i], mp)  # fmt: skip
                     foot = False
+
+
+@jit(inline=True)
+def _point_look(
+    x: float, y: float, e: FloatArray, c: float, s: float, o: int, pc_own: FloatArray,
+    min_clearance: FloatArray, i: int, near_t: FloatArray, near_k: IntArray,
+) -> bool:  # fmt: skip
+    """One block step's point clearance, its line bound having failed: ruled out or evaluated.
+
+    False: the crude bound (:func:`ellipse_lower_bound`; a bound only outside, exact for
+    a circle) rules it out.  True: evaluated exactly into ``min_clearance[i]``, the
+    answer in ``pc_own``.
+    """
+    crude = ellipse_lower_bound(x, y, e, c, s)
+    if crude >= min_clearance[i] - TIE_M and crude > 0.0:
+        return False
+    dist = point_clearance(x, y, e, c, s, near_t, near_k, o, np.int64(-2), pc_own)
+    min_clearance[i] = min(min_clearance[i], dist)
+    return True
+
+
+@jit(inline=True)
+def _footprint_look(
+    x: float, y: float, th: float, o: int, prim: IntArray, ellipses: FloatArray,
+    edges: FloatArray, fpa: FloatArray, fp_own: FloatArray, min_fp: FloatArray, i: int,
+    spare: FloatArray, mp: MonitorParams,
+) -> bool:  # fmt: skip
+    """One block step's footprint clearance, its moved-line bound having failed.
+
+    False: its own corners on the line of the answer ``fpa`` rule it out
+    (:func:`corner_bound`).  True: evaluated exactly into ``min_fp[i]``, the answer
+    and its pose in ``fp_own``.
+    """
+    footprint_into(spare, x, y, th, mp.length, mp.width, mp.rear_overhang)
+    if fpa[0] == fpa[0] and corner_bound(spare, fpa) >= min_fp[i] - TIE_M:
+        return False
+    gap = footprint_clearance(spare, o, prim, ellipses, edges, fp_own)
+    anchor_pose(fp_own, spare, x, y, th)
+    min_fp[i] = min(min_fp[i], gap)
+    return True
 
 
 @jit(inline=True)
@@ -1121,16 +1156,13 @@ def _best_first_point(
     """
     n_open, jb = _open_line(sc, poses, m, xe, ye, te, pca)
     while n_open > 0 and not sc[jb] >= min_clearance[i] - TIE_M:
-        xj, yj = poses[jb, 0], poses[jb, 1]
         sc[jb] = np.inf
         n_open -= 1
-        crude = ellipse_lower_bound(xj, yj, e, c, s)
-        if crude >= min_clearance[i] - TIE_M and crude > 0.0:
+        if _point_look(poses[jb, 0], poses[jb, 1], e, c, s, o, pc_own, min_clearance, i,
+                       near_t, near_k):  # fmt: skip
+            jb = _raise_line(sc, poses, m, pc_own)
+        else:
             jb = _smallest(sc, m)
-            continue
-        dist = point_clearance(xj, yj, e, c, s, near_t, near_k, o, np.int64(-2), pc_own)
-        min_clearance[i] = min(min_clearance[i], dist)
-        jb = _raise_line(sc, poses, m, pc_own)
 
 
 @jit(inline=True)
@@ -1146,16 +1178,12 @@ def _best_first_footprint(
     """
     n_open, jb = _open_shift(sc, poses, m, xe, ye, te, fpa, mp.fp_radius)
     while n_open > 0 and not sc[jb] >= min_fp[i] - TIE_M:
-        xj, yj, tj = poses[jb, 0], poses[jb, 1], poses[jb, 2]
         sc[jb] = np.inf
         n_open -= 1
-        footprint_into(spare, xj, yj, tj, mp.length, mp.width, mp.rear_overhang)
-        if fpa[0] == fpa[0] and corner_bound(spare, fpa) >= min_fp[i] - TIE_M:
+        if not _footprint_look(poses[jb, 0], poses[jb, 1], poses[jb, 2], o, prim, ellipses,
+                               edges, fpa, fp_own, min_fp, i, spare, mp):  # fmt: skip
             jb = _smallest(sc, m)
             continue
-        gap = footprint_clearance(spare, o, prim, ellipses, edges, fp_own)
-        anchor_pose(fp_own, spare, xj, yj, tj)
-        min_fp[i] = min(min_fp[i], gap)
         if fp_own[0] == fp_own[0]:
             fpa = fp_own
         jb = _raise_shift(sc, poses, m, fp_own, mp.fp_radius)
