@@ -262,6 +262,53 @@ def test_large_fleet_pair_skipping_misses_nothing(penalty: str) -> None:
     if penalty == "false":
         assert below > 0.0  # the case exercised pairs inside R_int
     assert st.pair_next[0].max() > 0.0  # pairs were skipped
+    assert 0 < st.pair_listed[0, 0] < n * (n - 1) // 2  # and the list held only some
+
+
+def test_pair_list_holds_every_pair_within_its_span() -> None:
+    """A large fleet's pair list (grid of cells) against every pair's distance.
+
+    The points are clustered (several per cell, empty cells between), the list made
+    three times as they move (the grid's order kept from one list to the next); a
+    non-finite position lists every pair; a pair in contact that leaves the list is
+    no longer marked as touching.
+    """
+    from formnav.sim.monitor import PAIR_HORIZON_M, _list_pairs
+
+    rng = np.random.default_rng(7)
+    n = 80
+    centres = rng.uniform(-40.0, 40.0, (8, 2))
+    pts = centres[rng.integers(0, 8, n)] + rng.normal(0.0, 2.5, (n, 2))
+    cells = np.full((2, n), -1, dtype=np.int64)
+    pair_list = np.zeros(n * (n - 1) // 2, dtype=np.int64)
+    listed = np.array([-1])
+    touching = np.zeros((n, n), dtype=bool)
+    iu, ju = np.triu_indices(n, 1)
+    got: list[tuple[int, int]] = []
+    for trial in range(3):
+        x, y = pts[:, 0].copy(), pts[:, 1].copy()
+        if trial == 2:
+            i0, j0 = got[0]  # a listed pair in contact leaves the list
+            touching[i0, j0] = True
+            x[j0] = x[i0] + 200.0
+        travelled = np.full(n, float(trial))
+        # span: max(fleet minimum 1.2, R_int 1.0 + margin 0.4, R_int, reach 1.6) + horizon
+        _list_pairs(x, y, np.ones(n), travelled, 1.6, 1.2, 0.4, 1.0, True, touching,
+                    pair_list, listed, np.zeros(n), cells)  # fmt: skip
+        span = 1.6 + PAIR_HORIZON_M
+        d = np.hypot(x[ju] - x[iu], y[ju] - y[iu])
+        want = {(int(i), int(j)) for i, j, dd in zip(iu, ju, d, strict=True) if dd <= span}
+        got = [(int(c) // n, int(c) % n) for c in pair_list[: listed[0]]]
+        assert len(got) == len(set(got))
+        assert set(got) == want
+        assert 20 < len(want) < len(iu) // 4  # clustered: some pairs, far from all
+        pts += rng.normal(0.0, 0.3, (n, 2))
+    assert (i0, j0) not in got
+    assert not touching[i0, j0]
+    x[5] = np.nan
+    _list_pairs(x, y, np.ones(n), travelled, 1.6, 1.2, 0.4, 1.0, False, touching,
+                pair_list, listed, np.zeros(n), cells)  # fmt: skip
+    assert listed[0] == len(iu)
 
 
 def _every_step_minima(log: RunLog) -> tuple[np.ndarray, np.ndarray]:

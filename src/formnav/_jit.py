@@ -57,6 +57,7 @@ COMPILED_MODULES = (
     "formnav.behaviour.ellipse",
     "formnav.behaviour.selection",
     "formnav.behaviour.switching",
+    "formnav.model.geometry",
     "formnav.model.penalty",
     "formnav.sim.monitor",
     "formnav.sim.loop",

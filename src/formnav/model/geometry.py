@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from formnav._jit import jit
 from formnav._kern import asf, kernel, wrap_angle
 from formnav._typing import ArrayOrFloat, FloatArray
 
@@ -116,3 +117,56 @@ def ellipse_signed_distance(x: ArrayOrFloat, y: ArrayOrFloat, ellipses: FloatArr
             )
         dist = np.minimum(dist, np.hypot(px - a * np.cos(t), py - b * np.sin(t)))
     return np.asarray(np.where(inside, -dist, dist))
+
+
+@jit(inline=True)
+def grid_sort_into(
+    x: FloatArray, y: FloatArray, cell: float, keys: np.ndarray, order: np.ndarray
+) -> int:
+    """Points ``(N,)`` sorted by the key of their square grid cell of side ``cell``.
+
+    ``keys[i] = (column + 1) · rows + row + 1`` (columns along x from the smallest x, rows
+    along y), so the cells of one column are consecutive and the 3 × 3 cells around
+    key ``c`` are the keys ``c + d · rows − 1 … c + d · rows + 1`` for ``d = −1, 0, 1``.
+    ``order`` ``(N,)`` is sorted in place by an insertion sort that starts from the order
+    it holds (from the last call: points that move little stay nearly sorted, so the sort
+    is ``O(N)`` in practice), or from ``0 … N − 1`` when it is not a permutation.
+    Returns ``rows``.  Nothing is allocated (callable without reference counting).
+    """
+    n = x.shape[0]
+    x_min, y_min, y_max = x[0], y[0], y[0]
+    for i in range(1, n):
+        x_min, y_min, y_max = min(x_min, x[i]), min(y_min, y[i]), max(y_max, y[i])
+    rows = int((y_max - y_min) / cell) + 3
+    for i in range(n):
+        keys[i] = (int((x[i] - x_min) / cell) + 1) * rows + int((y[i] - y_min) / cell) + 1
+    valid = True  # the work array holds the previous order (a permutation), or is reset
+    total = 0
+    for p in range(n):
+        valid = valid and 0 <= order[p] < n
+        total += order[p] - p
+    if not valid or total != 0:
+        for i in range(n):
+            order[i] = i
+    for p in range(1, n):
+        o = order[p]
+        key = keys[o]
+        q = p - 1
+        while q >= 0 and keys[order[q]] > key:
+            order[q + 1] = order[q]
+            q -= 1
+        order[q + 1] = o
+    return rows
+
+
+@jit(inline=True)
+def grid_first(keys: np.ndarray, order: np.ndarray, key: int) -> int:
+    """The first position of :func:`grid_sort_into`'s ``order`` whose key is at least ``key``."""
+    lo, hi = 0, order.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if keys[order[mid]] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo

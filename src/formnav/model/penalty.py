@@ -19,7 +19,7 @@ import numpy as np
 from formnav._jit import jit
 from formnav._kern import asf, kernel, maximum, minimum, where
 from formnav._typing import ArrayOrFloat, FloatArray
-from formnav.model.geometry import norm
+from formnav.model.geometry import grid_first, grid_sort_into, norm
 
 #: Fleets up to this size use the dense O(N²) distance matrix.
 DENSE_MAX_N = 48
@@ -148,42 +148,13 @@ def fleet_penalty_into(
                         psi[i], psi[j], nearest[i], nearest[j], f_i, f_j, d, r_ext, product
                     )
         return
-    # Grid of R_ext cells: keys of the vehicles' cells, sorted by an insertion sort of the
-    # previous step's order (vehicles move little per step, so the order is nearly sorted and
-    # the sort O(N) in practice; O(N log N) for the searches below).
-    x_min, y_min, y_max = x[0], y[0], y[0]  # (a loop: nothing allocated, see jit(nrt=False))
-    for i in range(1, n):
-        x_min, y_min, y_max = min(x_min, x[i]), min(y_min, y[i]), max(y_max, y[i])
-    rows = int((y_max - y_min) / r_ext) + 3
-    for i in range(n):
-        keys[i] = (int((x[i] - x_min) / r_ext) + 1) * rows + int((y[i] - y_min) / r_ext) + 1
-    valid = True  # the work array holds the previous order (a permutation), or is reset
-    total = 0
-    for p in range(n):
-        valid = valid and 0 <= order[p] < n
-        total += order[p] - p
-    if not valid or total != 0:
-        for i in range(n):
-            order[i] = i
-    for p in range(1, n):
-        o = order[p]
-        key = keys[o]
-        q = p - 1
-        while q >= 0 and keys[order[q]] > key:
-            order[q + 1] = order[q]
-            q -= 1
-        order[q + 1] = o
+    # Grid of R_ext cells, sorted from the previous step's order (nearly sorted: O(N) in
+    # practice; O(N log N) for the searches below)
+    rows = grid_sort_into(x, y, r_ext, keys, order)
     for i in range(n):
         for ddx in range(-1, 2):
             first = keys[i] + ddx * rows - 1
-            lo, hi = 0, n  # binary search: first position whose key is >= first
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if keys[order[mid]] < first:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            p = lo
+            p = grid_first(keys, order, first)
             while p < n and keys[order[p]] <= first + 2:
                 j = order[p]
                 if j > i:

@@ -54,7 +54,7 @@ __all__ = ["LOG_FORMAT", "RECORD_FIELDS", "LogError", "RunLog", "ScanLog"]
 #: Recorded quantities, in the order of :class:`~formnav.sim.records.StepRecord`.
 RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(StepRecord))
 #: Layout version of the ``.npz`` files written by :meth:`RunLog.save`.
-LOG_FORMAT = 12
+LOG_FORMAT = 13
 #: ``(B, N)`` array fields of :class:`~formnav.sim.records.FleetState` stored in a log file.
 _FLEET_ARRAYS = ("x", "y", "theta", "v", "gamma", "stopped")
 _RERUN = "re-run the scenario with `formnav run SCENARIO -o DIR` to write DIR/log.npz again"

@@ -291,7 +291,14 @@ def _member_steps(
         stats.deadlock_s[b],
     )
     min_fp, vt, d_at = stats.min_fp[b], stats.vehicle[b], stats.d_at[b]
-    min_pair, pair_next = stats.min_pair[b : b + 1], stats.pair_next[b]
+    pairs = (
+        stats.min_pair[b : b + 1],
+        stats.pair_next[b],
+        stats.pair_list[b],
+        stats.pair_listed[b],
+        stats.pair_from[b],
+        stats.pair_cells[b],
+    )
     block = (
         stats.next_min[b],
         stats.blk_pose[b],
@@ -301,7 +308,7 @@ def _member_steps(
         stats.sweep[b],
         stats.pair_due[b],
     )
-    bounds = (min_fp, near_t, near_k, pc_dir, fp_dir, spare, min_pair, pair_next, block)
+    bounds = (min_fp, near_t, near_k, pc_dir, fp_dir, spare, pairs, block)
     settle, event_t, event_on = stats.settle[b], stats.event_t[b], stats.event_on[b]
     shape_prev, mode_prev = stats.shape_prev[b], stats.mode_prev[b]
     window_t, n_windows = stats.window_t[b], stats.n_windows[b]

@@ -38,7 +38,13 @@ import numpy as np
 from formnav._jit import jit
 from formnav._typing import BoolArray, FloatArray, IntArray
 from formnav.behaviour.ellipse import ellipse_signed_distance, newton_point
-from formnav.model.geometry import NEWTON_ITERATIONS, norm, wrap_to_pi
+from formnav.model.geometry import (
+    NEWTON_ITERATIONS,
+    grid_first,
+    grid_sort_into,
+    norm,
+    wrap_to_pi,
+)
 from formnav.sensing.contact import (
     footprint_into,
     quad_ellipse_nearest,
@@ -68,6 +74,11 @@ EVENT_CAPACITY = 64
 #: ``min_distance_m``); larger ones only the fleet's, and skip the pairs that cannot
 #: have come close enough to matter (:func:`monitor_poses`).
 PAIR_VEHICLES_MAX = 12
+#: How much farther apart than what matters (the fleet's smallest distance, its smallest
+#: margin to ``R_int``, ``R_int``, a contact) a large fleet lists its pairs: the pairs
+#: listed are looked at every step, and the list is made again once some vehicle has
+#: travelled half this since [m] (:func:`monitor_poses`).
+PAIR_HORIZON_M = 1.0
 #: Steps whose poses wait for one look at the smallest clearances (:func:`monitor_block`).
 BLOCK_STEPS = 128
 #: A step whose lower bound is within this of the smallest clearance so far is not
@@ -166,12 +177,20 @@ class RunStats(NamedTuple):
     next_check : (B, N, K, 2) float array
         When obstacle ``k`` is looked at again, for ``M_v`` and for a contact: when the
         corners can have swept this far (path length plus ``fp_radius`` times the turn).
-    sweep : (B, N, 5) float array
+    pair_list : (B, N (N − 1) / 2) int array
+        Above :data:`PAIR_VEHICLES_MAX` vehicles: the pairs ``i n + j`` that were within
+        reach of what matters plus :data:`PAIR_HORIZON_M` when the list was made, the only
+        ones looked at until some vehicle has travelled half that since;
+        ``pair_listed`` ``(B, 1)`` how many (−1: no list yet).
+    pair_from : (B, N) float array
+        Each vehicle's ``travelled`` when the list was made.
+    pair_cells : (B, 2, N) int array
+        Work arrays of the grid that makes the list (cell keys, and the order sorted by
+        them, kept from one list to the next).
+    sweep : (B, N, 4) float array
         The turn so far (sum of the heading's changes), the last heading (NaN: none), the
-        first of the vehicle's ``next_check``, in a large fleet the path length from which
-        its row of pairs is looked at again (the first of its ``pair_next`` less the
-        longest path of the fleet), and what its corners can have swept: the path length
-        plus ``fp_radius`` times the turn.
+        first of the vehicle's ``next_check``, and what its corners can have swept: the
+        path length plus ``fp_radius`` times the turn.
     pair_due : (B, N, N) float array
         When the pair's footprints are looked at again for a contact: once what the
         corners of both can have swept adds up to this.
@@ -240,6 +259,10 @@ class RunStats(NamedTuple):
     pair_min: FloatArray
     min_pair: FloatArray
     pair_next: FloatArray
+    pair_list: IntArray
+    pair_listed: IntArray
+    pair_from: FloatArray
+    pair_cells: IntArray
     pair_contacts: IntArray
     pair_touching: BoolArray
     obstacle_contacts: IntArray
@@ -295,6 +318,10 @@ class RunStats(NamedTuple):
             pair_min=np.full((b_size, n, n), np.inf),
             min_pair=inf_b.copy(),
             pair_next=np.zeros((b_size, n, n)),
+            pair_list=np.zeros((b_size, max(n * (n - 1) // 2, 1)), dtype=np.int64),
+            pair_listed=np.full((b_size, 1), -1, dtype=np.int64),
+            pair_from=np.zeros((b_size, n)),
+            pair_cells=np.full((b_size, 2, n), -1, dtype=np.int64),
             pair_contacts=np.zeros((b_size, n, n), dtype=np.int64),
             pair_touching=np.zeros((b_size, n, n), dtype=bool),
             obstacle_contacts=np.zeros((b_size, n), dtype=np.int64),
@@ -303,7 +330,7 @@ class RunStats(NamedTuple):
             travelled=np.zeros((b_size, n)),
             next_check=np.zeros((b_size, n, max(n_obstacles, 1), 2)),
             sweep=np.stack(
-                (np.zeros(shape), np.full(shape, np.nan), *([np.zeros(shape)] * 3)), axis=-1
+                (np.zeros(shape), np.full(shape, np.nan), *([np.zeros(shape)] * 2)), axis=-1
             ),
             pair_due=np.zeros((b_size, n, n)),
             near_t=np.full((b_size, n, max(n_obstacles, 1)), np.nan),
@@ -458,8 +485,7 @@ def monitor_poses(
         FloatArray,
         FloatArray,
         FloatArray,
-        FloatArray,
-        FloatArray,
+        tuple[FloatArray, FloatArray, IntArray, IntArray, FloatArray, IntArray],
         tuple[FloatArray, FloatArray, FloatArray, IntArray, FloatArray, FloatArray, FloatArray],
     ],
 ) -> tuple[float, float, float, float]:
@@ -480,10 +506,11 @@ def monitor_poses(
     exact answer bounds the clearance from below, and the distance to that answer's
     nearest obstacle point from above; an exact answer is computed only where the bounds
     cannot decide.  ``bounds = (min_fp, near_t, near_k, pc_dir, fp_dir, spare,
-    min_pair, pair_next, block)`` (one argument: a call of more than 30 arguments cannot
-    be inlined), ``min_fp`` ``(N,)`` the smallest footprint clearances; ``min_pair``
-    ``(1,)`` the fleet's smallest pair distance, ``pair_next`` ``(N, N)``
-    (:class:`RunStats`); ``pc_dir`` / ``fp_dir`` ``(N, K, 5)`` / ``(N, K, 9)``: the line
+    pairs, block)`` (one argument: a call of more than 30 arguments cannot
+    be inlined), ``min_fp`` ``(N,)`` the smallest footprint clearances; ``pairs =
+    (min_pair, pair_next, pair_list, pair_listed, pair_from, pair_cells)``: ``min_pair``
+    ``(1,)`` the fleet's smallest pair distance, then the member's rows of those
+    :class:`RunStats` fields; ``pc_dir`` / ``fp_dir`` ``(N, K, 5)`` / ``(N, K, 9)``: the line
     ``(ux, uy, h)`` and nearest point of the last exact answer (NaN: none) of the point
     and of the footprint (:class:`RunStats`); ``near_k`` the step of the last exact point
     clearance (Newton restarts from its answer when it was the previous step); ``spare``
@@ -491,7 +518,8 @@ def monitor_poses(
     ``block = (next_min, blk_pose, blk_trav, blk_n, blk_work, sweep, pair_due)`` the
     member's rows of those :class:`RunStats` fields.
     """
-    min_fp, near_t, near_k, pc_dir, fp_dir, spare, min_pair, pair_next, block = bounds
+    min_fp, near_t, near_k, pc_dir, fp_dir, spare, pairs, block = bounds
+    min_pair, pair_next, pair_list, listed, pair_from, cells = pairs
     n = x.shape[0]
     contact = False
     below = False
@@ -505,63 +533,76 @@ def monitor_poses(
     # vehicle's corners can have swept since the start: the path plus R times the turn
     blk_pose, blk_trav, blk_n = block[1], block[2], block[3]
     slot = blk_n[0]
+    since = 0.0  # the longest path since the pairs were listed
+    r_max = 0.0
+    finite = True
     for i in range(n):
         blk_pose[i, slot, 0], blk_pose[i, slot, 1], blk_pose[i, slot, 2] = x[i], y[i], th[i]
         blk_trav[i, slot] = travelled[i]
         if sweep[i, 1] == sweep[i, 1]:
             sweep[i, 0] += abs(wrap_to_pi(th[i] - sweep[i, 1]))
         sweep[i, 1] = th[i]
-        sweep[i, 4] = travelled[i] + mp.fp_radius * sweep[i, 0]
+        sweep[i, 3] = travelled[i] + mp.fp_radius * sweep[i, 0]
+        since = max(since, travelled[i] - pair_from[i])
+        r_max = max(r_max, r_int[i])
+        finite = finite and np.isfinite(x[i]) and np.isfinite(y[i])
     blk_n[0] = slot + 1
-    far = 0.0  # the longest path of the fleet: a row whose pairs cannot be due is skipped
-    if skipping:
-        for i in range(n):
-            far = max(far, travelled[i])
-    for i in range(n):
-        if skipping and travelled[i] + far < sweep[i, 3]:
+    # which pairs: every pair (a small fleet, or a large one's first step), or those of
+    # the list, made again (before any is looked at) once some vehicle may have closed in
+    if skipping and listed[0] >= 0 and 2.0 * since >= PAIR_HORIZON_M:
+        _list_pairs(x, y, r_int, travelled, reach, min_pair[0], min_pair_margin, r_max, finite,
+                    pair_touching, pair_list, listed, pair_from, cells)  # fmt: skip
+    every = not skipping or listed[0] < 0
+    count = n * (n - 1) // 2 if every else listed[0]
+    i, j = 0, 0
+    for q in range(count):
+        if not every:
+            i, j = pair_list[q] // n, pair_list[q] % n
+        else:  # the next pair of the upper triangle, row by row
+            j += 1
+            if j >= n:
+                i += 1
+                j = i + 1
+        moved = travelled[i] + travelled[j]
+        if skipping and moved < pair_next[i, j]:
             continue
-        row = np.inf
-        for j in range(i + 1, n):
-            moved = travelled[i] + travelled[j]
-            if skipping and moved < pair_next[i, j]:
-                row = min(row, pair_next[i, j])
-                continue
-            dx, dy = x[j] - x[i], y[j] - y[i]
-            d2 = dx * dx + dy * dy  # square roots only where a minimum can change
-            r = min(r_int[i], r_int[j])
-            if d2 < pair_min[i, j] * pair_min[i, j]:
-                pair_min[i, j] = np.sqrt(d2)
-                min_pair[0] = min(min_pair[0], pair_min[i, j])
-            lim = r + min_pair_margin
-            if lim == np.inf or (lim > 0.0 and d2 < lim * lim):
-                min_pair_margin = min(min_pair_margin, np.sqrt(d2) - r)
-            if d2 < r * r:
-                below = True
-            if skipping:
-                lim = max(min_pair[0], r + min_pair_margin, r, reach)
-                if d2 > lim * lim:
-                    pair_next[i, j] = moved + (np.sqrt(d2) - lim)
-                row = min(row, pair_next[i, j])
-            touch = False  # a contact: once what both corners swept can close the gap
-            swept = sweep[i, 4] + sweep[j, 4]
-            if d2 <= reach * reach and swept >= pair_due[i, j]:
-                gap = quads_gap(
-                    _quad(fp, fp_step, k, i, x[i], y[i], th[i], mp),
-                    _quad(fp, fp_step, k, j, x[j], y[j], th[j], mp),
-                )
-                touch = gap <= 0.0
-                pair_due[i, j] = swept + gap
-            if touch and not pair_touching[i, j]:
-                pair_contacts[i, j] += 1
-            pair_touching[i, j] = touch
-            contact = contact or touch
-        sweep[i, 3] = row
+        dx, dy = x[j] - x[i], y[j] - y[i]
+        d2 = dx * dx + dy * dy  # square roots only where a minimum can change
+        r = min(r_int[i], r_int[j])
+        if d2 < pair_min[i, j] * pair_min[i, j]:
+            pair_min[i, j] = np.sqrt(d2)
+            min_pair[0] = min(min_pair[0], pair_min[i, j])
+        lim = r + min_pair_margin
+        if lim == np.inf or (lim > 0.0 and d2 < lim * lim):
+            min_pair_margin = min(min_pair_margin, np.sqrt(d2) - r)
+        if d2 < r * r:
+            below = True
+        if skipping:
+            lim = max(min_pair[0], r + min_pair_margin, r, reach)
+            if d2 > lim * lim:
+                pair_next[i, j] = moved + (np.sqrt(d2) - lim)
+        touch = False  # a contact: once what both corners swept can close the gap
+        swept = sweep[i, 3] + sweep[j, 3]
+        if d2 <= reach * reach and swept >= pair_due[i, j]:
+            gap = quads_gap(
+                _quad(fp, fp_step, k, i, x[i], y[i], th[i], mp),
+                _quad(fp, fp_step, k, j, x[j], y[j], th[j], mp),
+            )
+            touch = gap <= 0.0
+            pair_due[i, j] = swept + gap
+        if touch and not pair_touching[i, j]:
+            pair_contacts[i, j] += 1
+        pair_touching[i, j] = touch
+        contact = contact or touch
+    if skipping and listed[0] < 0:  # the first step: listed from every pair's distance
+        _list_pairs(x, y, r_int, travelled, reach, min_pair[0], min_pair_margin, r_max, finite,
+                    pair_touching, pair_list, listed, pair_from, cells)  # fmt: skip
     if below:
         below_r_int_s += dt
     near_margin = False
     for i in range(n):
         xi, yi = x[i], y[i]
-        swept = sweep[i, 4]
+        swept = sweep[i, 3]
         touch = False
         if swept < sweep[i, 2]:  # no obstacle due: no contact, not within M_v
             touching[i] = False
@@ -632,6 +673,66 @@ def monitor_poses(
         monitor_block(n, enclosing, rot, n_obs, prim, ellipses, edges, min_clearance, min_fp,
                       near_t, near_k, pc_dir, fp_dir, spare, block, mp)  # fmt: skip
     return t_collision, below_r_int_s, below_margin_s, min_pair_margin
+
+
+@jit(nrt=False)
+def _list_pairs(
+    x: FloatArray,
+    y: FloatArray,
+    r_int: FloatArray,
+    travelled: FloatArray,
+    reach: float,
+    min_pair: float,
+    min_pair_margin: float,
+    r_max: float,
+    finite: bool,
+    pair_touching: BoolArray,
+    pair_list: IntArray,
+    listed: IntArray,
+    pair_from: FloatArray,
+    cells: IntArray,
+) -> None:
+    """The pairs of a large fleet that :func:`monitor_poses` looks at until the next list.
+
+    Every threshold a pair is compared with (the fleet's smallest distance, the pair's
+    ``R_int`` plus the smallest margin, ``R_int``, the contact reach) is at most ``lim``
+    below and only falls; a pair farther apart than ``lim + PAIR_HORIZON_M`` cannot come
+    within any of them before one of the two has travelled half the horizon, when the
+    list is made again.  The pairs within it are found on a grid of cells of that size
+    (:func:`formnav.model.geometry.grid_sort_into`, ``O(N log N)``); all pairs while
+    ``lim`` or a position is not finite.
+    """
+    n = x.shape[0]
+    span = max(min_pair, r_max + min_pair_margin, r_max, reach) + PAIR_HORIZON_M
+    for q in range(max(listed[0], 0)):  # pairs that leave the list are not in contact
+        i, j = pair_list[q] // n, pair_list[q] % n
+        dx, dy = x[j] - x[i], y[j] - y[i]
+        if pair_touching[i, j] and not dx * dx + dy * dy <= span * span:
+            pair_touching[i, j] = False
+    m = 0
+    if not (finite and span < np.inf):
+        for i in range(n):
+            for j in range(i + 1, n):
+                pair_list[m] = i * n + j
+                m += 1
+    else:
+        keys, order = cells[0], cells[1]
+        rows = grid_sort_into(x, y, span, keys, order)
+        for i in range(n):
+            for ddx in range(-1, 2):
+                first = keys[i] + ddx * rows - 1
+                p = grid_first(keys, order, first)
+                while p < n and keys[order[p]] <= first + 2:
+                    j = order[p]
+                    if j > i and m < pair_list.shape[0]:
+                        dx, dy = x[j] - x[i], y[j] - y[i]
+                        if dx * dx + dy * dy <= span * span:
+                            pair_list[m] = i * n + j
+                            m += 1
+                    p += 1
+    listed[0] = m
+    for i in range(n):
+        pair_from[i] = travelled[i]
 
 
 @jit(inline=True)
