@@ -341,7 +341,7 @@ def main() -> None:
             env = dict(os.environ, NUMBA_CACHE_DIR=cold) if name == "compile" else None
             print(f"  running {name} …", file=sys.stderr, flush=True)
             results[name] = run_row(name, args.quick, env)
-    print("\nformnav compiled engine (numba), medians; peers from WORKLOAD.md\n")
+    print("\nformnav compiled engine (numba), medians; peers: docs/performance.md\n")
     print("| workload | IR-SIM | navground | VMAS | target | formnav | numpy engine | met | "
           "peak MB |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|")

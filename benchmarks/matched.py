@@ -65,7 +65,7 @@ def matched_data(n_cars: int = 3, beams: int = 0, steps: int = 2000) -> dict[str
     nodes = [[float(px - lx), float(py - ly)] for px, py, _ in others]
     data: dict[str, Any] = {
         "name": f"matched-{n_cars}cars-{beams}beams",
-        "description": "The matched benchmark world of WORKLOAD.md in formnav's closed loop.",
+        "description": "The matched benchmark world in formnav's closed loop.",
         "seed": 0,
         "time": {"dt": DT, "duration": steps * DT},
         "vehicle": {"wheelbase": WHEELBASE, "length": LENGTH, "width": WIDTH,

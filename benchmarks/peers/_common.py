@@ -64,7 +64,7 @@ def beam_angles(beams: int) -> list[float]:
 
 
 def steering(i: int, t: float) -> float:
-    """Open-loop steering of car ``i`` at time ``t`` (WORKLOAD.md)."""
+    """Open-loop steering of car ``i`` at time ``t`` (the matched world, docs/performance.md)."""
     return 0.15 * math.sin(0.5 * t + i)
 
 

@@ -1,4 +1,4 @@
-"""IR-SIM 2.12.0 on the matched world of WORKLOAD.md (run with benchmarks/peers/.venv/bin/python).
+"""IR-SIM 2.12.0 on the matched world of docs/performance.md (run in benchmarks/peers/.venv).
 
     benchmarks/peers/.venv/bin/python benchmarks/peers/irsim_bench.py \
         --scan 3,100 --scan 30,360 --time 3,100,2000 --repeats 5

@@ -1,4 +1,4 @@
-"""navground 0.7.0 on the matched world of WORKLOAD.md (run with benchmarks/peers/.venv/bin/python).
+"""navground 0.7.0 on the matched world of docs/performance.md (run in benchmarks/peers/.venv).
 
     benchmarks/peers/.venv/bin/python benchmarks/peers/navground_bench.py \
         --scan 3,100 --scan 30,360 --time 3,100,2000 --repeats 5
@@ -6,7 +6,7 @@
 Translation (navground's agents are discs, see README.md "known deviations"):
 - cars: ``Bicycle`` kinematics (``axis`` = wheelbase 0.6), ``Dummy`` behaviour with
   ``environment: Sensing`` (so that the LIDAR runs every step) and a ``Direction`` task along
-  +x at ``optimal_speed`` 1 m/s — the open loop of WORKLOAD.md (no steering);
+  +x at ``optimal_speed`` 1 m/s — the open loop of the matched world (no steering);
 - the car body is a disc: centre at the footprint centre (0.3 m ahead of the rear axle),
   radius 0.5 m (half the length, so a beam along the lane meets it at the bumper as formnav's
   rectangle does). The agent's pose is that centre; the LIDAR is mounted at ``position``

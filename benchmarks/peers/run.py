@@ -1,4 +1,4 @@
-"""Matched peer benchmark: IR-SIM and navground against formnav on the world of WORKLOAD.md.
+"""Matched peer benchmark: IR-SIM and navground against formnav on the matched world.
 
 Run with formnav's venv (the peers run in their own venv, made by ``setup.sh``)::
 

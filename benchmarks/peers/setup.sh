@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Create benchmarks/peers/.venv with the peer simulators of WORKLOAD.md (idempotent).
+# Create benchmarks/peers/.venv with the peer simulators of the matched benchmark (idempotent).
 #   bash benchmarks/peers/setup.sh
 # IR-SIM's PyPI name is `ir-sim` (imported as `irsim`); navground's is `navground`.
 # A peer that cannot be installed is reported (with pip's error text, saved to
