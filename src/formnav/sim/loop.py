@@ -581,8 +581,11 @@ def _member_steps(
             )  # fmt: skip
         for i in range(1, n):
             elapsed = t - fs.t_switch[b, 0]
-            h, h_dot = sfr_longitudinal(fs.h_new[b, i], fs.e_h[b, i], k_r, elapsed)
-            li, _ = sfr_lateral(fs.l[b, i], fs.e_l[b, i], k_r, elapsed)
+            h, h_dot, li = fs.h_new[b, i], 0.0, fs.l[b, i]  # at its node: no transient
+            if fs.e_h[b, i] < 0.0:  # (Eqs. 20-21 give exactly these then: no exp needed)
+                h, h_dot = sfr_longitudinal(fs.h_new[b, i], fs.e_h[b, i], k_r, elapsed)
+            if fs.e_l[b, i] != 0.0:
+                li, _ = sfr_lateral(fs.l[b, i], fs.e_l[b, i], k_r, elapsed)
             node = virtual_targets(xl, yl, thl, vl, cl, cl_rate, h, li)
             node_v = node.v
             if params.h_dot_in_speed:
