@@ -12,8 +12,11 @@ no log, three ways:
   (labelled as such).
 
 It prints the median of ``REPEATS`` runs of each and the metrics' share
-``(with metrics − bare) / bare`` (target ≤ 10 %).  Benchmarks only print; no test
-asserts on time.
+``(with metrics − bare) / bare`` (target ≤ 10 %): the median over the repeats of each
+repeat's own share, the two ways timed back to back in alternating order, since the
+machine's speed drifts by more than the share between repeats (the medians of the two
+ways' times, taken apart, once gave a negative share); the smallest and largest of the
+repeats' shares are printed beside it.  Benchmarks only print; no test asserts on time.
 
 Run: ``make bench`` or ``.venv/bin/python benchmarks/bench_metrics.py`` (``--quick``:
 200 runs of 50 s, one repeat).
@@ -35,7 +38,7 @@ sys.path.insert(0, str(HERE))
 
 from bench_engine import randomized_formations  # noqa: E402
 
-REPEATS = 3
+REPEATS = 7
 LOGGED_RUNS = 20
 
 
@@ -92,13 +95,18 @@ def main() -> None:
     _batch_seconds(configs[:2], True)  # compile / load the cache
     _batch_seconds(configs[:2], False)
     bare, loop, dicts = [], [], []
-    for _ in range(repeats):  # interleaved, so drifts of the machine hit both alike
-        bare.append(_batch_seconds(configs, monitor=False)[0])
+    for r in range(repeats):  # interleaved, in alternating order: drifts hit both alike
+        if r % 2 == 0:
+            bare.append(_batch_seconds(configs, monitor=False)[0])
         loop_s, dicts_s = _with_metrics_seconds(configs)
         loop.append(loop_s)
         dicts.append(dicts_s)
+        if r % 2 == 1:
+            bare.append(_batch_seconds(configs, monitor=False)[0])
     t_bare, t_loop, t_dicts = (statistics.median(x) for x in (bare, loop, dicts))
     t_full = t_loop + t_dicts
+    shares = [(lp + dc - b) / b for b, lp, dc in zip(bare, loop, dicts, strict=True)]
+    loop_shares = [(lp - b) / b for b, lp in zip(bare, loop, strict=True)]
     per_run = _logged_seconds_per_run(configs)
     n = len(configs[0].fleet.followers.resolved()) + 1
     vsteps = runs * configs[0].time.steps * n
@@ -109,10 +117,11 @@ def main() -> None:
     print(f"  with outcomes and all metrics in the loop: {t_full:7.2f} s  "
           f"{vsteps / t_full / 1e6:6.2f}M vehicle-steps/s")  # fmt: skip
     print(f"    of which the loop with its monitor {t_loop:.2f} s "
-          f"({100 * (t_loop - t_bare) / t_bare:+.1f} %), run_metrics of every member "
+          f"({100 * statistics.median(loop_shares):+.1f} %), run_metrics of every member "
           f"{t_dicts:.2f} s ({100 * t_dicts / t_bare:+.1f} %)")  # fmt: skip
-    print(f"  metrics' share: {100 * (t_full - t_bare) / t_bare:+.1f} % of the simulation "
-          "(target ≤ 10 %)")  # fmt: skip
+    print(f"  metrics' share: {100 * statistics.median(shares):+.1f} % of the simulation "
+          f"(target ≤ 10 %; median of the {repeats} repeats' own shares, which ranged "
+          f"{100 * min(shares):+.1f} … {100 * max(shares):+.1f} %)")  # fmt: skip
     print(f"  from logs (full log + compute_metrics per run, {LOGGED_RUNS} runs scaled to "
           f"{runs}): {per_run * runs:.1f} s")  # fmt: skip
 
