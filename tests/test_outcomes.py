@@ -293,8 +293,8 @@ def test_pair_list_holds_every_pair_within_its_span() -> None:
             x[j0] = x[i0] + 200.0
         travelled = np.full(n, float(trial))
         # span: max(fleet minimum 1.2, R_int 1.0 + margin 0.4, R_int, reach 1.6) + horizon
-        _list_pairs(x, y, np.ones(n), travelled, 1.6, 1.2, 0.4, 1.0, True, touching,
-                    pair_list, listed, np.zeros(n), cells)  # fmt: skip
+        _list_pairs(x, y, np.ones(n), travelled, 1.6, 1.2, 0.4, touching, pair_list, listed,
+                    np.zeros(n), cells)  # fmt: skip
         span = 1.6 + PAIR_HORIZON_M
         d = np.hypot(x[ju] - x[iu], y[ju] - y[iu])
         want = {(int(i), int(j)) for i, j, dd in zip(iu, ju, d, strict=True) if dd <= span}
@@ -306,8 +306,8 @@ def test_pair_list_holds_every_pair_within_its_span() -> None:
     assert (i0, j0) not in got
     assert not touching[i0, j0]
     x[5] = np.nan
-    _list_pairs(x, y, np.ones(n), travelled, 1.6, 1.2, 0.4, 1.0, False, touching,
-                pair_list, listed, np.zeros(n), cells)  # fmt: skip
+    _list_pairs(x, y, np.ones(n), travelled, 1.6, 1.2, 0.4, touching, pair_list, listed,
+                np.zeros(n), cells)  # fmt: skip
     assert listed[0] == len(iu)
 
 

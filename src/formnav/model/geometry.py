@@ -160,8 +160,22 @@ def grid_sort_into(
 
 
 @jit(inline=True)
-def grid_first(keys: np.ndarray, order: np.ndarray, key: int) -> int:
-    """The first position of :func:`grid_sort_into`'s ``order`` whose key is at least ``key``."""
+def grid_column(
+    keys: np.ndarray, order: np.ndarray, rows: int, i: int, ddx: int
+) -> tuple[int, int]:
+    """Positions ``lo … hi − 1`` of :func:`grid_sort_into`'s ``order`` in 3 cells near point ``i``.
+
+    The cells of the column ``ddx`` (−1, 0, 1) away from point ``i``'s, from the row below
+    its own to the row above: over ``ddx = −1, 0, 1`` the 3 × 3 cells around it.  Two
+    binary searches (``O(log N)``).
+    """
+    first = keys[i] + ddx * rows - 1
+    return _first_at_least(keys, order, first), _first_at_least(keys, order, first + 3)
+
+
+@jit(inline=True)
+def _first_at_least(keys: np.ndarray, order: np.ndarray, key: int) -> int:
+    """The first position of a sorted ``order`` whose key is at least ``key``."""
     lo, hi = 0, order.shape[0]
     while lo < hi:
         mid = (lo + hi) // 2

@@ -19,7 +19,7 @@ import numpy as np
 from formnav._jit import jit
 from formnav._kern import asf, kernel, maximum, minimum, where
 from formnav._typing import ArrayOrFloat, FloatArray
-from formnav.model.geometry import grid_first, grid_sort_into, norm
+from formnav.model.geometry import grid_column, grid_sort_into, norm
 
 #: Fleets up to this size use the dense O(N²) distance matrix.
 DENSE_MAX_N = 48
@@ -153,9 +153,8 @@ def fleet_penalty_into(
     rows = grid_sort_into(x, y, r_ext, keys, order)
     for i in range(n):
         for ddx in range(-1, 2):
-            first = keys[i] + ddx * rows - 1
-            p = grid_first(keys, order, first)
-            while p < n and keys[order[p]] <= first + 2:
+            lo, hi = grid_column(keys, order, rows, i, ddx)
+            for p in range(lo, hi):
                 j = order[p]
                 if j > i:
                     f_i, f_j, d = pair_factors(
@@ -166,7 +165,6 @@ def fleet_penalty_into(
                         psi[i], psi[j], nearest[i], nearest[j] = fold_pair(
                             psi[i], psi[j], nearest[i], nearest[j], f_i, f_j, d, r_ext, product
                         )
-                p += 1
 
 
 def inter_vehicle_penalty(

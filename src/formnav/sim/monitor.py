@@ -40,7 +40,7 @@ from formnav._typing import BoolArray, FloatArray, IntArray
 from formnav.behaviour.ellipse import ellipse_signed_distance, newton_point
 from formnav.model.geometry import (
     NEWTON_ITERATIONS,
-    grid_first,
+    grid_column,
     grid_sort_into,
     norm,
     wrap_to_pi,
@@ -534,8 +534,6 @@ def monitor_poses(
     blk_pose, blk_trav, blk_n = block[1], block[2], block[3]
     slot = blk_n[0]
     since = 0.0  # the longest path since the pairs were listed
-    r_max = 0.0
-    finite = True
     for i in range(n):
         blk_pose[i, slot, 0], blk_pose[i, slot, 1], blk_pose[i, slot, 2] = x[i], y[i], th[i]
         blk_trav[i, slot] = travelled[i]
@@ -544,14 +542,12 @@ def monitor_poses(
         sweep[i, 1] = th[i]
         sweep[i, 3] = travelled[i] + mp.fp_radius * sweep[i, 0]
         since = max(since, travelled[i] - pair_from[i])
-        r_max = max(r_max, r_int[i])
-        finite = finite and np.isfinite(x[i]) and np.isfinite(y[i])
     blk_n[0] = slot + 1
     # which pairs: every pair (a small fleet, or a large one's first step), or those of
     # the list, made again (before any is looked at) once some vehicle may have closed in
     if skipping and listed[0] >= 0 and 2.0 * since >= PAIR_HORIZON_M:
-        _list_pairs(x, y, r_int, travelled, reach, min_pair[0], min_pair_margin, r_max, finite,
-                    pair_touching, pair_list, listed, pair_from, cells)  # fmt: skip
+        _list_pairs(x, y, r_int, travelled, reach, min_pair[0], min_pair_margin, pair_touching,
+                    pair_list, listed, pair_from, cells)  # fmt: skip
     every = not skipping or listed[0] < 0
     count = n * (n - 1) // 2 if every else listed[0]
     i, j = 0, 0
@@ -595,8 +591,8 @@ def monitor_poses(
         pair_touching[i, j] = touch
         contact = contact or touch
     if skipping and listed[0] < 0:  # the first step: listed from every pair's distance
-        _list_pairs(x, y, r_int, travelled, reach, min_pair[0], min_pair_margin, r_max, finite,
-                    pair_touching, pair_list, listed, pair_from, cells)  # fmt: skip
+        _list_pairs(x, y, r_int, travelled, reach, min_pair[0], min_pair_margin, pair_touching,
+                    pair_list, listed, pair_from, cells)  # fmt: skip
     if below:
         below_r_int_s += dt
     near_margin = False
@@ -684,8 +680,6 @@ def _list_pairs(
     reach: float,
     min_pair: float,
     min_pair_margin: float,
-    r_max: float,
-    finite: bool,
     pair_touching: BoolArray,
     pair_list: IntArray,
     listed: IntArray,
@@ -703,6 +697,11 @@ def _list_pairs(
     ``lim`` or a position is not finite.
     """
     n = x.shape[0]
+    r_max = 0.0
+    finite = True
+    for i in range(n):
+        r_max = max(r_max, r_int[i])
+        finite = finite and np.isfinite(x[i]) and np.isfinite(y[i])
     span = max(min_pair, r_max + min_pair_margin, r_max, reach) + PAIR_HORIZON_M
     for q in range(max(listed[0], 0)):  # pairs that leave the list are not in contact
         i, j = pair_list[q] // n, pair_list[q] % n
@@ -720,16 +719,14 @@ def _list_pairs(
         rows = grid_sort_into(x, y, span, keys, order)
         for i in range(n):
             for ddx in range(-1, 2):
-                first = keys[i] + ddx * rows - 1
-                p = grid_first(keys, order, first)
-                while p < n and keys[order[p]] <= first + 2:
+                lo, hi = grid_column(keys, order, rows, i, ddx)
+                for p in range(lo, hi):
                     j = order[p]
                     if j > i and m < pair_list.shape[0]:
                         dx, dy = x[j] - x[i], y[j] - y[i]
                         if dx * dx + dy * dy <= span * span:
                             pair_list[m] = i * n + j
                             m += 1
-                    p += 1
     listed[0] = m
     for i in range(n):
         pair_from[i] = travelled[i]
